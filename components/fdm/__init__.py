@@ -1,0 +1,2 @@
+"""fdm components; importing this package registers them."""
+from components.fdm import adaln, add, at, concat, xattn  # noqa: F401

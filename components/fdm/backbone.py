@@ -1,0 +1,114 @@
+"""The shared FDM backbone (paper Tab. 7); the registered FDMs differ only in how they inject the action.
+
+    s (B,T',P,ds) -> in-projection + learned spatial (grid x grid) and temporal (max_frames) positions
+      -> depth x Block: a spatial layer (attention within each frame, FFN) then a temporal layer (causal attention
+         across frames per patch, FFN)
+      -> LayerNorm -> out-projection -> ds_hat (B,T',P,ds), the residual of Eq. 2
+
+Only the temporal attention mixes frames, and it is causal, so the prediction for frame t sees states and actions
+up to t: teacher forcing and autoregressive rollout see the same context *(interpretation)*.
+
+A variant subclasses `FDMBackbone` and overrides `make_block` (return a `Block` subclass) and `condition` (z ->
+whatever its blocks read). Each block maps `(x, c) -> (x, c)`, so a variant whose conditioning evolves (AT-FDM's
+action token) returns the updated `c`; the others return it unchanged.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+from torch import nn
+
+from components.layers import Attention, FeedForward
+from registry import Dims
+
+
+@dataclasses.dataclass
+class BackboneConfig:
+    """Backbone sizes; the defaults are the paper scale (Tab. 7). Variant configs extend this."""
+
+    hidden: int = 384
+    depth: int = 4
+    heads: int = 8
+    head_dim: int = 48
+    ffn_mult: float = 4.0
+    max_frames: int = 64  # length of the learned temporal position table
+
+
+def per_frame(fn, x: torch.Tensor, **kw) -> torch.Tensor:
+    """Token op within each frame: x (B,T,N,C), folded to (B*T,N,C) so SDPA sees plain 4D inputs."""
+    B, T = x.shape[:2]
+    kw = {k: (v.flatten(0, 1) if torch.is_tensor(v) else v) for k, v in kw.items()}  # per-frame context
+    return fn(x.flatten(0, 1), **kw).unflatten(0, (B, T))
+
+
+def per_patch(fn, x: torch.Tensor, **kw) -> torch.Tensor:
+    """Token op across frames for each patch: x (B,T,P,C) -> the op sees (B*P,T,C)."""
+    B, T, P, C = x.shape
+    y = fn(x.transpose(1, 2).reshape(B * P, T, C), **kw)
+    return y.reshape(B, P, T, -1).transpose(1, 2)
+
+
+class Block(nn.Module):
+    """One factorised block: a pre-norm spatial layer (attention within a frame, FFN), then a causal temporal one.
+
+    Variants override `spatial` and/or `temporal` (or `forward`) and reuse these modules.
+    """
+
+    def __init__(self, cfg: BackboneConfig):
+        super().__init__()
+        d = cfg.hidden
+        self.s_norm, self.s_attn = nn.LayerNorm(d), Attention(d, cfg.heads, cfg.head_dim)
+        self.s_ffn_norm, self.s_ffn = nn.LayerNorm(d), FeedForward(d, cfg.ffn_mult)
+        self.t_norm, self.t_attn = nn.LayerNorm(d), Attention(d, cfg.heads, cfg.head_dim)
+        self.t_ffn_norm, self.t_ffn = nn.LayerNorm(d), FeedForward(d, cfg.ffn_mult)
+
+    def forward(self, x: torch.Tensor, c):
+        return self.temporal(self.spatial(x, c), c), c
+
+    def spatial(self, x: torch.Tensor, c) -> torch.Tensor:
+        x = x + per_frame(self.s_attn, self.s_norm(x))
+        return x + self.s_ffn(self.s_ffn_norm(x))
+
+    def temporal(self, x: torch.Tensor, c) -> torch.Tensor:
+        x = x + per_patch(self.t_attn, self.t_norm(x), causal=True)
+        return x + self.t_ffn(self.t_ffn_norm(x))
+
+
+class FDMBackbone(nn.Module):
+    """Shared factorised spatial/causal-temporal FDM backbone; subclasses add the action conditioning."""
+
+    def __init__(self, cfg: BackboneConfig, dims: Dims):
+        super().__init__()
+        d = cfg.hidden
+        self.dims, self.max_frames = dims, cfg.max_frames
+        self.inp = nn.Linear(dims.state, d)
+        self.pos_space = nn.Parameter(torch.randn(dims.patches, d) * 0.02)
+        self.pos_time = nn.Parameter(torch.randn(cfg.max_frames, d) * 0.02)
+        self.blocks = nn.ModuleList(self.make_block(cfg, dims) for _ in range(cfg.depth))
+        self.norm = nn.LayerNorm(d)
+        self.out = nn.Linear(d, dims.state)
+
+    def make_block(self, cfg: BackboneConfig, dims: Dims) -> Block:
+        return Block(cfg)
+
+    def condition(self, z: torch.Tensor):
+        """z (B,T',dz) -> what the blocks read as `c`."""
+        raise NotImplementedError
+
+    def embed(self, s: torch.Tensor) -> torch.Tensor:
+        T, P = s.shape[1], s.shape[2]
+        if P != self.dims.patches or s.shape[-1] != self.dims.state:
+            raise ValueError(f"fdm: states {tuple(s.shape)} do not match (B,T',{self.dims.patches},{self.dims.state})")
+        if T > self.max_frames:
+            raise ValueError(f"fdm: {T} transitions exceed the temporal position table ({self.max_frames}); "
+                             f"raise fdm.max_frames")
+        return self.inp(s) + self.pos_space + self.pos_time[:T, None]
+
+    def forward(self, s: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        if z.shape[:2] != s.shape[:2]:
+            raise ValueError(f"fdm: z {tuple(z.shape)} and states {tuple(s.shape)} disagree on (B,T')")
+        x, c = self.embed(s), self.condition(z)
+        for block in self.blocks:
+            x, c = block(x, c)
+        return self.out(self.norm(x))

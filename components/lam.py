@@ -1,0 +1,93 @@
+"""The latent action model: encoder -> processor -> adapter -> IDM -> FDM -> decoder (DESIGN.md section 1)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import torch
+from torch import nn
+
+from registry import SLOTS, Dims
+
+PARTS = ("processor", "adapter", "idm", "fdm", "decoder")  # the trainable parts, as counted by `zoo list`
+
+
+@dataclass
+class LAMOutput:
+    """What the losses need from one teacher-forced pass. T' = T - 1 transitions."""
+
+    f_next: torch.Tensor  # (B,T',P,D) true next features
+    f_hat: torch.Tensor  # (B,T',P,D) reconstructed next features
+    s: torch.Tensor  # (B,T,P,ds) states
+    ds_hat: torch.Tensor  # (B,T',P,ds) predicted residuals
+    s_hat: torch.Tensor  # (B,T',P,ds) predicted next states
+    z: torch.Tensor  # (B,T',dz) latent actions
+    z_pred: torch.Tensor  # (B,T',dz) IDM on (s_t, s_hat_{t+1}): latent action consistency
+    z_bwd: torch.Tensor  # (B,T',dz) IDM on the reversed transition: symmetry
+    aux: torch.Tensor  # bottleneck loss (0 without one)
+
+
+class LAM(nn.Module):
+    """A latent action model assembled from registry components, one config node per slot."""
+
+    def __init__(self, nodes: Mapping[str, object], dims: Dims):
+        super().__init__()
+        self.dims = dims
+        self.encoder = SLOTS["encoder"].build(nodes["encoder"], dims, "encoder")
+        self.processor = SLOTS["processor"].build(nodes["processor"], dims, "processor")
+        self.adapter = SLOTS["adapter"].build(nodes["adapter"], dims, "adapter")
+        self.idm = SLOTS["idm"].build(nodes["idm"], dims, "idm")
+        self.bottleneck = SLOTS["bottleneck"].build(nodes["bottleneck"], dims, "bottleneck")
+        self.fdm = SLOTS["fdm"].build(nodes["fdm"], dims, "fdm")
+        self.decoder = SLOTS["decoder"].build(nodes["decoder"], dims, "decoder")
+
+    @torch.no_grad()
+    def encode(self, frames: torch.Tensor) -> torch.Tensor:
+        """Frames (B,T,3,H,W) uint8 -> frozen features (B,T,P,D)."""
+        return self.encoder(frames)
+
+    def states(self, f: torch.Tensor) -> torch.Tensor:
+        return self.adapter(self.processor(f))
+
+    def infer(self, s_prev: torch.Tensor, s_next: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Latent actions and the bottleneck's loss."""
+        return self.bottleneck(self.idm(s_prev, s_next))
+
+    def latents(self, s: torch.Tensor) -> torch.Tensor:
+        """One latent action per transition of a state sequence (B,T,P,ds) -> (B,T-1,dz)."""
+        return self.infer(s[:, :-1], s[:, 1:])[0]
+
+    def rollout(self, s_first: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """Autoregressive: s_hat_{t+1} = s_hat_t + F(s_hat_{<=t}, z_{<=t}); returns (B,T',P,ds)."""
+        history = [s_first]
+        for t in range(z.shape[1]):  # inherently sequential; the FDM is causal so earlier outputs are unchanged
+            ds_hat = self.fdm(torch.stack(history, 1), z[:, : t + 1])[:, -1]
+            history.append(history[-1] + ds_hat)
+        return torch.stack(history[1:], 1)
+
+    def forward(self, f: torch.Tensor) -> LAMOutput:
+        """Teacher forcing on features f (B,T,P,D): every transition uses the true s_t."""
+        s = self.states(f)
+        s_prev, s_next = s[:, :-1], s[:, 1:]
+        z, aux = self.infer(s_prev, s_next)
+        ds_hat = self.fdm(s_prev, z)
+        s_hat = s_prev + ds_hat
+        f_hat = self.decoder(s_hat, f[:, 0])
+        z_pred = self.infer(s_prev, s_hat)[0]
+        z_bwd = self.infer(s_next, s_prev)[0]
+        return LAMOutput(f[:, 1:], f_hat, s, ds_hat, s_hat, z, z_pred, z_bwd, aux)
+
+    def part_params(self, trainable_only: bool = False) -> dict[str, int]:
+        """Parameter count per trainable part (the bottleneck counts with the IDM)."""
+        def count(module: nn.Module) -> int:
+            return sum(p.numel() for p in module.parameters() if p.requires_grad or not trainable_only)
+
+        parts = {name: count(getattr(self, name)) for name in PARTS}
+        parts["idm"] += count(self.bottleneck)
+        return parts
+
+    def freeze(self, parts) -> None:
+        for name in parts:
+            getattr(self, name).requires_grad_(False)
+            if name == "idm":
+                self.bottleneck.requires_grad_(False)

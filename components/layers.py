@@ -1,0 +1,74 @@
+"""Building blocks shared by components: attention through SDPA, feed-forwards, residual MLPs."""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+class Attention(nn.Module):
+    """Multi-head attention; self-attention when `context` is None, cross-attention otherwise."""
+
+    def __init__(self, dim: int, heads: int, head_dim: int, context_dim: int | None = None):
+        super().__init__()
+        inner = heads * head_dim
+        self.heads, self.head_dim = heads, head_dim
+        self.q = nn.Linear(dim, inner, bias=False)
+        self.kv = nn.Linear(context_dim or dim, 2 * inner, bias=False)
+        self.out = nn.Linear(inner, dim)
+
+    def forward(self, x: torch.Tensor, context: torch.Tensor | None = None, causal: bool = False) -> torch.Tensor:
+        context = x if context is None else context
+        q = self.q(x).unflatten(-1, (self.heads, self.head_dim)).transpose(-2, -3)
+        k, v = self.kv(context).unflatten(-1, (2, self.heads, self.head_dim)).unbind(-3)
+        k, v = k.transpose(-2, -3), v.transpose(-2, -3)
+        # A context shared across leading dims (e.g. one first frame for all T) is projected once, then broadcast.
+        k, v = k.expand(*q.shape[:-2], *k.shape[-2:]), v.expand(*q.shape[:-2], *v.shape[-2:])
+        y = F.scaled_dot_product_attention(q, k, v, is_causal=causal)
+        return self.out(y.transpose(-2, -3).flatten(-2))
+
+
+class FeedForward(nn.Module):
+    """Transformer FFN; `geglu` gates the hidden layer as in DiLA's ST-Transformer."""
+
+    def __init__(self, dim: int, mult: float = 4.0, geglu: bool = False, dim_out: int | None = None):
+        super().__init__()
+        hidden = int(dim * mult)
+        self.geglu = geglu
+        self.up = nn.Linear(dim, 2 * hidden if geglu else hidden)
+        self.down = nn.Linear(hidden, dim_out or dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.up(x)
+        if self.geglu:
+            h, gate = h.chunk(2, dim=-1)
+            h = h * F.gelu(gate)
+        else:
+            h = F.gelu(h)
+        return self.down(h)
+
+
+class ResidualMLP(nn.Module):
+    """in -> hidden, `depth` pre-norm residual MLP blocks, -> out (used per patch)."""
+
+    def __init__(self, dim_in: int, hidden: int, dim_out: int, depth: int, mult: float = 2.0):
+        super().__init__()
+        self.inp = nn.Linear(dim_in, hidden)
+        self.blocks = nn.ModuleList(
+            nn.Sequential(nn.LayerNorm(hidden), nn.Linear(hidden, int(hidden * mult)), nn.SiLU(),
+                          nn.Linear(int(hidden * mult), hidden))
+            for _ in range(depth)
+        )
+        self.norm = nn.LayerNorm(hidden)
+        self.outp = nn.Linear(hidden, dim_out)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.inp(x)
+        for block in self.blocks:
+            h = h + block(h)
+        return self.outp(self.norm(h))
+
+
+def temporal(fn, x: torch.Tensor, **kw) -> torch.Tensor:
+    """Apply a token op across frames per patch: x (B,T,P,C) -> attend over T."""
+    return fn(x.transpose(1, 2), **kw).transpose(1, 2)

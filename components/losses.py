@@ -1,0 +1,77 @@
+"""Training objectives (paper Eq. 10-11) and DiLA's variant, as one weighted sum."""
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+import torch.nn.functional as F
+
+from components.lam import LAMOutput
+
+
+@dataclasses.dataclass
+class LossConfig:
+    form: str = "paper"  # paper | dila
+    lambda_r: float = 2.0
+    lambda_g: float = 0.05
+    lambda_a: float = 0.05
+    lambda_s: float = 0.001
+    lambda_v: float = 0.01
+    sigma: float = 1.0  # variance hinge target std
+    motion_threshold: float = 0.01  # dila: the symmetry term only on transitions that move
+
+    def __post_init__(self):
+        if self.form not in ("paper", "dila"):
+            raise ValueError(f"loss.form='{self.form}' is unknown: use paper or dila")
+        for key in ("lambda_r", "lambda_g", "lambda_a", "lambda_s", "lambda_v"):
+            if getattr(self, key) < 0:
+                raise ValueError(f"loss.{key}={getattr(self, key)} is negative: loss weights must be >= 0")
+
+
+def reconstruction(f_hat: torch.Tensor, f: torch.Tensor) -> torch.Tensor:
+    """L_rec: per-token L2 distance between reconstructed and true features."""
+    return (f_hat - f).norm(dim=-1).mean()
+
+
+def grid(ds_hat: torch.Tensor, ds: torch.Tensor, form: str = "paper") -> torch.Tensor:
+    """L_grid: the FDM's residual against the true state transition."""
+    return F.smooth_l1_loss(ds_hat, ds) if form == "paper" else F.mse_loss(ds_hat, ds)
+
+
+def action_consistency(z_pred: torch.Tensor, z: torch.Tensor, form: str = "paper") -> torch.Tensor:
+    """L_act: the IDM must recover the same action from the predicted state. The true transition's latent is the
+    target (detached, our interpretation) so this term trains the FDM to make the action recoverable."""
+    target = z.detach()
+    return F.smooth_l1_loss(z_pred, target) if form == "paper" else F.mse_loss(z_pred, target)
+
+
+def symmetry(z: torch.Tensor, z_bwd: torch.Tensor, ds: torch.Tensor, cfg: LossConfig) -> torch.Tensor:
+    """L_sym: forward and reversed transitions should give opposite latents."""
+    if cfg.form == "paper":
+        return z.norm(dim=-1).mean() + (F.cosine_similarity(z, z_bwd, dim=-1) + 1).mean()
+    moving = (ds.abs().mean(dim=(-1, -2)) > cfg.motion_threshold).float()  # (B,T')
+    squared = (z + z_bwd).pow(2).mean(-1)
+    return (squared * moving).sum() / moving.sum().clamp(min=1)
+
+
+def variance(z: torch.Tensor, cfg: LossConfig) -> torch.Tensor:
+    """L_var: a hinge on each latent dimension's std across the batch (paper), or DiLA's exp(-10 std)."""
+    std = z.flatten(0, -2).std(dim=0)
+    if cfg.form == "paper":
+        return F.relu(cfg.sigma - std).mean()
+    return torch.exp(-10 * std).mean()
+
+
+def lam_loss(out: LAMOutput, cfg: LossConfig) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """The weighted total and each term (unweighted), for logging."""
+    ds = out.s[:, 1:] - out.s[:, :-1]
+    terms = {
+        "rec_loss": reconstruction(out.f_hat, out.f_next),
+        "grid_loss": grid(out.ds_hat, ds, cfg.form),
+        "action_loss": action_consistency(out.z_pred, out.z, cfg.form),
+        "sym_loss": symmetry(out.z, out.z_bwd, ds, cfg),
+        "var_loss": variance(out.z, cfg),
+    }
+    total = (cfg.lambda_r * terms["rec_loss"] + cfg.lambda_g * terms["grid_loss"] + cfg.lambda_a * terms["action_loss"]
+             + cfg.lambda_s * terms["sym_loss"] + cfg.lambda_v * terms["var_loss"] + out.aux)
+    return total, terms

@@ -1,0 +1,131 @@
+"""Component registries: one per slot, explicit stable names, typed configs.
+
+    @IDMS.register("aq", config=AQIDMConfig)
+    class AQIDM(nn.Module): ...
+
+    IDMS.build(node, dims, path="model.idm")  # node = {"name": "aq", **overrides}
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import fnmatch
+from typing import Any, Callable
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
+
+
+class ConfigError(ValueError):
+    """A user-facing configuration mistake; the message is one line naming the fix."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Dims:
+    """The contract dimensions shared by every component (DESIGN.md section 1)."""
+
+    feat: int = 768  # D, encoder feature width
+    state: int = 128  # ds, adapter output per patch
+    latent: int = 256  # dz, one latent action per transition
+    grid: int = 16  # patches per side, P = grid * grid
+    frames: int = 16  # T, clip length
+
+    @property
+    def patches(self) -> int:
+        return self.grid * self.grid
+
+
+@dataclasses.dataclass
+class Entry:
+    name: str
+    cls: Callable
+    config: type
+    doc: str
+
+
+def closest(name: str, choices) -> str:
+    """`did you mean 'x'? available: a, b` for an unknown name."""
+    choices = sorted(choices)
+    match = difflib.get_close_matches(name, choices, n=1, cutoff=0.0)
+    hint = f"did you mean '{match[0]}'? " if match else ""
+    return f"{hint}available: {', '.join(choices) or '(none)'}"
+
+
+def typed_config(config_cls: type, node: Any, path: str):
+    """Merge a YAML node into a dataclass; an unknown key or wrong type names its key path."""
+    schema = OmegaConf.structured(config_cls)
+    try:
+        merged = OmegaConf.merge(schema, node if node is not None else {})
+    except OmegaConfBaseException as err:
+        key = getattr(err, "full_key", None) or getattr(err, "key", None) or "?"
+        reason = str(err).splitlines()[0]
+        valid = ", ".join(f.name for f in dataclasses.fields(config_cls))
+        hint = f" (valid keys: {valid})" if isinstance(err, ConfigKeyError) else ""
+        raise ConfigError(f"{path}.{key}: {reason}{hint}") from None
+    return OmegaConf.to_object(merged)
+
+
+class Registry:
+    """Name -> component class for one slot. Duplicate names raise."""
+
+    def __init__(self, slot: str):
+        self.slot = slot
+        self._entries: dict[str, Entry] = {}
+
+    def register(self, name: str, config: type):
+        def wrap(cls):
+            if name in self._entries:
+                raise KeyError(f"{self.slot} '{name}' is already registered by {self._entries[name].cls.__qualname__}")
+            doc = (cls.__doc__ or "").strip().splitlines()
+            self._entries[name] = Entry(name, cls, config, doc[0] if doc else "")
+            return cls
+
+        return wrap
+
+    def get(self, name: str) -> Entry:
+        if name not in self._entries:
+            raise ConfigError(f"unknown {self.slot} '{name}': {closest(name, self._entries)}")
+        return self._entries[name]
+
+    def names(self, pattern: str = "*") -> list[str]:
+        return sorted(n for n in self._entries if fnmatch.fnmatch(n, pattern))
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._entries
+
+    def config(self, node: Any, path: str):
+        """The typed config of the component a node names (`name` plus its own keys)."""
+        node = OmegaConf.create(node) if not isinstance(node, DictConfig) else node.copy()
+        if "name" not in node:
+            raise ConfigError(f"{path}: missing 'name' (available {self.slot}s: {', '.join(self.names())})")
+        entry = self.get(str(node.name))
+        fields = {k: v for k, v in node.items() if k not in ("name", "scales")}
+        return entry, typed_config(entry.config, fields, path)
+
+    def build(self, node: Any, dims: Dims, path: str | None = None):
+        entry, cfg = self.config(node, path or self.slot)
+        return entry.cls(cfg, dims)
+
+
+ENCODERS = Registry("encoder")
+PROCESSORS = Registry("processor")
+ADAPTERS = Registry("adapter")
+IDMS = Registry("idm")
+BOTTLENECKS = Registry("bottleneck")
+FDMS = Registry("fdm")
+DECODERS = Registry("decoder")
+
+SLOTS: dict[str, Registry] = {
+    r.slot: r for r in (ENCODERS, PROCESSORS, ADAPTERS, IDMS, BOTTLENECKS, FDMS, DECODERS)
+}
+
+
+def list_components(pattern: str = "*", slot: str | None = None) -> dict[str, dict[str, str]]:
+    """Wildcard listing: {slot: {name: one-line doc}}."""
+    import components  # noqa: F401  (registers everything)
+
+    slots = [slot] if slot else list(SLOTS)
+    for s in slots:
+        if s not in SLOTS:
+            raise ConfigError(f"unknown slot '{s}': {closest(s, SLOTS)}")
+    return {s: {n: SLOTS[s].get(n).doc for n in SLOTS[s].names(pattern)} for s in slots}

@@ -1,0 +1,129 @@
+"""Parametrised over the registry: a new component is tested by registering it and adding its YAML."""
+import itertools
+
+import pytest
+import torch
+
+import components  # noqa: F401
+from registry import FDMS, IDMS, PROCESSORS, BOTTLENECKS, SLOTS
+from zoo.config import CONF_DIR, build_lam, component_node, groups
+
+PAIRS = list(itertools.product(IDMS.names(), FDMS.names()))
+
+
+def _model(tiny, *overrides):
+    torch.manual_seed(0)
+    cfg = tiny(*overrides)
+    lam = build_lam(cfg)
+    return lam.dims, lam
+
+
+def _frames(lam, batch=2):
+    size = lam.encoder.image_size
+    return torch.randint(0, 256, (batch, lam.dims.frames, 3, size, size), dtype=torch.uint8)
+
+
+def test_every_registered_component_has_a_yaml():
+    for slot, reg in SLOTS.items():
+        names = {str(component_node_name(slot, g)) for g in groups(slot)}
+        assert set(reg.names()) <= names, f"{slot}: add zoo/conf/{slot}/<name>.yaml for {set(reg.names()) - names}"
+
+
+def component_node_name(slot, group):
+    from omegaconf import OmegaConf
+
+    return OmegaConf.load(CONF_DIR / slot / f"{group}.yaml").name
+
+
+@pytest.mark.parametrize("idm,fdm", PAIRS, ids=[f"{i}-{f}" for i, f in PAIRS])
+def test_pair_trains_with_finite_gradients(tiny, idm, fdm):
+    from components.losses import lam_loss
+    from zoo.config import loss_config
+
+    d, lam = _model(tiny, f"idm={idm}", f"fdm={fdm}")
+    frames = _frames(lam)
+    f = lam.encode(frames)
+    assert f.shape == (2, d.frames, d.patches, d.feat)
+    out = lam(f)
+    T1 = d.frames - 1
+    assert out.s.shape == (2, d.frames, d.patches, d.state)
+    assert out.z.shape == (2, T1, d.latent)
+    assert out.ds_hat.shape == out.s_hat.shape == (2, T1, d.patches, d.state)
+    assert out.f_hat.shape == (2, T1, d.patches, d.feat)
+    loss, terms = lam_loss(out, loss_config(tiny()))
+    loss.backward()
+    assert torch.isfinite(loss)
+    for name, p in lam.named_parameters():
+        if name.startswith("encoder."):
+            assert p.grad is None, f"frozen encoder got a gradient: {name}"
+        else:
+            assert p.grad is not None and torch.isfinite(p.grad).all(), f"no or non-finite gradient: {name}"
+
+
+@pytest.mark.parametrize("fdm", FDMS.names())
+def test_fdm_uses_the_action(tiny, fdm):
+    d, lam = _model(tiny, f"fdm={fdm}")
+    s = torch.randn(2, d.frames - 1, d.patches, d.state)
+    z = torch.randn(2, d.frames - 1, d.latent)
+    with torch.no_grad():
+        assert not torch.allclose(lam.fdm(s, z), lam.fdm(s, z + 1.0), atol=1e-6)
+
+
+@pytest.mark.parametrize("fdm", FDMS.names())
+def test_fdm_is_causal(tiny, fdm):
+    d, lam = _model(tiny, f"fdm={fdm}")
+    T1, t = d.frames - 1, 1
+    s, z = torch.randn(2, T1, d.patches, d.state), torch.randn(2, T1, d.latent)
+    s2, z2 = s.clone(), z.clone()
+    s2[:, t + 1:] += torch.randn_like(s2[:, t + 1:])
+    z2[:, t + 1:] += torch.randn_like(z2[:, t + 1:])
+    with torch.no_grad():
+        a, b = lam.fdm(s, z), lam.fdm(s2, z2)
+    torch.testing.assert_close(a[:, : t + 1], b[:, : t + 1])
+    assert not torch.allclose(a[:, t + 1:], b[:, t + 1:])
+
+
+@pytest.mark.parametrize("processor", PROCESSORS.names())
+def test_processor_keeps_shape_and_is_causal(tiny, processor):
+    d, lam = _model(tiny, f"processor={processor}")
+    f = torch.randn(2, d.frames, d.patches, d.feat)
+    f2 = f.clone()
+    f2[:, 2:] += 1.0
+    with torch.no_grad():
+        a, b = lam.processor(f), lam.processor(f2)
+    assert a.shape == f.shape
+    torch.testing.assert_close(a[:, :2], b[:, :2])
+
+
+@pytest.mark.parametrize("bottleneck", BOTTLENECKS.names())
+def test_bottleneck_wraps_any_idm(tiny, bottleneck):
+    d, lam = _model(tiny, f"bottleneck={bottleneck}")
+    z, aux = lam.bottleneck(torch.randn(2, d.frames - 1, d.latent))
+    assert z.shape == (2, d.frames - 1, d.latent) and aux.ndim == 0 and torch.isfinite(aux)
+
+
+def test_rollout_matches_teacher_forcing_on_first_step(tiny):
+    d, lam = _model(tiny)
+    f = lam.encode(_frames(lam))
+    with torch.no_grad():
+        out = lam(f)
+        s_roll = lam.rollout(out.s[:, 0], out.z)
+    torch.testing.assert_close(s_roll[:, 0], out.s_hat[:, 0])
+    assert s_roll.shape == out.s_hat.shape
+
+
+def test_at_fdm_gate_starts_at_sigmoid_minus_one(tiny):
+    _, lam = _model(tiny, "fdm=at")
+    gates = [m for n, m in lam.fdm.named_parameters() if n.endswith("gate")]
+    assert gates, "AT-FDM exposes one learned gate per block"
+    for g in gates:
+        torch.testing.assert_close(torch.sigmoid(g), torch.sigmoid(torch.full_like(g, -1.0)))
+
+
+def test_aq_attention_maps_are_distributions_over_patches(tiny):
+    d, lam = _model(tiny, "idm=aq")
+    s = torch.randn(2, d.frames, d.patches, d.state)
+    with torch.no_grad():
+        attn = lam.idm.attention(s[:, :-1], s[:, 1:])
+    assert attn.shape[:2] == (2, d.frames - 1) and attn.shape[-1] == d.patches
+    torch.testing.assert_close(attn.sum(-1), torch.ones(attn.shape[:-1]))

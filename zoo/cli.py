@@ -1,0 +1,66 @@
+"""The `zoo` command line."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from registry import ConfigError
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="zoo", description="Run and compare latent action model ablations.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    ls = sub.add_parser("list", help="registered components and presets with parameter counts")
+    ls.add_argument("slot", nargs="?", help="one slot: encoder, processor, adapter, idm, bottleneck, fdm, decoder")
+    ls.add_argument("--scale", default="paper", help="scale for the parameter counts (tiny, cpu, paper)")
+    ls.add_argument("--pattern", default="*", help="wildcard on component names, e.g. '*a*'")
+    ls.add_argument("--json", action="store_true", help="one JSON object")
+
+    train = sub.add_parser("train", help="train one model: zoo train preset=act_lam scale=cpu loss.lambda_v=0")
+    train.add_argument("overrides", nargs="*", help="hydra-style key=value overrides")
+    train.add_argument("--resume", action="store_true", help="continue from the run directory's last checkpoint")
+    train.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+
+    sweep = sub.add_parser("sweep", help="run a YAML sweep on Ray Tune, logged to MLflow: zoo sweep fdm_conditioning")
+    sweep.add_argument("file", help="a sweep file, or a bare name looked up in sweeps/")
+    sweep.add_argument("overrides", nargs="*", help="dotted overrides of the sweep file, e.g. base.scale=tiny")
+    sweep.add_argument("--resume", action="store_true", help="continue the last run of this sweep")
+    sweep.add_argument("--address", help="join an existing Ray cluster (e.g. 127.0.0.1:6379)")
+    sweep.add_argument("--tracking-uri", help="MLflow store, e.g. http://127.0.0.1:5000")
+    sweep.add_argument("--max-concurrent", type=int, help="trials at once (default: the sweep's max_concurrent)")
+    sweep.add_argument("--dry-run", action="store_true", help="expand and validate every trial, print them, train nothing")
+
+    sub.add_parser("data", help="make or inspect datasets (zoo data make|info ...)", add_help=False)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["data"]:  # the data tool owns its own arguments
+        from zoo.data.cli import main as data_main
+
+        return data_main(argv[1:])
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "list":
+            from zoo.listing import main as list_main
+
+            return list_main(args.slot, args.scale, args.json, args.pattern)
+        if args.command == "train":
+            from zoo.train import main as train_main
+
+            return train_main(args.overrides, resume=args.resume, tracking_uri=args.tracking_uri)
+        if args.command == "sweep":
+            from zoo.sweep.run import run
+
+            return run(args.file, args.overrides, resume=args.resume, address=args.address,
+                       tracking_uri=args.tracking_uri, max_concurrent=args.max_concurrent, is_dry_run=args.dry_run)
+    except ConfigError as err:
+        print(f"zoo: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,3 @@
+# @package bottleneck
+# AdaWorld-style beta-VAE on z; keys: beta (KL weight, 1e-3)
+name: kl

@@ -1,0 +1,2 @@
+# @package bottleneck
+name: none

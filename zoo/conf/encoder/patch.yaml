@@ -1,0 +1,5 @@
+# @package encoder
+name: patch
+scales:
+  tiny: {patch_size: 8}
+  cpu: {patch_size: 8}

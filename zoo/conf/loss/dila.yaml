@@ -1,0 +1,8 @@
+# @package loss
+# DiLA's code: MSE terms, squared symmetry on moving transitions, exp(-10 std) diversity, weights 0.03.
+form: dila
+lambda_r: 1.0
+lambda_g: 0.03
+lambda_a: 0.03
+lambda_s: 0.03
+lambda_v: 0.03

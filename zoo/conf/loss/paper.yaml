@@ -1,0 +1,9 @@
+# @package loss
+# Paper Eq. 10-11 with App. A.2 weights.
+form: paper
+lambda_r: 2.0
+lambda_g: 0.05
+lambda_a: 0.05
+lambda_s: 0.001
+lambda_v: 0.01
+sigma: 1.0

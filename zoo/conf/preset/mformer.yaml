@@ -1,0 +1,7 @@
+# @package _global_
+# MFormer: PlainLAM w/o STT with CoMo's Motion Q-Former IDM. 39.9M trainable.
+defaults:
+  - override /processor: none
+  - override /idm: mformer
+  - override /fdm: dila
+preset: mformer

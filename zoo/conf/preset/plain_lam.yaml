@@ -1,0 +1,7 @@
+# @package _global_
+# PlainLAM: DiLA minus its content pathway (STT, DeepConv IDM, DiLA FDM). 118.4M trainable.
+defaults:
+  - override /processor: stt
+  - override /idm: deepconv
+  - override /fdm: dila
+preset: plain_lam

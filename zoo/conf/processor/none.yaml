@@ -1,0 +1,2 @@
+# @package processor
+name: none

@@ -1,0 +1,5 @@
+# @package _global_
+# A real run on 2 CPU cores in minutes.
+scale: cpu
+dims: {feat: 128, state: 32, latent: 32, grid: 8, frames: 16}   # 16 frames: rollouts to h=15
+train: {steps: 1500, batch_size: 16, lr: 1.0e-3, val_every: 250}

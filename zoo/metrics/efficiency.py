@@ -1,0 +1,222 @@
+"""Training-time efficiency (paper App. C; DESIGN.md section 4 `eff/*`): batch 1, 16-frame clips, FP32.
+
+What is measured, on a deep copy of the LAM (the caller's model and its gradients are untouched):
+
+- `eff/params_trainable`, `eff/params_frozen`: parameters with and without requires_grad, over the whole LAM
+  including the encoder (a frozen DINOv2 counts as frozen; the patch encoder has no parameters).
+- `eff/gflops_per_frame`: FLOPs of one training step divided by the number of RGB frames in the clip (B*T), where
+  one step is the encoder forward on uint8 frames (no grad) + the LAM's teacher-forced forward on those features
+  + `lam_loss(out, LossConfig())` + its backward. No optimizer update. Counted with PyTorch's
+  `torch.utils.flop_counter.FlopCounterMode`, which counts matmuls, convolutions and attention kernels only
+  (2 FLOPs per multiply-add; bias adds, norms, activations, softmax and the loss's elementwise ops are not
+  counted). Two gaps of that counter in torch 2.13 are corrected here (see `FLOP_CORRECTIONS`):
+    * CPU's fused attention kernel (`_scaled_dot_product_flash_attention_for_cpu` and its backward) has no formula
+      and would count 0; it gets the same formula as the CUDA attention kernels (full, non-causal score matrix).
+    * `convolution_backward` ignores `groups` for the weight gradient, over-counting a depthwise conv's by a
+      factor of `groups` (x384 for AQ-IDM's paper-scale transition blocks); it is counted as one forward's worth
+      for each of the input and weight gradients, which is exact.
+  `eff/gflops_per_frame_encoder` and `eff/gflops_per_frame_lam` split the total.
+- `eff/peak_mem_mb`: peak bytes of tensors held by the training setup (weights, buffers, gradients, AdamW state,
+  activations, inputs) during a training step, in MiB. On CUDA: `torch.cuda.max_memory_allocated` over the warmup
+  and timed steps, minus what was allocated before the model copy (so the caller's own tensors do not count). On
+  CPU there is no allocator peak counter: the tensors alive before the step (weights, buffers, optimizer state,
+  inputs) are summed, and the peak of live CPU allocations during one step is read from PyTorch's profiler with
+  `profile_memory=True` (the allocator's own alloc/free events, not RSS, so malloc caching does not distort it).
+  NaN if the profiler's events cannot be read.
+- `eff/frames_per_s`: B*T / mean wall time of a full training step (the step above plus an AdamW update), over
+  `steps` timed steps after `warmup` untimed ones, synchronised on CUDA.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import time
+
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from zoo.metrics.common import model_device
+
+aten = torch.ops.aten
+
+
+def _attention_flops(q, k, v) -> tuple[int, int, int, int, int]:
+    """(batch*heads, sq, sk, dq, dv) of SDPA's (...,S,d) query, key and value shapes."""
+    batch = math.prod(q[:-2])
+    return batch, q[-2], k[-2], q[-1], v[-1]
+
+
+def _sdpa_forward_flop(query_shape, key_shape, value_shape, *args, out_shape=None, **kwargs) -> int:
+    """QK^T and AV: 2*b*sq*sk*(dq + dv), as torch's formula for the CUDA kernels."""
+    b, sq, sk, dq, dv = _attention_flops(query_shape, key_shape, value_shape)
+    return 2 * b * sq * sk * (dq + dv)
+
+
+def _sdpa_backward_flop(grad_out_shape, query_shape, key_shape, value_shape, *args, out_shape=None, **kwargs) -> int:
+    """Recomputed scores, dV, dP, dQ, dK: 2*b*sq*sk*(3*dq + 2*dv), as torch's formula for the CUDA kernels."""
+    b, sq, sk, dq, dv = _attention_flops(query_shape, key_shape, value_shape)
+    return 2 * b * sq * sk * (3 * dq + 2 * dv)
+
+
+def _conv_backward_flop(grad_out_shape, x_shape, w_shape, _bias, _stride, _padding, _dilation, transposed,
+                        _output_padding, _groups, output_mask, out_shape=None, **kwargs) -> int:
+    """Each requested gradient (input, weight) costs exactly one forward convolution's multiply-adds.
+
+    Forward: 2 * (output elements) * (C_in/groups * kernel) for a conv; for a transposed conv the roles of input
+    and output swap, 2 * (input elements) * (C_out/groups * kernel). Both are 2 * numel * prod(w_shape[1:]).
+    """
+    forward = 2 * math.prod(x_shape if transposed else grad_out_shape) * math.prod(w_shape[1:])
+    return forward * (int(bool(output_mask[0])) + int(bool(output_mask[1])))
+
+
+FLOP_CORRECTIONS = {aten.convolution_backward: _conv_backward_flop}
+if hasattr(aten, "_scaled_dot_product_flash_attention_for_cpu"):
+    FLOP_CORRECTIONS[aten._scaled_dot_product_flash_attention_for_cpu] = _sdpa_forward_flop
+if hasattr(aten, "_scaled_dot_product_flash_attention_for_cpu_backward"):
+    FLOP_CORRECTIONS[aten._scaled_dot_product_flash_attention_for_cpu_backward] = _sdpa_backward_flop
+
+
+def flop_counter(corrected: bool = True) -> FlopCounterMode:
+    """PyTorch's FLOP counter, silent, with `FLOP_CORRECTIONS` unless corrected=False."""
+    return FlopCounterMode(display=False, custom_mapping=dict(FLOP_CORRECTIONS) if corrected else None)
+
+
+def _tensor_bytes(tensors) -> int:
+    seen, total = set(), 0
+    for t in tensors:
+        if torch.is_tensor(t) and t.data_ptr() not in seen:
+            seen.add(t.data_ptr())
+            total += t.untyped_storage().nbytes()
+    return total
+
+
+def _optimizer_tensors(opt):
+    for state in opt.state.values():
+        yield from (v for v in state.values() if torch.is_tensor(v))
+
+
+def _cpu_step_peak_bytes(fn) -> float:
+    """Peak of live CPU tensor bytes allocated during fn(), relative to its start, from the profiler's events."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU], profile_memory=True) as prof:
+        fn()
+    try:
+        events = [e for e in prof.profiler.kineto_results.events() if e.name() == "[memory]"]
+        cpu = torch.autograd.DeviceType.CPU
+        live = peak = 0
+        for e in sorted(events, key=lambda e: e.start_ns()):
+            if e.device_type() == cpu:
+                live += e.nbytes()
+                peak = max(peak, live)
+        return float(peak)
+    except (AttributeError, RuntimeError):  # a torch whose profiler exposes its events differently
+        return float("nan")
+
+
+def _clip_inputs(lam, frames, device, clip_len, image_size, batch_size):
+    """uint8 frames (B,T,3,H,W) to encode, or float features (B,T,P,D) when a 4-dim feature shape is given."""
+    gen = torch.Generator().manual_seed(0)
+    if torch.is_tensor(frames):
+        if frames.dim() != 5:
+            raise ValueError(f"efficiency: frames must be (B,T,3,H,W), got {tuple(frames.shape)}")
+        return frames.to(device), True
+    if frames is not None:
+        shape = tuple(int(x) for x in frames)
+        if len(shape) == 4:  # a feature shape: the encoder is not run or counted
+            return torch.randn(shape, generator=gen).to(device), False
+        if len(shape) != 5:
+            raise ValueError(f"efficiency: a shape must be frames (B,T,3,H,W) or features (B,T,P,D), got {shape}")
+    else:
+        size = image_size or getattr(lam.encoder, "image_size", None)
+        if size is None:
+            raise ValueError("efficiency: the encoder does not say its image size; pass image_size= or frames=")
+        shape = (batch_size, clip_len or lam.dims.frames, 3, size, size)
+    return torch.randint(0, 256, shape, generator=gen, dtype=torch.uint8).to(device), True
+
+
+def efficiency(lam, frames=None, device=None, *, clip_len: int | None = None, image_size: int | None = None,
+               batch_size: int = 1, warmup: int = 2, steps: int = 5, loss_cfg=None, lr: float = 1e-4,
+               corrected_flops: bool = True) -> dict[str, float]:
+    """The `eff/*` keys (see the module docstring for exactly what each counts).
+
+    frames: None (random uint8 clips of `batch_size` x `clip_len` (default lam.dims.frames) frames at the encoder's
+    `image_size`), a uint8 tensor (B,T,3,H,W), a frames shape (B,T,3,H,W), or a feature shape (B,T,P,D) to skip the
+    encoder (then `eff/gflops_per_frame_encoder` is 0 and frames count as T per clip). device: default the LAM's.
+    """
+    from components.losses import LossConfig, lam_loss
+
+    device = torch.device(device) if device is not None else model_device(lam)
+    cuda = device.type == "cuda"
+    cfg = loss_cfg or LossConfig()
+    trainable = sum(p.numel() for p in lam.parameters() if p.requires_grad)
+    frozen = sum(p.numel() for p in lam.parameters() if not p.requires_grad)
+
+    base = torch.cuda.memory_allocated(device) if cuda else 0
+    model = copy.deepcopy(lam).to(device)
+    model.train()
+    model.encoder.eval()  # frozen: the training loop keeps it in eval mode
+    x, is_frames = _clip_inputs(model, frames, device, clip_len, image_size, batch_size)
+    n_frames = x.shape[0] * x.shape[1]
+    params = [p for p in model.parameters() if p.requires_grad]
+    for p in params:
+        p.grad = None
+
+    def encode():
+        return model.encode(x) if is_frames else x
+
+    def forward_backward(f):
+        loss, _ = lam_loss(model(f), cfg)
+        if loss.requires_grad:
+            loss.backward()
+
+    # FLOPs of one step: encoder forward, LAM forward + loss + backward; no optimizer update
+    with flop_counter(corrected_flops) as enc_count:
+        f = encode()
+    with flop_counter(corrected_flops) as lam_count:
+        forward_backward(f)
+    del f
+    enc_flops, lam_flops = enc_count.get_total_flops(), lam_count.get_total_flops()
+    for p in params:
+        p.grad = None
+
+    opt = torch.optim.AdamW(params, lr=lr) if params else None
+
+    def train_step():
+        forward_backward(encode())
+        if opt is not None:
+            opt.step()
+            opt.zero_grad(set_to_none=True)
+
+    if cuda:
+        torch.cuda.synchronize(device)
+        torch.cuda.reset_peak_memory_stats(device)
+    for _ in range(max(1, warmup)):  # at least one: AdamW creates its state on the first step
+        train_step()
+    if cuda:
+        torch.cuda.synchronize(device)
+    start = time.perf_counter()
+    for _ in range(max(1, steps)):
+        train_step()
+    if cuda:
+        torch.cuda.synchronize(device)
+    elapsed = (time.perf_counter() - start) / max(1, steps)
+
+    if cuda:
+        peak = float(torch.cuda.max_memory_allocated(device) - base)
+    else:
+        static = _tensor_bytes([*model.parameters(), *model.buffers(), x,
+                                *(_optimizer_tensors(opt) if opt is not None else ())])
+        peak = static + _cpu_step_peak_bytes(train_step)
+    del model, opt, x
+    if cuda:
+        torch.cuda.empty_cache()
+    return {
+        "eff/params_trainable": float(trainable),
+        "eff/params_frozen": float(frozen),
+        "eff/gflops_per_frame": (enc_flops + lam_flops) / n_frames / 1e9,
+        "eff/gflops_per_frame_encoder": enc_flops / n_frames / 1e9,
+        "eff/gflops_per_frame_lam": lam_flops / n_frames / 1e9,
+        "eff/peak_mem_mb": peak / 2**20,
+        "eff/frames_per_s": n_frames / elapsed,
+    }

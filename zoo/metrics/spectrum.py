@@ -1,0 +1,60 @@
+"""Latent action diversity (paper App. B.2; DESIGN.md section 4 `spectrum/*`).
+
+Z (N,dz), one latent per window (the paper takes one target transition of each of 1000 16-frame windows), is
+centred across samples; its singular values sigma_1 >= ... >= sigma_r give
+- RankMe (Garrido et al. 2023): exp(-sum_i p_i log p_i), p_i = sigma_i / sum_j sigma_j + 1e-7 (`spectrum/rankme`);
+  it lies in [1, min(N-1, dz)] up to the epsilon;
+- the normalised log spectrum log(sigma_i / sigma_1), drawn by `spectrum_figure` (slower decay = more diverse).
+"""
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+import torch
+
+from zoo.metrics.common import figure_png, new_figure
+
+EPS = 1e-7
+
+
+def singular_values(z) -> np.ndarray:
+    """Singular values (descending, float64) of the centred matrix z (N,dz)."""
+    z = torch.as_tensor(z).detach().to("cpu", torch.float64).reshape(len(z), -1)
+    return torch.linalg.svdvals(z - z.mean(0, keepdim=True)).numpy()
+
+
+def rankme(z) -> float:
+    """RankMe effective rank of the centred z (N,dz)."""
+    sigma = singular_values(z)
+    if sigma.sum() <= 0:
+        return 1.0  # every latent identical: one (degenerate) direction by convention
+    p = sigma / sigma.sum() + EPS
+    return float(np.exp(-(p * np.log(p)).sum()))
+
+
+def normalised_log_spectrum(z) -> np.ndarray:
+    """log(sigma_i / sigma_1) of the centred z; zero singular values are floored at 1e-12 * sigma_1."""
+    sigma = singular_values(z)
+    top = sigma[0] if len(sigma) and sigma[0] > 0 else 1.0
+    return np.log(np.maximum(sigma / top, 1e-12))
+
+
+def spectrum_metrics(z) -> dict[str, float]:
+    return {"spectrum/rankme": rankme(z)}
+
+
+def spectrum_figure(latents: Mapping[str, object], title: str = "Latent action spectrum") -> bytes:
+    """PNG of log(sigma_i / sigma_1) against i for each named latent matrix (name -> (N,dz))."""
+    fig = new_figure(5.0, 3.6)
+    ax = fig.add_subplot()
+    for name, z in latents.items():
+        curve = normalised_log_spectrum(z)
+        ax.plot(np.arange(1, len(curve) + 1), curve, label=f"{name} (RankMe {rankme(z):.1f})")
+    ax.set_xlabel("singular value index i")
+    ax.set_ylabel(r"$\log(\sigma_i / \sigma_1)$")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    if latents:
+        ax.legend(fontsize=8)
+    return figure_png(fig)

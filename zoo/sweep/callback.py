@@ -1,0 +1,149 @@
+"""The driver's MLflow logging for a sweep: the only process that writes the store, so SQLite never races.
+
+Child runs are found by their `zoo.trial_id` tag before one is created, so a resumed sweep reopens the same runs.
+"""
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+from ray.tune import Callback
+
+from zoo.config import load_config
+from zoo.train import run_key
+from zoo.tracking import flatten, run_tags
+
+
+def find_or_create_parent(client, experiment_id: str, spec, spec_hash: str) -> str:
+    run = client.create_run(experiment_id, run_name=f"sweep {spec.name}",
+                            tags={"zoo.sweep": spec.name, "zoo.role": "parent", "zoo.spec_hash": spec_hash,
+                                  "mlflow.note.content": spec.description or spec.name})
+    client.log_text(run.info.run_id, json.dumps(_asdict(spec), indent=1, default=str), "sweep.json")
+    return run.info.run_id
+
+
+def _asdict(spec):
+    import dataclasses
+
+    return dataclasses.asdict(spec)
+
+
+class MlflowSweepCallback(Callback):
+    def __init__(self, uri: str, experiment_id: str, parent_id: str, spec, name_of):
+        self.uri, self.experiment_id, self.parent_id = uri, experiment_id, parent_id
+        self.spec, self.name_of = spec, name_of
+        self._client = None
+        self.runs: dict[str, str] = {}  # tune trial id -> MLflow run id
+        self.started = time.time()
+        self.best: tuple[float, str] | None = None
+
+    def __getstate__(self):  # Tune pickles its run config; the client is rebuilt on demand
+        return {**self.__dict__, "_client": None}
+
+    @property
+    def client(self):
+        if self._client is None:
+            import mlflow
+
+            self._client = mlflow.MlflowClient(tracking_uri=self.uri)
+        return self._client
+
+    def _child(self, trial) -> str:
+        if trial.trial_id in self.runs:
+            return self.runs[trial.trial_id]
+        found = self.client.search_runs(
+            [self.experiment_id],
+            f"tags.`zoo.trial_id` = '{trial.trial_id}' and tags.`mlflow.parentRunId` = '{self.parent_id}'",
+            max_results=1)
+        if found:
+            run_id = found[0].info.run_id
+            self.client.update_run(run_id, status="RUNNING")
+        else:
+            run_id = self._create(trial)
+        self.runs[trial.trial_id] = run_id
+        return run_id
+
+    def _create(self, trial) -> str:
+        from mlflow.entities import Param
+
+        config = trial.config
+        overrides = config["trial"]["overrides"] if "trial" in config else config["overrides"]
+        overrides = list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()]
+        cfg = load_config(overrides)
+        name = self.name_of(config)
+        tags = {**run_tags(cfg), "mlflow.runName": name, "mlflow.parentRunId": self.parent_id,
+                "zoo.sweep": self.spec.name, "zoo.trial_id": trial.trial_id, "zoo.config_hash": run_key(cfg),
+                "seed": str(cfg.seed), "zoo.role": "trial"}
+        run = self.client.create_run(self.experiment_id, run_name=name, tags=tags)
+        params = [Param(k, v) for k, v in flatten(cfg).items()]
+        for i in range(0, len(params), 100):
+            self.client.log_batch(run.info.run_id, params=params[i:i + 100])
+        return run.info.run_id
+
+    def on_trial_start(self, iteration, trials, trial, **info):
+        self._child(trial)
+
+    def on_trial_result(self, iteration, trials, trial, result, **info):
+        from mlflow.entities import Metric
+
+        run_id = self._child(trial)
+        now = int(time.time() * 1000)
+        metrics = [Metric(k, float(v), now, step) for values, step in json.loads(result.get("zoo_history", "[]"))
+                   for k, v in values.items()]
+        for i in range(0, len(metrics), 1000):
+            self.client.log_batch(run_id, metrics=metrics[i:i + 1000])
+        if result.get("zoo_done"):
+            with tempfile.TemporaryDirectory() as tmp:
+                for name, hexed in result.get("zoo_figures", {}).items():
+                    path = Path(tmp) / f"{name}.png"
+                    path.write_bytes(bytes.fromhex(hexed))
+                    self.client.log_artifact(run_id, str(path), "figures")
+            for name, text in result.get("zoo_texts", {}).items():
+                self.client.log_text(run_id, text, name)
+            self._track_best(trial, result)
+        self._progress(trials)
+
+    def on_trial_complete(self, iteration, trials, trial, **info):
+        self.client.set_terminated(self._child(trial), status="FINISHED")
+        self._progress(trials)
+
+    def on_trial_error(self, iteration, trials, trial, **info):
+        run_id = self._child(trial)
+        message = _error_text(trial)
+        self.client.set_tag(run_id, "zoo.error", message[:5000])
+        self.client.set_terminated(run_id, status="FAILED")
+        self._progress(trials)
+
+    def _track_best(self, trial, result):
+        metric = self.spec.search.metric if self.spec.search else (self.spec.report.metrics or [None])[0]
+        if metric is None or metric not in result:
+            return
+        value = float(result[metric])
+        maximise = (self.spec.search.mode == "max") if self.spec.search else metric.startswith(("util/U", "spectrum"))
+        if self.best is None or (value > self.best[0] if maximise else value < self.best[0]):
+            self.best = (value, self.name_of(trial.config))
+
+    def _progress(self, trials):
+        done = sum(t.status == "TERMINATED" for t in trials)
+        failed = sum(t.status == "ERROR" for t in trials)
+        running = sum(t.status == "RUNNING" for t in trials)
+        total = len(trials) if self.spec.search is None else self.spec.search.num_samples
+        elapsed = time.time() - self.started
+        eta = f"{elapsed / (done + failed) * (total - done - failed) / 60:.1f} min" if done + failed else "?"
+        best = f" | best {self._best_metric()} {self.best[0]:.4g} ({self.best[1]})" if self.best else ""
+        print(f"[sweep] {done}/{total} done, {running} running, {failed} failed{best} | ETA {eta}", flush=True)
+
+    def _best_metric(self):
+        return self.spec.search.metric if self.spec.search else self.spec.report.metrics[0]
+
+
+def _error_text(trial) -> str:
+    path = getattr(trial, "error_file", None) or ""
+    try:
+        text = Path(path).read_text() if path else ""
+    except OSError:
+        text = ""
+    lines = [line for line in text.strip().splitlines() if line.strip()]
+    return lines[-1] if lines else "trial failed (no error file)"

@@ -1,0 +1,261 @@
+"""`zoo sweep`: Ray Tune runs the trials, the driver logs them to MLflow (parent run + one child per trial)."""
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from registry import ConfigError
+from zoo import PROJECT_ROOT
+from zoo.config import build_lam, load_config
+from zoo.sweep.spec import SweepSpec, Trial, base_overrides, load, spec_hash, trials
+from zoo.tracking import flatten, init_store, resolve_uri, run_tags
+
+RAY_DIR = PROJECT_ROOT / ".cache" / "ray"
+PRETRAIN_DIR = PROJECT_ROOT / ".cache" / "pretrain"
+
+
+class TuneReporter:
+    """The trial side of tracking: buffers what `train` logs and hands it to Tune; the driver writes MLflow."""
+
+    def __init__(self):
+        self.history: list[tuple[dict, int]] = []
+        self.latest: dict[str, float] = {}  # carried across reports: schedulers read their metric from every one
+        self.figures: dict[str, bytes] = {}
+        self.texts: dict[str, str] = {}
+
+    def start(self, cfg, run_name, run_id=None):
+        return run_id
+
+    def metrics(self, values: dict, step: int) -> None:
+        self.history.append((dict(values), step))
+
+    def figure(self, name: str, png: bytes) -> None:
+        self.figures[name] = png
+
+    def text(self, name: str, text: str) -> None:
+        self.texts[name] = text
+
+    def checkpointed(self, path: Path, step: int) -> None:
+        from ray import tune
+
+        self._report(step, checkpoint=tune.Checkpoint.from_directory(str(path)))
+
+    def finish(self, status: str = "FINISHED", message: str | None = None) -> None:
+        if status == "FINISHED":
+            self._report(None, done=True)
+
+    def _report(self, step, checkpoint=None, done=False):
+        from ray import tune
+
+        for values, _ in self.history:
+            self.latest.update(values)
+        result = {**self.latest, "zoo_step": step if step is not None else (self.history[-1][1] if self.history else 0),
+                  "zoo_history": json.dumps(self.history), "zoo_done": done}
+        if done:
+            result["zoo_figures"] = {k: v.hex() for k, v in self.figures.items()}
+            result["zoo_texts"] = dict(self.texts)
+        self.history = []
+        tune.report(result, checkpoint=checkpoint)
+
+
+def trial_fn(config: dict) -> None:
+    """One Tune trial: compose its config, resume from Tune's last checkpoint if any, train, report."""
+    import torch
+    from ray import tune
+
+    from zoo.train import train
+
+    torch.set_num_threads(max(1, int(config["threads"])))
+    overrides = config["trial"]["overrides"] if "trial" in config else config["overrides"]
+    overrides = list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()]
+    trial_dir = Path(tune.get_context().get_trial_dir())
+    cfg = load_config(overrides + [f"train.run_dir={trial_dir / 'checkpoints'}", f"device={config['device']}"])
+    ckpt = tune.get_checkpoint()
+    with ckpt.as_directory() if ckpt else contextlib.nullcontext(None) as restored:
+        train(cfg, TuneReporter(), resume=Path(restored) if restored else False, progress=False)
+
+
+def _pretrain(spec: SweepSpec, client, experiment_id: str, parent_id: str, uri: str) -> list[str]:
+    """Train the shared stage once per resolved config (cached), return the overrides every trial adds."""
+    from zoo.train import run_key, train
+    from zoo.tracking import MlflowTracker
+
+    cfg = load_config(base_overrides(spec) + spec.pretrain.overrides)
+    run_dir = PRETRAIN_DIR / run_key(cfg)
+    done = run_dir / "done.json"
+    if not done.exists():
+        print(f"[sweep] pretraining {cfg.preset} once (cached in {run_dir})", flush=True)
+        tracker = MlflowTracker(uri, cfg.tracking.experiment)
+        cfg.train.run_dir = str(run_dir)
+        tracker.start_child = True
+        train(cfg, _ChildTracker(tracker, parent_id, spec.name), resume=True)
+        done.write_text(json.dumps({"step": int(cfg.train.steps)}))
+    else:
+        print(f"[sweep] reusing pretrained stage {run_dir}", flush=True)
+    parts = list(spec.pretrain.freeze)
+    return [f"train.init_from={run_dir}", f"train.init_parts=[{','.join(parts)}]", f"train.freeze=[{','.join(parts)}]"]
+
+
+class _ChildTracker:
+    """An MlflowTracker whose run is a child of the sweep's parent run."""
+
+    def __init__(self, tracker, parent_id: str, sweep: str):
+        self.tracker, self.parent_id, self.sweep = tracker, parent_id, sweep
+
+    def start(self, cfg, run_name, run_id=None):
+        run_id = self.tracker.start(cfg, "pretrain", run_id)
+        self.tracker.tag("mlflow.parentRunId", self.parent_id)
+        self.tracker.tag("zoo.sweep", self.sweep)
+        self.tracker.tag("zoo.role", "pretrain")
+        return run_id
+
+    def __getattr__(self, name):
+        return getattr(self.tracker, name)
+
+
+def _resources(spec: SweepSpec, max_concurrent: int) -> tuple[dict, str]:
+    """Per-trial resources from what the cluster has; an explicit GPU request without GPUs fails up front."""
+    import ray
+
+    gpus = ray.cluster_resources().get("GPU", 0)
+    want = spec.resources.gpu
+    if want != "auto" and float(want) > 0 and gpus == 0:
+        raise ConfigError(f"sweep.resources.gpu={want} but the Ray cluster has no GPUs: use gpu: auto (GPU when "
+                          "present, else CPU)")
+    if want == "auto":
+        if gpus == 0:
+            print("[sweep] no GPUs in the cluster: trials run on CPU", flush=True)
+            want = 0
+        else:
+            want = min(1.0, gpus / max_concurrent)
+    return {"cpu": spec.resources.cpu, "gpu": float(want)}, ("cuda" if float(want) > 0 else "cpu")
+
+
+def _param_space(spec: SweepSpec, extra: list[str], threads: float, device: str) -> dict:
+    from ray import tune
+
+    base = base_overrides(spec) + extra
+    space = {"threads": threads, "device": device}
+    if spec.search is None:
+        points = [{"name": t.name, "overrides": base + t.overrides} for t in trials(spec)]
+        space["trial"] = tune.grid_search(points)
+        return space
+    dist = {"uniform": tune.uniform, "loguniform": tune.loguniform, "int": tune.randint}
+    space["overrides"] = base
+    space["search"] = {k: (tune.choice(p.values) if p.type == "choice" else
+                           dist[p.type](p.low, p.high + (1 if p.type == "int" else 0)))
+                       for k, p in spec.search.space.items()}
+    return space
+
+
+def trial_name(config: dict) -> str:
+    if "trial" in config:
+        return config["trial"]["name"]
+    return " ".join(f"{k.split('.')[-1]}={v:.4g}" if isinstance(v, float) else f"{k.split('.')[-1]}={v}"
+                    for k, v in config.get("search", {}).items())
+
+
+def dry_run(spec: SweepSpec) -> int:
+    import torch
+
+    rows = []
+    for t in trials(spec) if spec.search is None else [Trial("(sampled by Optuna)", [], {})]:
+        cfg = load_config(base_overrides(spec) + t.overrides)
+        with torch.device("meta"):
+            params = sum(build_lam(cfg).part_params().values())
+        rows.append((t.name, cfg.idm.name, cfg.fdm.name, cfg.processor.name, params))
+    print(f"sweep {spec.name}: {len(rows)} trial(s){'' if spec.search is None else f' x {spec.search.num_samples}'}"
+          f"{', after a pretrain stage' if spec.pretrain else ''}")
+    print(f"  {'trial':<32} {'idm':<10} {'fdm':<8} {'processor':<10} {'params':>9}")
+    for name, idm, fdm, proc, params in rows:
+        print(f"  {name:<32} {idm:<10} {fdm:<8} {proc:<10} {params / 1e6:>8.2f}M")
+    return 0
+
+
+def run(file: str, overrides: list[str] = (), resume: bool = False, address: str | None = None,
+        tracking_uri: str | None = None, max_concurrent: int | None = None, is_dry_run: bool = False) -> int:
+    spec = load(file, list(overrides))
+    if is_dry_run:
+        return dry_run(spec)
+    import mlflow
+    import ray
+    from ray import tune
+
+    from zoo.sweep.callback import MlflowSweepCallback, find_or_create_parent
+
+    uri = resolve_uri(tracking_uri)
+    experiment_id = init_store(uri)  # once, before any trial, so no two processes migrate a fresh store
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    concurrency = max_concurrent or spec.max_concurrent
+    state_file = RAY_DIR / f"{spec.name}.json"
+    previous = json.loads(state_file.read_text()) if state_file.exists() else None
+    if resume and previous is None:
+        raise ConfigError(f"--resume: sweep '{spec.name}' has no earlier run here ({state_file}); run it without --resume")
+
+    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+    ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
+             **({} if address else {"num_cpus": os.cpu_count()}))
+    try:
+        resources, device = _resources(spec, concurrency)
+        if resume:
+            exp_dir, parent_id = previous["exp_dir"], previous["parent_run_id"]
+        else:
+            exp_dir = str(RAY_DIR / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+            parent_id = find_or_create_parent(client, experiment_id, spec, spec_hash(spec))
+            RAY_DIR.mkdir(parents=True, exist_ok=True)
+            state_file.write_text(json.dumps({"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri}))
+        client.update_run(parent_id, status="RUNNING")
+        extra = _pretrain(spec, client, experiment_id, parent_id, uri) if spec.pretrain else []
+        callback = MlflowSweepCallback(uri, experiment_id, parent_id, spec, trial_name)
+        trainable = tune.with_resources(trial_fn, resources)
+        name = Path(exp_dir).name
+        if resume and tune.Tuner.can_restore(exp_dir):
+            tuner = tune.Tuner.restore(exp_dir, trainable, resume_unfinished=True, resume_errored=True)
+            tuner._local_tuner._run_config.callbacks = [callback]  # callbacks are not restored by Ray
+        else:
+            tuner = tune.Tuner(trainable, param_space=_param_space(spec, extra, resources["cpu"], device),
+                               tune_config=_tune_config(spec, concurrency),
+                               run_config=tune.RunConfig(name=name, storage_path=str(RAY_DIR), callbacks=[callback],
+                                                         verbose=0, failure_config=tune.FailureConfig(max_failures=0)))
+        results = tuner.fit()
+        failed = [(r.config and trial_name(r.config), r.error) for r in results if r.error]
+        client.set_terminated(parent_id, status="FAILED" if failed else "FINISHED")
+    finally:
+        ray.shutdown()
+    print(f"[sweep] {spec.name}: parent run {parent_id} in {uri}")
+    from zoo.table import print_table
+
+    with contextlib.suppress(Exception):  # the table is a convenience; the runs are what matters
+        print_table(client, parent_id, spec)
+    if failed:
+        print(f"[sweep] {len(failed)} trial(s) failed:", file=sys.stderr)
+        for name, err in failed:
+            print(f"  {name}: {str(err).strip().splitlines()[-1] if err else 'unknown error'}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _tune_config(spec: SweepSpec, concurrency: int):
+    from ray import tune
+
+    if spec.search is None:
+        return tune.TuneConfig(max_concurrent_trials=concurrency, trial_name_creator=lambda t: trial_name(t.config))
+    from ray.tune.search.optuna import OptunaSearch
+
+    s = spec.search
+    scheduler = None
+    if s.scheduler is not None:
+        from ray.tune.schedulers import ASHAScheduler
+
+        scheduler = ASHAScheduler(metric=s.scheduler.metric, mode=s.scheduler.mode, time_attr="zoo_step",
+                                  grace_period=s.scheduler.grace_period, reduction_factor=s.scheduler.reduction_factor)
+    return tune.TuneConfig(search_alg=OptunaSearch(metric=s.metric, mode=s.mode, seed=0), scheduler=scheduler,
+                           num_samples=s.num_samples, max_concurrent_trials=concurrency,
+                           trial_name_creator=lambda t: trial_name(t.config))
+

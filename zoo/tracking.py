@@ -1,0 +1,148 @@
+"""MLflow: an absolute tracking URI, a store initialised once, flattened params, one-call logging helpers."""
+from __future__ import annotations
+
+import contextlib
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from filelock import FileLock
+from omegaconf import DictConfig, OmegaConf
+
+from zoo import PROJECT_ROOT
+
+EXPERIMENT = "lam-zoo"
+
+
+def default_uri() -> str:
+    return f"sqlite:///{PROJECT_ROOT / 'mlruns' / 'mlflow.db'}"
+
+
+def resolve_uri(uri: str | None) -> str:
+    """Absolute URIs only: trials run in other working directories, where a relative one logs to a throwaway store."""
+    if not uri:
+        return default_uri()
+    if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
+        return f"sqlite:///{Path(uri[len('sqlite:///'):]).resolve()}"
+    if "://" not in uri:
+        return Path(uri).resolve().as_uri()
+    return uri
+
+
+def artifact_root(uri: str) -> str | None:
+    """Artifacts of a local SQLite store sit beside it (MLflow's default is relative to the CWD)."""
+    if uri.startswith("sqlite:///"):
+        return (Path(uri[len("sqlite:///"):]).parent / "artifacts").as_uri()
+    return None
+
+
+def init_store(uri: str, experiment: str = EXPERIMENT) -> str:
+    """Create the store and experiment once, under a file lock (concurrent migrations of a new SQLite file race).
+    Returns the experiment id."""
+    import mlflow
+
+    lock = None
+    if uri.startswith("sqlite:///"):
+        db = Path(uri[len("sqlite:///"):])
+        db.parent.mkdir(parents=True, exist_ok=True)
+        lock = FileLock(str(db) + ".lock")
+    with lock if lock else contextlib.nullcontext():
+        client = mlflow.MlflowClient(tracking_uri=uri)
+        found = client.get_experiment_by_name(experiment)
+        if found is not None:
+            return found.experiment_id
+        return client.create_experiment(experiment, artifact_location=artifact_root(uri))
+
+
+def flatten(cfg: DictConfig) -> dict[str, str]:
+    """The resolved config as MLflow params: dotted keys, values as strings (MLflow caps them at 6000 chars)."""
+    out: dict[str, str] = {}
+
+    def walk(node, prefix):
+        if isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{prefix}{k}.")
+        else:
+            out[prefix[:-1]] = str(node)[:6000]
+
+    walk(OmegaConf.to_container(cfg, resolve=True), "")
+    return out
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=PROJECT_ROOT, capture_output=True, text=True,
+                              timeout=5).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def run_tags(cfg: DictConfig) -> dict[str, str]:
+    return {
+        "preset": str(cfg.get("preset", "custom")),
+        "idm": str(cfg.idm.name),
+        "fdm": str(cfg.fdm.name),
+        "processor": str(cfg.processor.name),
+        "scale": str(cfg.scale),
+        "dataset": str(cfg.data.get("name", cfg.data.get("source", "unknown"))),
+        "git_commit": git_commit(),
+    }
+
+
+class MlflowTracker:
+    """Logs one run. Used by `zoo train`; sweeps log from the driver instead (zoo/sweep)."""
+
+    def __init__(self, uri: str | None, experiment: str = EXPERIMENT):
+        import mlflow
+
+        self.uri = resolve_uri(uri)
+        self.experiment_id = init_store(self.uri, experiment)
+        self.client = mlflow.MlflowClient(tracking_uri=self.uri)
+        self.run_id: str | None = None
+
+    def start(self, cfg: DictConfig, run_name: str, run_id: str | None = None) -> str:
+        """A new run, or the given one reopened (resume). Params are written once, on creation."""
+        from mlflow.entities import Param
+
+        if run_id:
+            self.client.update_run(run_id, status="RUNNING")
+            self.run_id = run_id
+            return run_id
+        run = self.client.create_run(self.experiment_id, run_name=run_name,
+                                     tags={"mlflow.runName": run_name, **run_tags(cfg)})
+        self.run_id = run.info.run_id
+        params = [Param(k, v) for k, v in flatten(cfg).items()]
+        for i in range(0, len(params), 100):  # MLflow's batch limit
+            self.client.log_batch(self.run_id, params=params[i:i + 100])
+        self.client.log_text(self.run_id, OmegaConf.to_yaml(cfg), "config.yaml")
+        return self.run_id
+
+    def metrics(self, values: dict[str, float], step: int) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        batch = [Metric(k, float(v), now, step) for k, v in values.items()]
+        for i in range(0, len(batch), 1000):
+            self.client.log_batch(self.run_id, metrics=batch[i:i + 1000])
+
+    def figure(self, name: str, png: bytes) -> None:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / f"{name}.png"
+            path.write_bytes(png)
+            self.client.log_artifact(self.run_id, str(path), "figures")
+
+    def text(self, name: str, text: str) -> None:
+        self.client.log_text(self.run_id, text, name)
+
+    def tag(self, key: str, value: str) -> None:
+        self.client.set_tag(self.run_id, key, value)
+
+    def checkpointed(self, path: Path, step: int) -> None:
+        """Checkpoints stay on disk for --resume; MLflow only logs metrics and figures."""
+
+    def finish(self, status: str = "FINISHED", message: str | None = None) -> None:
+        if message:
+            self.client.set_tag(self.run_id, "zoo.error", message[:5000])
+        self.client.set_terminated(self.run_id, status=status)
+

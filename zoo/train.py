@@ -1,0 +1,233 @@
+"""`zoo train`: teacher forcing on cached features, checkpoints, validation, final metrics, MLflow.
+
+    zoo train preset=act_lam scale=cpu loss.lambda_v=0
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import random
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from components.lam import LAM, PARTS
+from components.losses import lam_loss
+from registry import ConfigError
+from zoo import PROJECT_ROOT, checkpoint
+from zoo.config import build_lam, load_config, loss_config
+
+log = logging.getLogger("zoo.train")
+VAL_KEYS = ("rec_loss", "grid_loss", "action_loss")
+
+
+class TrainingDiverged(RuntimeError):
+    """The loss became NaN or inf; the last good checkpoint is kept."""
+
+
+@dataclass
+class RunResult:
+    run_id: str | None
+    run_dir: Path
+    step: int
+    metrics: dict[str, float] = field(default_factory=dict)
+
+
+def run_key(cfg: DictConfig) -> str:
+    """Identifies a training run: the config without what may change across a resume (steps, eval, tracking)."""
+    c = OmegaConf.to_container(cfg, resolve=True)
+    for key in ("steps", "run_dir"):
+        c["train"].pop(key, None)
+    for key in ("eval", "tracking"):
+        c.pop(key, None)
+    return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("device=cuda but no CUDA device is visible: use device=auto or device=cpu")
+    return torch.device(name)
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+class FeatureData:
+    """Windows of cached encoder features: a batch is one fancy-index into the memory-mapped cache."""
+
+    def __init__(self, cfg: DictConfig, lam: LAM):
+        from zoo.data import features, load_splits
+
+        self.splits = load_splits(cfg.data, frames=cfg.dims.frames, seed=cfg.seed, root=PROJECT_ROOT)
+        self.feats = features(self.splits, lam.encoder, PROJECT_ROOT / ".cache" / "features")
+
+    def batch(self, split: str, idx) -> torch.Tensor:
+        windows = getattr(self.splits, split)
+        return torch.from_numpy(np.asarray(self.feats[windows.frame_index[idx]], dtype=np.float32))
+
+    def size(self, split: str) -> int:
+        return len(getattr(self.splits, split))
+
+
+def _prepare(cfg: DictConfig, device: torch.device) -> tuple[LAM, torch.optim.Optimizer]:
+    lam = build_lam(cfg)
+    if cfg.train.init_from:
+        checkpoint.init_parts(lam, cfg.train.init_from, list(cfg.train.init_parts))
+    for part in cfg.train.freeze:
+        if part not in PARTS:
+            raise ConfigError(f"train.freeze: unknown part '{part}' (parts: {', '.join(PARTS)})")
+    lam.freeze(list(cfg.train.freeze))
+    lam.to(device)
+    params = [p for p in lam.parameters() if p.requires_grad]
+    if not params:
+        raise ConfigError("train.freeze leaves nothing to train: unfreeze at least one part")
+    t = cfg.train
+    opt = torch.optim.AdamW(params, lr=t.lr, betas=tuple(t.betas), weight_decay=t.weight_decay)
+    return lam, opt
+
+
+@torch.no_grad()
+def validate(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device) -> dict[str, float]:
+    lam.eval()
+    loss_cfg = loss_config(cfg)
+    n = min(data.size("val"), cfg.train.val_windows)
+    sums = dict.fromkeys(VAL_KEYS, 0.0)
+    for start in range(0, n, cfg.train.batch_size):
+        idx = np.arange(start, min(start + cfg.train.batch_size, n))
+        _, terms = lam_loss(lam(data.batch("val", idx).to(device)), loss_cfg)
+        for k in VAL_KEYS:
+            sums[k] += float(terms[k]) * len(idx)
+    lam.train()
+    return {f"val/{k}": v / max(n, 1) for k, v in sums.items()}
+
+
+def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: bool = True) -> RunResult:
+    """Train one model; `tracker` (zoo.tracking.MlflowTracker or a sweep's reporter) receives everything logged.
+    `resume`: True continues from the run directory's last checkpoint, a path from that checkpoint."""
+    t = cfg.train
+    if t.threads:
+        torch.set_num_threads(int(t.threads))
+    device = pick_device(cfg.device)
+    run_dir = Path(t.run_dir) if t.run_dir else PROJECT_ROOT / ".cache" / "runs" / run_key(cfg)
+    seed_everything(cfg.seed)
+    lam, opt = _prepare(cfg, device)
+    data = FeatureData(cfg, lam)
+    loss_cfg = loss_config(cfg)
+
+    step, run_id = 0, None
+    last = checkpoint.resolve(resume) if isinstance(resume, Path) else checkpoint.latest(run_dir) if resume else None
+    if last is not None:
+        state = checkpoint.load(last, lam, opt)
+        step, run_id = state["step"], state.get("run_id")
+        log.info("resuming %s from step %d", run_dir, step)
+    if tracker is not None:
+        run_id = tracker.start(cfg, f"{cfg.get('preset', 'custom')} seed={cfg.seed}", run_id)
+
+    autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(t.bf16) and device.type == "cuda")
+    bar = tqdm(total=t.steps, initial=step, disable=not progress, dynamic_ncols=True, file=sys.stderr, desc="train")
+    lam.train()
+    try:
+        while step < t.steps:
+            # Batches and dropout are a function of (seed, step), so a resumed run repeats an uninterrupted one.
+            rng = np.random.default_rng([cfg.seed, step])
+            torch.manual_seed(cfg.seed * 1_000_003 + step)
+            idx = np.sort(rng.choice(data.size("train"), size=min(t.batch_size, data.size("train")), replace=False))
+            with autocast:
+                loss, terms = lam_loss(lam(data.batch("train", idx).to(device)), loss_cfg)
+            if not math.isfinite(float(loss)):
+                kept = checkpoint.latest(run_dir)
+                raise TrainingDiverged(f"loss is {float(loss)} at step {step}: lower train.lr or check the data; "
+                                       f"last good checkpoint: {kept or 'none yet'}")
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            grad_norm = torch.nn.utils.clip_grad_norm_(lam.parameters(), t.grad_clip)
+            opt.step()
+            step += 1
+            bar.update(1)
+            bar.set_postfix(loss=f"{float(loss):.4f}", rec=f"{float(terms['rec_loss']):.4f}")
+            if tracker is not None and (step % 10 == 0 or step == t.steps):
+                tracker.metrics({"train/loss": float(loss), "train/grad_norm": float(grad_norm),
+                                 **{f"train/{k}": float(v) for k, v in terms.items()}}, step)
+            if step % t.val_every == 0 or step == t.steps:
+                values = validate(lam, data, cfg, device)
+                if tracker is not None:
+                    tracker.metrics(values, step)
+            if step % t.ckpt_every == 0 or step == t.steps:
+                saved = checkpoint.save(run_dir, lam, opt, step, {"run_id": run_id, "config": OmegaConf.to_container(cfg)})
+                if tracker is not None:
+                    tracker.checkpointed(saved, step)
+        bar.close()
+        metrics = final_metrics(lam, data, cfg, device, tracker)
+    except TrainingDiverged as err:
+        bar.close()
+        if tracker is not None:
+            tracker.finish("FAILED", str(err))
+        raise
+    except BaseException as err:
+        bar.close()
+        if tracker is not None:  # a crash or Ctrl-C: the run is marked, the checkpoints stay for --resume
+            tracker.finish("KILLED" if isinstance(err, KeyboardInterrupt) else "FAILED", f"{type(err).__name__}: {err}")
+        raise
+    if tracker is not None:
+        tracker.finish("FINISHED")
+    return RunResult(run_id, run_dir, step, metrics)
+
+
+def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device, tracker) -> dict[str, float]:
+    """The paper's metrics on held-out windows (DESIGN.md section 4), logged at the last step."""
+    if not cfg.eval.metrics:
+        return {}
+    from zoo.metrics import evaluate
+
+    n_test = min(data.size("test"), cfg.eval.windows)
+    n_train = min(data.size("train"), cfg.eval.windows)
+    test, train_idx = data.splits.test, np.arange(n_train)
+    values, figures, notes = evaluate(
+        lam,
+        feats_train=data.batch("train", train_idx),
+        feats_test=data.batch("test", np.arange(n_test)),
+        actions_test=None if test.actions is None else torch.as_tensor(test.actions[:n_test]),
+        labels_test=None if test.action_labels is None else torch.as_tensor(test.action_labels[:n_test]),
+        metrics=list(cfg.eval.metrics),
+        device=device,
+    )
+    if tracker is not None:
+        tracker.metrics(values, int(cfg.train.steps))
+        for name, png in figures.items():
+            tracker.figure(name, png)
+        if notes:
+            tracker.text("eval_notes.txt", "\n".join(notes))
+    for note in notes:
+        log.info("eval: %s", note)
+    return values
+
+
+def main(overrides: list[str], resume: bool = False, tracking_uri: str | None = None) -> int:
+    from zoo.tracking import MlflowTracker
+
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    cfg = load_config(overrides)
+    tracker = MlflowTracker(tracking_uri or cfg.tracking.uri, cfg.tracking.experiment)
+    try:
+        result = train(cfg, tracker, resume=resume)
+    except TrainingDiverged as err:
+        print(f"zoo: error: {err}", file=sys.stderr)
+        return 1
+    print(f"run {result.run_id} finished at step {result.step}; checkpoints in {result.run_dir}")
+    for key in sorted(result.metrics):
+        print(f"  {key:<28} {result.metrics[key]:.5g}")
+    print(f"store: {tracker.uri}  (zoo ui, or mlflow ui --backend-store-uri {tracker.uri})")
+    return 0
