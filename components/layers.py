@@ -17,14 +17,19 @@ class Attention(nn.Module):
         self.kv = nn.Linear(context_dim or dim, 2 * inner, bias=False)
         self.out = nn.Linear(inner, dim)
 
-    def forward(self, x: torch.Tensor, context: torch.Tensor | None = None, causal: bool = False) -> torch.Tensor:
-        context = x if context is None else context
+    def project(self, x: torch.Tensor, context: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """q, k, v as (..., heads, N, head_dim); also used to read attention maps out explicitly."""
         q = self.q(x).unflatten(-1, (self.heads, self.head_dim)).transpose(-2, -3)
         k, v = self.kv(context).unflatten(-1, (2, self.heads, self.head_dim)).unbind(-3)
-        k, v = k.transpose(-2, -3), v.transpose(-2, -3)
+        return q, k.transpose(-2, -3), v.transpose(-2, -3)
+
+    def forward(self, x: torch.Tensor, context: torch.Tensor | None = None, causal: bool = False,
+                mask: torch.Tensor | None = None) -> torch.Tensor:
+        """`mask` (N,N) bool, True = may attend."""
+        q, k, v = self.project(x, x if context is None else context)
         # A context shared across leading dims (e.g. one first frame for all T) is projected once, then broadcast.
         k, v = k.expand(*q.shape[:-2], *k.shape[-2:]), v.expand(*q.shape[:-2], *v.shape[-2:])
-        y = F.scaled_dot_product_attention(q, k, v, is_causal=causal)
+        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal)
         return self.out(y.transpose(-2, -3).flatten(-2))
 
 
@@ -46,6 +51,20 @@ class FeedForward(nn.Module):
         else:
             h = F.gelu(h)
         return self.down(h)
+
+
+class TransformerBlock(nn.Module):
+    """Pre-norm self-attention then FFN."""
+
+    def __init__(self, dim: int, heads: int, head_dim: int, ffn_mult: float = 4.0):
+        super().__init__()
+        self.norm1, self.norm2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
+        self.attn = Attention(dim, heads, head_dim)
+        self.ffn = FeedForward(dim, ffn_mult)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        x = x + self.attn(self.norm1(x), mask=mask)
+        return x + self.ffn(self.norm2(x))
 
 
 class ResidualMLP(nn.Module):

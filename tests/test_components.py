@@ -6,7 +6,7 @@ import torch
 
 import components  # noqa: F401
 from registry import FDMS, IDMS, PROCESSORS, BOTTLENECKS, SLOTS
-from zoo.config import CONF_DIR, build_lam, component_node, groups
+from zoo.config import CONF_DIR, build_lam, groups
 
 PAIRS = list(itertools.product(IDMS.names(), FDMS.names()))
 

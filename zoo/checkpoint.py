@@ -13,7 +13,7 @@ import shutil
 from pathlib import Path
 
 import torch
-from safetensors import SafetensorsError
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from registry import ConfigError
@@ -86,7 +86,7 @@ def read_state(path: Path) -> dict:
 def load_weights(path: Path) -> dict[str, torch.Tensor]:
     try:
         return load_file(str(path / "model.safetensors"))
-    except (OSError, SafetensorsError) as err:
+    except (OSError, SafetensorError) as err:
         raise CheckpointError(f"{path / 'model.safetensors'}: corrupt or missing weights ({err})") from None
 
 

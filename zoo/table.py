@@ -5,7 +5,9 @@ import re
 
 import pandas as pd
 
-HIGHER_IS_BETTER = ("util/U@", "spectrum/rankme", "eff/frames_per_s", "planning/success", "planning/coverage")
+from zoo.tracking import metric_key
+
+HIGHER_IS_BETTER = ("util/U_", "spectrum/rankme", "eff/frames_per_s", "planning/success", "planning/coverage")
 
 
 def higher_is_better(metric: str) -> bool:
@@ -31,7 +33,7 @@ def row_label(name: str) -> str:
 def summarise(runs: pd.DataFrame, metrics: list[str]) -> pd.DataFrame:
     """Mean and std over seeds per configuration; columns (metric, 'mean'|'std'|'n')."""
     runs = runs.assign(row=runs["name"].map(row_label))
-    present = [m for m in metrics if m in runs]
+    present = [metric_key(m) for m in metrics if metric_key(m) in runs]
     grouped = runs.groupby("row", sort=False)[present]
     out = pd.concat({"mean": grouped.mean(), "std": grouped.std(ddof=0), "n": grouped.count()}, axis=1)
     return out.swaplevel(axis=1).sort_index(axis=1, level=0, sort_remaining=False)[present]

@@ -15,6 +15,11 @@ from zoo import PROJECT_ROOT
 EXPERIMENT = "lam-zoo"
 
 
+def metric_key(name: str) -> str:
+    """MLflow forbids '@' in metric names: DESIGN.md's `util/U@8` is logged as `util/U_8`."""
+    return name.replace("@", "_")
+
+
 def default_uri() -> str:
     return f"sqlite:///{PROJECT_ROOT / 'mlruns' / 'mlflow.db'}"
 
@@ -122,13 +127,13 @@ class MlflowTracker:
         from mlflow.entities import Metric
 
         now = int(time.time() * 1000)
-        batch = [Metric(k, float(v), now, step) for k, v in values.items()]
+        batch = [Metric(metric_key(k), float(v), now, step) for k, v in values.items()]
         for i in range(0, len(batch), 1000):
             self.client.log_batch(self.run_id, metrics=batch[i:i + 1000])
 
     def figure(self, name: str, png: bytes) -> None:
         with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / f"{name}.png"
+            path = Path(tmp) / (name if name.endswith(".png") else f"{name}.png")
             path.write_bytes(png)
             self.client.log_artifact(self.run_id, str(path), "figures")
 

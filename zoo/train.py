@@ -10,7 +10,6 @@ import logging
 import math
 import random
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -147,9 +146,10 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
             idx = np.sort(rng.choice(data.size("train"), size=min(t.batch_size, data.size("train")), replace=False))
             with autocast:
                 loss, terms = lam_loss(lam(data.batch("train", idx).to(device)), loss_cfg)
-            if not math.isfinite(float(loss)):
+            loss_value = float(loss.detach())
+            if not math.isfinite(loss_value):
                 kept = checkpoint.latest(run_dir)
-                raise TrainingDiverged(f"loss is {float(loss)} at step {step}: lower train.lr or check the data; "
+                raise TrainingDiverged(f"loss is {loss_value} at step {step}: lower train.lr or check the data; "
                                        f"last good checkpoint: {kept or 'none yet'}")
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -157,10 +157,10 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
             opt.step()
             step += 1
             bar.update(1)
-            bar.set_postfix(loss=f"{float(loss):.4f}", rec=f"{float(terms['rec_loss']):.4f}")
+            bar.set_postfix(loss=f"{loss_value:.4f}", rec=f"{float(terms['rec_loss'].detach()):.4f}")
             if tracker is not None and (step % 10 == 0 or step == t.steps):
-                tracker.metrics({"train/loss": float(loss), "train/grad_norm": float(grad_norm),
-                                 **{f"train/{k}": float(v) for k, v in terms.items()}}, step)
+                tracker.metrics({"train/loss": loss_value, "train/grad_norm": float(grad_norm),
+                                 **{f"train/{k}": float(v.detach()) for k, v in terms.items()}}, step)
             if step % t.val_every == 0 or step == t.steps:
                 values = validate(lam, data, cfg, device)
                 if tracker is not None:

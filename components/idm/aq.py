@@ -4,10 +4,9 @@ from __future__ import annotations
 import dataclasses
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
-from components.layers import Attention, FeedForward
+from components.layers import Attention, FeedForward, TransformerBlock
 from registry import IDMS, Dims
 
 
@@ -32,13 +31,6 @@ class AQIDMConfig:
     ffn_mult: float = 4.0  # mixer FFN expansion
 
 
-def split_heads(attn: Attention, x: torch.Tensor, context: torch.Tensor):
-    """q, k, v of a layers.Attention as (..., heads, N, head_dim), for paths SDPA's fused call cannot serve."""
-    q = attn.q(x).unflatten(-1, (attn.heads, attn.head_dim)).transpose(-2, -3)
-    k, v = attn.kv(context).unflatten(-1, (2, attn.heads, attn.head_dim)).unbind(-3)
-    return q, k.transpose(-2, -3), v.transpose(-2, -3)
-
-
 class ConvBlock(nn.Module):
     """Local 3D transition block on channels-last (B,T',h,w,C): depthwise 3D conv, LayerNorm, pointwise MLP."""
 
@@ -51,26 +43,6 @@ class ConvBlock(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = self.conv(x.permute(0, 4, 1, 2, 3)).permute(0, 2, 3, 4, 1)
         return x + self.mlp(self.norm(y))
-
-
-class Block(nn.Module):
-    """Pre-norm transformer block; `mask` (N,N) bool, True = may attend."""
-
-    def __init__(self, dim: int, heads: int, head_dim: int, ffn_mult: float):
-        super().__init__()
-        self.norm1, self.norm2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
-        self.attn = Attention(dim, heads, head_dim)
-        self.ffn = FeedForward(dim, ffn_mult)
-
-    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
-        h = self.norm1(x)
-        if mask is None:
-            h = self.attn(h)
-        else:  # layers.Attention takes no mask: same projections, SDPA with attn_mask
-            q, k, v = split_heads(self.attn, h, h)
-            h = self.attn.out(F.scaled_dot_product_attention(q, k, v, attn_mask=mask).transpose(-2, -3).flatten(-2))
-        x = x + h
-        return x + self.ffn(self.norm2(x))
 
 
 @IDMS.register("aq", config=AQIDMConfig)
@@ -87,7 +59,7 @@ class AQIDM(nn.Module):
         self.norm_e = nn.LayerNorm(cfg.hidden)
         self.queries = nn.Parameter(torch.randn(cfg.queries, cfg.hidden) * 0.02)
         self.xattn = Attention(cfg.hidden, cfg.heads, cfg.head_dim)
-        block = lambda: Block(cfg.hidden, cfg.heads, cfg.head_dim, cfg.ffn_mult)  # noqa: E731
+        block = lambda: TransformerBlock(cfg.hidden, cfg.heads, cfg.head_dim, cfg.ffn_mult)  # noqa: E731
         self.query_mixer = nn.ModuleList(block() for _ in range(cfg.query_layers))
         self.temporal_mixer = nn.ModuleList(block() for _ in range(cfg.temporal_layers))
         self.norm = nn.LayerNorm(cfg.hidden)
@@ -123,6 +95,6 @@ class AQIDM(nn.Module):
         The same projections as forward's fused SDPA call, written out so the softmax over patches is visible.
         """
         e = self.patches(s_prev, s_next)
-        q, k, _ = split_heads(self.xattn, self.queries, e)  # q (heads,M,d), k (B,T',heads,P,d)
+        q, k, _ = self.xattn.project(self.queries, e)  # q (heads,M,d), k (B,T',heads,P,d)
         maps = (q @ k.transpose(-1, -2) * self.xattn.head_dim**-0.5).softmax(dim=-1)
         return maps if per_head else maps.mean(dim=2)

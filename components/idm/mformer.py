@@ -7,7 +7,7 @@ import enum
 import torch
 from torch import nn
 
-from components.layers import Attention, FeedForward
+from components.layers import TransformerBlock
 from registry import IDMS, Dims
 
 
@@ -33,20 +33,6 @@ class MFormerIDMConfig:
     queries: int = 8  # M learned motion queries
 
 
-class Block(nn.Module):
-    """Pre-norm transformer block: self-attention then FFN."""
-
-    def __init__(self, dim: int, heads: int, head_dim: int, ffn_mult: float):
-        super().__init__()
-        self.norm1, self.norm2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
-        self.attn = Attention(dim, heads, head_dim)
-        self.ffn = FeedForward(dim, ffn_mult)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = x + self.attn(self.norm1(x))
-        return x + self.ffn(self.norm2(x))
-
-
 @IDMS.register("mformer", config=MFormerIDMConfig)
 class MFormerIDM(nn.Module):
     """M-Former IDM (CoMo/Moto): learned queries in one global self-attention over both frames' state tokens."""
@@ -59,7 +45,7 @@ class MFormerIDM(nn.Module):
         self.sep = nn.Parameter(torch.randn(1, cfg.hidden) * 0.02)
         self.pos = nn.Parameter(torch.randn(dims.patches, cfg.hidden) * 0.02)  # shared by both frames
         self.frame = nn.Parameter(torch.randn(2, 1, cfg.hidden) * 0.02)  # which of the two frames a token is from
-        self.blocks = nn.ModuleList(Block(cfg.hidden, cfg.heads, cfg.head_dim, cfg.ffn_mult) for _ in range(cfg.depth))
+        self.blocks = nn.ModuleList(TransformerBlock(cfg.hidden, cfg.heads, cfg.head_dim, cfg.ffn_mult) for _ in range(cfg.depth))
         self.norm = nn.LayerNorm(cfg.hidden)
         self.out = nn.Linear(cfg.queries * cfg.hidden, dims.latent)  # concatenated queries keep their identities
 

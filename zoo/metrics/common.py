@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import io
-from typing import Iterator, Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import torch

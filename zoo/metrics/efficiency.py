@@ -208,9 +208,6 @@ def efficiency(lam, frames=None, device=None, *, clip_len: int | None = None, im
         static = _tensor_bytes([*model.parameters(), *model.buffers(), x,
                                 *(_optimizer_tensors(opt) if opt is not None else ())])
         peak = static + _cpu_step_peak_bytes(train_step)
-    del model, opt, x
-    if cuda:
-        torch.cuda.empty_cache()
     return {
         "eff/params_trainable": float(trainable),
         "eff/params_frozen": float(frozen),

@@ -15,7 +15,8 @@ def attention_heatmap(attn, grid: int, frames=None, mode: str = "both", title: s
 
     One column per transition t -> t+1. mode "mean": one row, the attention averaged over the M queries;
     "queries": one row per query q_1..q_M; "both" (default): the mean row then one row per query. Each row shares
-    one colour scale (the maps are softmaxes over patches, so uniform attention is 1/P). With `frames` (T,3,H,W)
+    one colour scale from its smallest to its largest weight (the maps are softmaxes over patches: uniform attention
+    is 1/P, stated in the title). With `frames` (T,3,H,W)
     uint8 or float in [0,1], a top row shows frame t+1 and the maps are overlaid on it, upsampled to the image.
     """
     a = to_numpy(attn).astype(np.float64)
@@ -47,16 +48,17 @@ def attention_heatmap(attn, grid: int, frames=None, mode: str = "both", title: s
         axes[0, 0].set_ylabel("frame", fontsize=8)
     offset = int(images is not None)
     for r, (name, row) in enumerate(rows):
-        vmax = float(row.max()) or 1.0
+        vmin, vmax = float(row.min()), float(row.max())
+        vmax = vmax if vmax > vmin else vmin + 1e-9
         for t in range(steps):
             ax = axes[r + offset, t]
             if images is not None:
                 h, w = images.shape[1:3]
                 ax.imshow(images[t])
-                im = ax.imshow(row[t], cmap="inferno", vmin=0, vmax=vmax, alpha=0.6, extent=(0, w, h, 0),
+                im = ax.imshow(row[t], cmap="inferno", vmin=vmin, vmax=vmax, alpha=0.6, extent=(0, w, h, 0),
                                interpolation="bilinear")
             else:
-                im = ax.imshow(row[t], cmap="inferno", vmin=0, vmax=vmax, interpolation="nearest")
+                im = ax.imshow(row[t], cmap="inferno", vmin=vmin, vmax=vmax, interpolation="nearest")
         axes[r + offset, 0].set_ylabel(name, fontsize=8)
         fig.colorbar(im, ax=list(axes[r + offset]), shrink=0.8, pad=0.01)
     for t in range(steps):
@@ -64,7 +66,7 @@ def attention_heatmap(attn, grid: int, frames=None, mode: str = "both", title: s
     for ax in axes.flat:
         ax.set_xticks([])
         ax.set_yticks([])
-    fig.suptitle(title or "Action-to-patch attention (AQ-IDM)", fontsize=10)
+    fig.suptitle(title or f"Action-to-patch attention (AQ-IDM); uniform = 1/P = {1 / (grid * grid):.3g}", fontsize=10)
     return figure_png(fig)
 
 
@@ -76,8 +78,8 @@ def umap_embedding(z, n_neighbors: int = 15, min_dist: float = 0.1, seed: int = 
         raise ImportError("the UMAP figure needs umap-learn: pip install umap-learn "
                           f"(import failed: {err})") from None
     z = to_numpy(z).astype(np.float32).reshape(len(z), -1)
-    kwargs = dict(n_neighbors=max(2, min(n_neighbors, len(z) - 1)), min_dist=min_dist, random_state=seed,
-                  n_jobs=1)
+    kwargs = {"n_neighbors": max(2, min(n_neighbors, len(z) - 1)), "min_dist": min_dist, "random_state": seed,
+              "n_jobs": 1}
     try:
         reducer = umap.UMAP(compatibility_layout=True, **kwargs)  # umap-learn >= 0.6: keep 0.5's layout
     except TypeError:

@@ -12,7 +12,7 @@ Two solvers:
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -35,7 +35,7 @@ def split_by_group(groups: np.ndarray, test_frac: float, seed: int) -> tuple[np.
     unique = np.unique(groups)
     if len(unique) < 2:
         raise ValueError(f"the probe needs at least 2 windows to split, got {len(unique)}")
-    n_test = min(len(unique) - 1, max(1, int(round(test_frac * len(unique)))))
+    n_test = min(len(unique) - 1, max(1, round(test_frac * len(unique))))
     test_groups = np.random.default_rng(seed).permutation(unique)[:n_test]
     test = np.isin(groups, test_groups)
     return ~test, test

@@ -11,7 +11,7 @@ over windows, `tf/mse_std` the std over windows.
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch

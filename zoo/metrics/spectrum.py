@@ -8,7 +8,7 @@ centred across samples; its singular values sigma_1 >= ... >= sigma_r give
 """
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 import torch
@@ -34,8 +34,9 @@ def rankme(z) -> float:
 
 
 def normalised_log_spectrum(z) -> np.ndarray:
-    """log(sigma_i / sigma_1) of the centred z; zero singular values are floored at 1e-12 * sigma_1."""
-    sigma = singular_values(z)
+    """log(sigma_i / sigma_1) for the min(N-1, dz) singular values the centred z (N,dz) can have (centring removes
+    one direction); values that are numerically zero are floored at 1e-12 * sigma_1."""
+    sigma = singular_values(z)[: max(1, len(z) - 1)]
     top = sigma[0] if len(sigma) and sigma[0] > 0 else 1.0
     return np.log(np.maximum(sigma / top, 1e-12))
 

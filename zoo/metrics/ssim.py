@@ -13,7 +13,7 @@ torch (batched, on any device) and gives the same numbers as scikit-image's
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -78,16 +78,25 @@ def ssim_skimage(a, b, data_range: float | None = None) -> float:
     b_t, _ = _as_images(b)
     scores = [structural_similarity(x, y, data_range=data_range or rng, channel_axis=0, gaussian_weights=True,
                                     sigma=SIGMA, use_sample_covariance=False)
-              for x, y in zip(a_t.cpu().numpy(), b_t.cpu().numpy())]
+              for x, y in zip(a_t.cpu().numpy(), b_t.cpu().numpy(), strict=True)]
     return float(np.mean(scores))
 
 
-def video_ssim(pred, true, horizons: Sequence[int] = DEFAULT_HORIZONS, data_range: float | None = None) -> dict:
-    """`video/ssim@k`: per-frame SSIM of predicted frames (N,T',C,H,W) against the true ones, averaged over the
-    first k frames of each video and then over videos; k > T' is skipped."""
+def video_ssim_per_frame(pred, true, data_range: float | None = None) -> np.ndarray:
+    """Per-frame SSIM (N,T') of predicted frames (N,T',C,H,W) against the true ones."""
     p, rng = _as_images(pred)
     t, _ = _as_images(true)
     n, steps = (int(x) for x in torch.as_tensor(pred).shape[:2])
-    per_frame = ssim_map_mean(p, t.to(p.device), data_range or rng).reshape(n, steps).cpu().numpy()
-    keep, _ = valid_horizons(horizons, steps)
+    return ssim_map_mean(p, t.to(p.device), data_range or rng).reshape(n, steps).cpu().numpy()
+
+
+def video_ssim_from_scores(per_frame, horizons: Sequence[int] = DEFAULT_HORIZONS) -> dict[str, float]:
+    """`video/ssim@k` from per-frame SSIM (N,T'): the mean over the first k frames, then over videos."""
+    per_frame = np.asarray(per_frame, dtype=np.float64)
+    keep, _ = valid_horizons(horizons, per_frame.shape[1])
     return {f"video/ssim@{k}": float(per_frame[:, :k].mean(1).mean()) for k in keep}
+
+
+def video_ssim(pred, true, horizons: Sequence[int] = DEFAULT_HORIZONS, data_range: float | None = None) -> dict:
+    """`video/ssim@k` for predicted frames (N,T',C,H,W) against the true ones; k > T' is skipped."""
+    return video_ssim_from_scores(video_ssim_per_frame(pred, true, data_range), horizons)

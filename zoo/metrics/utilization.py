@@ -14,7 +14,7 @@ Protocol (not enforced here): encoder, adapter and IDM frozen from one pretraine
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -25,7 +25,11 @@ from zoo.metrics.common import DEFAULT_HORIZONS, chunks, model_device, to_numpy,
 @torch.no_grad()
 def state_errors(lam, s: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
     """Per-window, per-step state MSE (N,T') of `lam.rollout(s[:,0], z)` against the true s[:,1:]."""
-    s_hat = lam.rollout(s[:, 0], z)
+    return state_mse(lam.rollout(s[:, 0], z), s)
+
+
+def state_mse(s_hat: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+    """Per-window, per-step MSE (N,T') of predicted states s_hat (N,T',P,ds) against the true s[:,1:] of s (N,T,...)."""
     return (s_hat - s[:, 1:]).pow(2).flatten(2).mean(-1)
 
 

@@ -13,7 +13,7 @@ from ray.tune import Callback
 
 from zoo.config import load_config
 from zoo.train import run_key
-from zoo.tracking import flatten, run_tags
+from zoo.tracking import flatten, metric_key, run_tags
 
 
 def find_or_create_parent(client, experiment_id: str, spec, spec_hash: str) -> str:
@@ -90,14 +90,14 @@ class MlflowSweepCallback(Callback):
 
         run_id = self._child(trial)
         now = int(time.time() * 1000)
-        metrics = [Metric(k, float(v), now, step) for values, step in json.loads(result.get("zoo_history", "[]"))
+        metrics = [Metric(metric_key(k), float(v), now, step) for values, step in json.loads(result.get("zoo_history", "[]"))
                    for k, v in values.items()]
         for i in range(0, len(metrics), 1000):
             self.client.log_batch(run_id, metrics=metrics[i:i + 1000])
         if result.get("zoo_done"):
             with tempfile.TemporaryDirectory() as tmp:
                 for name, hexed in result.get("zoo_figures", {}).items():
-                    path = Path(tmp) / f"{name}.png"
+                    path = Path(tmp) / (name if name.endswith(".png") else f"{name}.png")
                     path.write_bytes(bytes.fromhex(hexed))
                     self.client.log_artifact(run_id, str(path), "figures")
             for name, text in result.get("zoo_texts", {}).items():

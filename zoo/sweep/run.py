@@ -8,13 +8,12 @@ import sys
 import time
 from pathlib import Path
 
-from omegaconf import OmegaConf
 
 from registry import ConfigError
 from zoo import PROJECT_ROOT
 from zoo.config import build_lam, load_config
 from zoo.sweep.spec import SweepSpec, Trial, base_overrides, load, spec_hash, trials
-from zoo.tracking import flatten, init_store, resolve_uri, run_tags
+from zoo.tracking import init_store, resolve_uri
 
 RAY_DIR = PROJECT_ROOT / ".cache" / "ray"
 PRETRAIN_DIR = PROJECT_ROOT / ".cache" / "pretrain"

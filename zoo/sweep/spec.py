@@ -131,7 +131,10 @@ def trials(spec: SweepSpec) -> list[Trial]:
     keys = list(spec.grid)
     out = []
     for values in itertools.product(*(spec.grid[k] for k in keys)):
-        params = dict(zip(keys, values))
+        params: dict[str, Any] = {}
+        for key, value in zip(keys, values):
+            # A mapping is one axis value made of several overrides, e.g. {preset: act_lam, loss.lambda_v: 0}.
+            params.update(value if isinstance(value, dict) else {key: value})
         overrides = [f"{k}={_value(v)}" for k, v in params.items()]
         name = " ".join(overrides) or spec.name
         out.append(Trial(name, overrides, params))
