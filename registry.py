@@ -46,7 +46,7 @@ class Entry:
 def closest(name: str, choices) -> str:
     """`did you mean 'x'? available: a, b` for an unknown name."""
     choices = sorted(choices)
-    match = difflib.get_close_matches(name, choices, n=1, cutoff=0.0)
+    match = difflib.get_close_matches(name, choices, n=1, cutoff=0.5)
     hint = f"did you mean '{match[0]}'? " if match else ""
     return f"{hint}available: {', '.join(choices) or '(none)'}"
 

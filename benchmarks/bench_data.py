@@ -20,11 +20,11 @@ from omegaconf import OmegaConf
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import components  # noqa: E402,F401  (registers the encoders)
-from registry import ENCODERS, Dims  # noqa: E402
-from zoo import CONF_DIR  # noqa: E402
-from zoo.data import features, load_splits  # noqa: E402
-from zoo.data.world import WorldConfig, generate  # noqa: E402
+import components  # noqa: F401  (registers the encoders)
+from registry import ENCODERS, Dims
+from zoo import CONF_DIR
+from zoo.data import features, load_splits
+from zoo.data.world import WorldConfig, generate
 
 
 def world_fps(variant: str, size: int, episodes: int, length: int) -> float:
@@ -51,6 +51,7 @@ def main() -> None:
     ap.add_argument("--windows", type=int, default=OmegaConf.select(scale, "data.windows.train", default=4000))
     ap.add_argument("--frames", type=int, default=OmegaConf.select(scale, "dims.frames", default=8))
     ap.add_argument("--batch", type=int, default=OmegaConf.select(scale, "train.batch_size", default=16))
+    ap.add_argument("--repeats", type=int, default=3, help="epochs of each kind; the best is reported")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: leave torch's default)")
     args = ap.parse_args()
     if args.threads:
@@ -90,12 +91,14 @@ def main() -> None:
             with torch.no_grad():
                 return encoder(torch.from_numpy(train.frames(idx)))
 
-        # one warm-up batch each, then one full epoch each
+        # a warm-up batch each, then full epochs, alternating; the best of `repeats` resists a busy machine
         cached(np.arange(args.batch)), reencode(np.arange(args.batch))
-        t_cached = epoch(train, args.batch, cached)
-        t_encode = epoch(train, args.batch, reencode)
+        t_cached = t_encode = float("inf")
+        for _ in range(args.repeats):
+            t_cached = min(t_cached, epoch(train, args.batch, cached))
+            t_encode = min(t_encode, epoch(train, args.batch, reencode))
         n = len(train)
-        print(f"  one epoch, {n} windows x {args.frames} frames, batch {args.batch}:")
+        print(f"  one epoch, {n} windows x {args.frames} frames, batch {args.batch} (best of {args.repeats}):")
         print(f"    cached features  {t_cached:7.3f}s  ({n * args.frames / t_cached:9.0f} frames/s)")
         print(f"    re-encoding      {t_encode:7.3f}s  ({n * args.frames / t_encode:9.0f} frames/s)")
         print(f"    ratio            {t_encode / t_cached:7.1f}x faster from the cache")

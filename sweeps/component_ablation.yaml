@@ -4,7 +4,7 @@ description: PlainLAM, PlainLAM w/o STT, Baseline, Baseline w/ AQ-IDM, Baseline 
 base:
   scale: cpu
   data: shapes
-  overrides: [eval.metrics=[probe,util,rollout]]
+  overrides: ["eval.metrics=[probe,util,rollout]"]
 grid:
   variant:
     - {preset: plain_lam}

@@ -5,7 +5,7 @@ description: Efficiency of the Tab. 15 rows.
 base:
   scale: cpu
   data: shapes
-  overrides: [eval.metrics=[eff], train.steps=10]
+  overrides: ["eval.metrics=[eff]", train.steps=10]
 grid:
   preset: [plain_lam, plain_lam_no_stt, mformer, aq_idm_only, at_fdm_only, act_lam]
 max_concurrent: 1

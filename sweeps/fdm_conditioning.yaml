@@ -7,9 +7,9 @@ base:
   preset: act_lam
   scale: cpu
   data: shapes
-  overrides: [eval.metrics=[util,rollout]]
+  overrides: ["eval.metrics=[util,rollout]"]
 pretrain:
-  overrides: [eval.metrics=[probe]]
+  overrides: ["eval.metrics=[probe]"]
   freeze: [adapter, idm]
 grid:
   fdm: [add, concat, xattn, adaln, at]

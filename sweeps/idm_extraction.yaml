@@ -6,7 +6,7 @@ base:
   preset: baseline
   scale: cpu
   data: shapes
-  overrides: [eval.metrics=[probe,spectrum]]
+  overrides: ["eval.metrics=[probe,spectrum]"]
 grid:
   idm: [deepconv, mformer, aq]
   seed: [0, 1]

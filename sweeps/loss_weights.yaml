@@ -5,7 +5,7 @@ base:
   preset: act_lam
   scale: cpu
   data: shapes
-  overrides: [eval.metrics=[probe]]
+  overrides: ["eval.metrics=[probe]"]
 search:
   metric: probe/mse
   mode: min

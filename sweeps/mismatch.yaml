@@ -5,7 +5,7 @@ description: Reconstruction against action quality across presets and seeds.
 base:
   scale: cpu
   data: shapes_nuisance
-  overrides: [eval.metrics=[probe,util,rollout]]
+  overrides: ["eval.metrics=[probe,util,rollout]"]
 grid:
   preset: [plain_lam_no_stt, baseline, mformer, baseline_aq, baseline_at, act_lam]
   seed: [0, 1]

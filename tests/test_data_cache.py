@@ -5,7 +5,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -13,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from zoo.data import features, load_splits, open_store
+from zoo.data import features, load_splits
 from zoo.data.cache import STATS, cache_path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,7 +91,7 @@ def calls(counter: Path) -> int:
 
 def counting_encoder(tmp_path, delay=0.0):
     ns = {}
-    exec(ENCODER.format(root=str(ROOT)), ns)
+    exec(ENCODER.format(root=str(ROOT)), ns)  # noqa: S102  (the same encoder source the worker processes run)
     return ns["CountingEncoder"](str(tmp_path / "inproc.count"), delay)
 
 

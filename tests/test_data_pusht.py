@@ -4,8 +4,8 @@ import pytest
 
 pytest.importorskip("gym_pusht", reason="gym-pusht is not installed (pip install gym-pusht)")
 
-from zoo.data import load_splits  # noqa: E402
-from zoo.data.pusht import PushTConfig, generate  # noqa: E402
+from zoo.data import load_splits
+from zoo.data.pusht import PushTConfig, generate
 
 
 def test_two_short_episodes():

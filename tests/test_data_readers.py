@@ -201,9 +201,41 @@ def test_lerobot_v3_multi_episode_files(tmp_path):
                                      windows={"train": 3, "val": 3, "test": 0}), frames=3, seed=0, root=tmp_path)
     assert splits.store.lengths.tolist() == lengths
     # episode 1's first frame is the first frame of its own clip, not episode 0's tail
-    from zoo.data.readers import fit
     from PIL import Image
+
+    from zoo.data.readers import fit
 
     first = fit(Image.fromarray(moving_square(9, seed=1)[0]), 32).astype(int)
     got = splits.store.episode(1)["frames"][0].astype(int)
     assert np.abs(got - first).mean() < 8
+
+
+def test_lerobot_images_inline(tmp_path):
+    import io
+
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.parquet as pq
+    from PIL import Image
+
+    root = tmp_path / "lri"
+    (root / "meta").mkdir(parents=True)
+    info = _lerobot_info("v2.1", 10, 40, 48, "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
+                         None)
+    info["features"]["observation.image"]["dtype"] = "image"
+    (root / "meta" / "info.json").write_text(json.dumps(info))
+    (root / "data" / "chunk-000").mkdir(parents=True)
+    for ep in range(3):
+        t = _table(ep, 6)
+        cells = []
+        for f in moving_square(6, seed=ep):
+            buf = io.BytesIO()
+            Image.fromarray(f).save(buf, format="PNG")
+            cells.append({"bytes": buf.getvalue(), "path": None})
+        t = t.append_column("observation.image", pa.array(cells))
+        pq.write_table(t, root / "data" / "chunk-000" / f"episode_{ep:06d}.parquet")
+    splits = load_splits(windows_cfg(source="lerobot", path=str(root)), frames=4, seed=0, root=tmp_path)
+    assert splits.store.lengths.tolist() == [6, 6, 6]
+    from zoo.data.readers import fit
+
+    np.testing.assert_array_equal(splits.store.episode(1)["frames"][2],
+                                  fit(Image.fromarray(moving_square(6, seed=1)[2]), 32))

@@ -59,8 +59,8 @@ def test_split_is_fixed_by_split_seed_not_the_trial_seed(tmp_path):
     np.testing.assert_array_equal(a.test.frame_index, b.test.frame_index)
     c = load_splits({**TINY, "split_seed": None}, frames=4, seed=1, root=tmp_path)
     d = load_splits({**TINY, "split_seed": 5}, frames=4, seed=0, root=tmp_path)
-    assert not np.array_equal(a.episodes["train"], c.episodes["train"]) or \
-        not np.array_equal(a.episodes["train"], d.episodes["train"])
+    assert not np.array_equal(a.episodes["test"], c.episodes["test"])  # split_seed null: the trial seed (1) picks
+    assert not np.array_equal(a.episodes["test"], d.episodes["test"])
 
 
 def test_fewer_windows_than_requested_takes_all_and_says_so(tmp_path, caplog):

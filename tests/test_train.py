@@ -95,3 +95,22 @@ def test_parts_initialised_from_a_checkpoint_and_frozen(tiny, tmp_path):
         if key.startswith(("adapter.", "idm.")):
             torch.testing.assert_close(after[key], saved[key], rtol=0, atol=0)
     assert any(not torch.equal(after[k], saved[k]) for k in saved if k.startswith("fdm."))
+
+
+def test_zoo_eval_logs_into_the_trained_run(tiny, tmp_path):
+    from zoo.evaluate import main as eval_main
+
+    cfg = tiny("train.steps=2", f"train.run_dir={tmp_path / 'run'}", "eval.metrics=[]")
+    result = train(cfg, MlflowTracker(_store(tmp_path)), progress=False)
+    assert eval_main(result.run_id, ["probe", "spectrum"], _store(tmp_path)) == 0
+    run = mlflow.MlflowClient(_store(tmp_path)).get_run(result.run_id)
+    assert {"probe/mse", "spectrum/rankme"} <= set(run.data.metrics) and run.info.status == "FINISHED"
+    assert eval_main(str(tmp_path / "run"), ["probe"], _store(tmp_path)) == 0  # a run directory works too
+
+
+def test_zoo_eval_unknown_target_is_one_line(tmp_path):
+    from registry import ConfigError
+    from zoo.evaluate import main as eval_main
+
+    with pytest.raises(ConfigError, match="neither a checkpoint path nor a run id"):
+        eval_main("deadbeef", None, _store(tmp_path))

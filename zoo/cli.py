@@ -5,6 +5,8 @@ import argparse
 import sys
 
 from registry import ConfigError
+from zoo.checkpoint import CheckpointError
+from zoo.data.errors import DataError
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -21,6 +23,11 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("overrides", nargs="*", help="hydra-style key=value overrides")
     train.add_argument("--resume", action="store_true", help="continue from the run directory's last checkpoint")
     train.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+
+    ev = sub.add_parser("eval", help="the paper's metrics on a trained model: zoo eval RUN_ID_OR_CHECKPOINT")
+    ev.add_argument("target", help="an MLflow run id, a run directory or a checkpoint directory")
+    ev.add_argument("--metrics", nargs="+", help="metric families (default: the run's eval.metrics)")
+    ev.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
     sweep = sub.add_parser("sweep", help="run a YAML sweep on Ray Tune, logged to MLflow: zoo sweep fdm_conditioning")
     sweep.add_argument("file", help="a sweep file, or a bare name looked up in sweeps/")
@@ -51,12 +58,16 @@ def main(argv: list[str] | None = None) -> int:
             from zoo.train import main as train_main
 
             return train_main(args.overrides, resume=args.resume, tracking_uri=args.tracking_uri)
+        if args.command == "eval":
+            from zoo.evaluate import main as eval_main
+
+            return eval_main(args.target, args.metrics, args.tracking_uri)
         if args.command == "sweep":
             from zoo.sweep.run import run
 
             return run(args.file, args.overrides, resume=args.resume, address=args.address,
                        tracking_uri=args.tracking_uri, max_concurrent=args.max_concurrent, is_dry_run=args.dry_run)
-    except ConfigError as err:
+    except (ConfigError, CheckpointError, DataError) as err:
         print(f"zoo: error: {err}", file=sys.stderr)
         return 2
     return 0

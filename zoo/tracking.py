@@ -123,6 +123,10 @@ class MlflowTracker:
         self.client.log_text(self.run_id, OmegaConf.to_yaml(cfg), "config.yaml")
         return self.run_id
 
+    def attach(self, run_id: str) -> None:
+        """Log into an existing run without changing its status (zoo eval)."""
+        self.run_id = run_id
+
     def metrics(self, values: dict[str, float], step: int) -> None:
         from mlflow.entities import Metric
 

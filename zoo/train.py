@@ -134,6 +134,7 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
         log.info("resuming %s from step %d", run_dir, step)
     if tracker is not None:
         run_id = tracker.start(cfg, f"{cfg.get('preset', 'custom')} seed={cfg.seed}", run_id)
+        tracker.tag("zoo.run_dir", str(run_dir))
 
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(t.bf16) and device.type == "cuda")
     bar = tqdm(total=t.steps, initial=step, disable=not progress, dynamic_ncols=True, file=sys.stderr, desc="train")

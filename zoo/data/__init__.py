@@ -16,9 +16,24 @@ from zoo.data.sources import DataConfig, data_config, generate_store, ingest_sto
 from zoo.data.store import EpisodeStore, StoreWriter, open_store, write_store
 from zoo.data.windows import Splits, WindowSet, make_splits, make_windows
 
-__all__ = ["load_splits", "features", "Splits", "WindowSet", "EpisodeStore", "DataError", "DataConfig",
-           "data_config", "open_store", "write_store", "StoreWriter", "make_splits", "make_windows",
-           "generate_store", "ingest_store", "resolve_store"]
+__all__ = [
+    "DataConfig",
+    "DataError",
+    "EpisodeStore",
+    "Splits",
+    "StoreWriter",
+    "WindowSet",
+    "data_config",
+    "features",
+    "generate_store",
+    "ingest_store",
+    "load_splits",
+    "make_splits",
+    "make_windows",
+    "open_store",
+    "resolve_store",
+    "write_store",
+]
 
 
 def load_splits(data_cfg, frames: int, seed: int, root: Path) -> Splits:

@@ -27,7 +27,7 @@ def _parser() -> argparse.ArgumentParser:
     world.add_argument("--action-mode", default="continuous", choices=["continuous", "discrete"])
     for knob in KNOBS:
         world.add_argument(f"--{knob.replace('_', '-')}", type=int if knob == "distractors" else float,
-                           help=f"nuisance knob (default: the variant's)")
+                           help="nuisance knob (default: the variant's)")
     read = make.add_argument_group("readers")
     read.add_argument("--src", help="input folder (videos, images, episodes, lerobot)")
     read.add_argument("--crop", default="center", choices=["center", "resize"])

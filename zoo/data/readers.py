@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -394,9 +395,11 @@ class LeRobotDataset(Reader):
         return path, (float(meta[f"{k}/from_timestamp"]), float(meta[f"{k}/to_timestamp"]))
 
     def episodes(self):
+        import io
+
+        import pyarrow as pa
         import pyarrow.parquet as pq
         from PIL import Image
-        import io
 
         feats = self.info.get("features", {})
         action_key = self.options.get("action_key") or "action"
@@ -416,7 +419,7 @@ class LeRobotDataset(Reader):
                 continue
             try:
                 table = pq.read_table(f, columns=columns)
-            except Exception as err:  # pyarrow raises several types for a bad file
+            except (OSError, ValueError, pa.ArrowException) as err:
                 raise DataError(f"{f}: unreadable parquet ({type(err).__name__}: {err}); restore the file") from None
             for ep, group in _group_by_episode(table).items():
                 rows.setdefault(ep, []).append((f, group))
@@ -454,12 +457,14 @@ class LeRobotDataset(Reader):
 
 
 def _group_by_episode(table) -> dict[int, dict[str, np.ndarray]]:
+    import pyarrow as pa
+
     cols = {}
     for name in table.column_names:
         col = table.column(name)
         try:
             cols[name] = col.to_numpy()
-        except Exception:  # lists / structs
+        except (pa.ArrowException, NotImplementedError, TypeError, ValueError):  # lists / structs
             cols[name] = np.array(col.to_pylist(), dtype=object)
         if cols[name].dtype == object and len(cols[name]) and isinstance(cols[name][0], (list, np.ndarray)):
             cols[name] = np.array([np.asarray(v, np.float64) for v in cols[name]])

@@ -4,8 +4,9 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Callable, Iterator, Optional
+from typing import Any
 
 from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
@@ -29,44 +30,44 @@ class WindowsConfig:
 class KnobsConfig:
     """Nuisance knobs of the shapes world; null = the variant's value."""
 
-    distractors: Optional[int] = None
-    texture: Optional[float] = None
-    color_drift: Optional[float] = None
-    flicker: Optional[float] = None
-    jitter: Optional[float] = None
+    distractors: int | None = None
+    texture: float | None = None
+    color_drift: float | None = None
+    flicker: float | None = None
+    jitter: float | None = None
 
 
 @dataclasses.dataclass
 class KeysConfig:
     frames: str = "frames"
-    actions: Optional[str] = "actions"
+    actions: str | None = "actions"
 
 
 @dataclasses.dataclass
 class DataConfig:
-    name: Optional[str] = None  # names the dataset and its cache directory; null = the source
+    name: str | None = None  # names the dataset and its cache directory; null = the source
     source: str = "shapes"  # shapes | pusht | videos | images | episodes | lerobot | store
-    path: Optional[str] = None  # generators: null = generate on demand into <root>/.cache/data; readers: the input
+    path: str | None = None  # generators: null = generate on demand into <root>/.cache/data; readers: the input
     seed: int = 0  # generation seed: the dataset's content
     episodes: int = 300  # generators
     length: int = 32  # generators: frames per episode
-    image_size: Optional[int] = 64  # square frames; null keeps a reader's native size
+    image_size: int | None = 64  # square frames; null keeps a reader's native size
     variant: str = "clean"  # shapes: clean | nuisance
     knobs: KnobsConfig = dataclasses.field(default_factory=KnobsConfig)
     action_mode: str = "continuous"  # shapes: continuous | discrete
-    action: Optional[str] = None  # which action space the windows expose (pusht: absolute | delta); null = default
+    action: str | None = None  # which action space the windows expose (pusht: absolute | delta); null = default
     windows: WindowsConfig = dataclasses.field(default_factory=WindowsConfig)
-    split: Optional[list[float]] = None  # episode fractions train/val/test; null = in proportion to window counts
-    split_seed: Optional[int] = 0  # fixed split for every trial; null = the trial seed
+    split: list[float] | None = None  # episode fractions train/val/test; null = in proportion to window counts
+    split_seed: int | None = 0  # fixed split for every trial; null = the trial seed
     crop: str = "center"  # readers: center (crop the central square, then resize) | resize (stretch)
     every: int = 1  # videos: keep every k-th frame
-    cut: Optional[int] = None  # readers: cut longer episodes into consecutive episodes of this many frames
-    limit: Optional[int] = None  # readers: read at most this many episodes
+    cut: int | None = None  # readers: cut longer episodes into consecutive episodes of this many frames
+    limit: int | None = None  # readers: read at most this many episodes
     keys: KeysConfig = dataclasses.field(default_factory=KeysConfig)  # episodes: array names in each file
-    action_range: Optional[list[Any]] = None  # readers: [low, high] (scalars or per-dim); null = the data's min..max
-    camera: Optional[str] = None  # lerobot: the video/image feature (null = the first)
+    action_range: list[Any] | None = None  # readers: [low, high] (scalars or per-dim); null = the data's min..max
+    camera: str | None = None  # lerobot: the video/image feature (null = the first)
     verify: bool = True  # hash every file of an existing store against its manifest when opening it
-    cache_dir: Optional[str] = None  # where on-demand datasets go; null = <root>/.cache/data
+    cache_dir: str | None = None  # where on-demand datasets go; null = <root>/.cache/data
 
 
 def data_config(node: Any) -> DataConfig:
@@ -147,11 +148,11 @@ def _cut(episode: dict, cut: int | None) -> Iterator[tuple[int, dict]]:
         if hi - lo < 2:
             break
         piece = {key: v[lo:hi].copy() for key, v in episode.items()}
-        for key in piece:  # the piece's last frame has no transition inside the piece
+        for key, v in piece.items():  # the piece's last frame has no transition inside the piece
             if key == "actions":
-                piece[key][-1] = 0
+                v[-1] = 0
             elif key == "action_labels":
-                piece[key][-1] = -1
+                v[-1] = -1
         yield k, piece
 
 
@@ -166,11 +167,9 @@ def ingest_store(cfg: DataConfig, out: Path, src=None, progress: bool | None = N
             tqdm(total=len(getattr(src, "groups", src.files)) if cfg.source in ("videos", "images", "episodes")
                  else None, desc=f"read {cfg.name}", unit="episode",
                  disable=None if progress is None else not progress) as bar:
-        n = 0
-        for origin, episode in src.episodes():
+        for n, (origin, episode) in enumerate(src.episodes(), start=1):
             for k, piece in _cut(episode, cfg.cut):
                 writer.add(piece, origin if k == 0 else f"{origin} [part {k}]")
-            n += 1
             bar.update(1)
             if cfg.limit and n >= cfg.limit:
                 break

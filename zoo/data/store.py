@@ -18,8 +18,9 @@ import os
 import re
 import secrets
 import shutil
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Self
 
 import numpy as np
 
@@ -40,7 +41,7 @@ class _NpyAppender:
         self.path, self.dtype, self.trailing = path, np.dtype(dtype), tuple(int(s) for s in trailing)
         self.rows = 0
         self.sha = hashlib.sha256()
-        self.fh = open(path, "wb")
+        self.fh = open(path, "wb")  # noqa: SIM115  (held open across appends; closed in close/abort)
         self.fh.write(self._header(0))
 
     def _header(self, rows: int) -> bytes:
@@ -104,7 +105,7 @@ class StoreWriter:
         self.fields: dict[str, _NpyAppender] = {}
         self.offsets = [0]
 
-    def __enter__(self) -> "StoreWriter":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -163,7 +164,7 @@ class StoreWriter:
                                 f"[{low.flat[min(dim, low.size - 1)]:.4g}, {high.flat[min(dim, high.size - 1)]:.4g}]; "
                                 f"fix the actions or widen the declared action range")
 
-    def close(self) -> "EpisodeStore":
+    def close(self) -> EpisodeStore:
         if not self.fields:
             self.abort()
             raise DataError(f"{self.out}: no episodes were written; check the source has data")
@@ -209,7 +210,7 @@ def _json_default(obj: Any):
     raise TypeError(type(obj))
 
 
-def write_store(out: Path, episodes: Iterable[tuple[str, dict]], **meta) -> "EpisodeStore":
+def write_store(out: Path, episodes: Iterable[tuple[str, dict]], **meta) -> EpisodeStore:
     """Write (origin, episode) pairs to `out` atomically; see StoreWriter."""
     with StoreWriter(out, **meta) as writer:
         for origin, episode in episodes:

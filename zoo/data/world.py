@@ -15,7 +15,7 @@ and its first L frames are the same whatever the length L.
 from __future__ import annotations
 
 import dataclasses
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -32,8 +32,8 @@ _TABLE = 4096  # length of the per-episode flicker / jitter tables (indexed by t
 _MAX_DISTRACTORS = 8
 
 VARIANTS: dict[str, dict] = {
-    "clean": dict(distractors=0, texture=0.0, color_drift=0.0, flicker=0.0, jitter=0.0),
-    "nuisance": dict(distractors=3, texture=0.5, color_drift=0.5, flicker=0.15, jitter=0.02),
+    "clean": {"distractors": 0, "texture": 0.0, "color_drift": 0.0, "flicker": 0.0, "jitter": 0.0},
+    "nuisance": {"distractors": 3, "texture": 0.5, "color_drift": 0.5, "flicker": 0.15, "jitter": 0.02},
 }
 
 
@@ -64,7 +64,7 @@ class WorldConfig:
             raise DataError(f"data.knobs.distractors={self.distractors}: use 0..{_MAX_DISTRACTORS}")
 
     @classmethod
-    def from_variant(cls, variant: str = "clean", **overrides) -> "WorldConfig":
+    def from_variant(cls, variant: str = "clean", **overrides) -> WorldConfig:
         if variant not in VARIANTS:
             raise DataError(f"data.variant={variant!r}: unknown variant (available: {', '.join(VARIANTS)})")
         knobs = {**VARIANTS[variant], **{k: v for k, v in overrides.items() if v is not None}}
@@ -170,7 +170,7 @@ def render(cfg: WorldConfig, agent: np.ndarray, block: np.ndarray, t: np.ndarray
     t = np.asarray(t)
     if isinstance(nuisance, dict):
         nuisance, episode_of = [nuisance], np.zeros(F, np.int64)
-    gather = lambda key: np.stack([n[key] for n in nuisance])[episode_of]  # noqa: E731  (F, ...)
+    gather = lambda key: np.stack([n[key] for n in nuisance])[episode_of]
     px = np.float32(1.0 / S)
     shift = np.zeros((F, 2), np.float32)  # camera offset in arena units
     if cfg.jitter:

@@ -12,6 +12,7 @@ from pathlib import Path
 from ray.tune import Callback
 
 from zoo.config import load_config
+from zoo.sweep.spec import trials
 from zoo.train import run_key
 from zoo.tracking import flatten, metric_key, run_tags
 
@@ -36,8 +37,11 @@ class MlflowSweepCallback(Callback):
         self.spec, self.name_of = spec, name_of
         self._client = None
         self.runs: dict[str, str] = {}  # tune trial id -> MLflow run id
+        self.logged_until: dict[str, int] = {}  # run id -> last step already in the store
         self.started = time.time()
         self.best: tuple[float, str] | None = None
+        self.shown = None
+        self.total = spec.search.num_samples if spec.search else len(trials(spec))
 
     def __getstate__(self):  # Tune pickles its run config; the client is rebuilt on demand
         return {**self.__dict__, "_client": None}
@@ -57,9 +61,11 @@ class MlflowSweepCallback(Callback):
             [self.experiment_id],
             f"tags.`zoo.trial_id` = '{trial.trial_id}' and tags.`mlflow.parentRunId` = '{self.parent_id}'",
             max_results=1)
-        if found:
+        if found:  # a resumed trial: the same run, and no step logged twice
             run_id = found[0].info.run_id
             self.client.update_run(run_id, status="RUNNING")
+            history = self.client.get_metric_history(run_id, "train/loss")
+            self.logged_until[run_id] = max((m.step for m in history), default=-1)
         else:
             run_id = self._create(trial)
         self.runs[trial.trial_id] = run_id
@@ -90,10 +96,13 @@ class MlflowSweepCallback(Callback):
 
         run_id = self._child(trial)
         now = int(time.time() * 1000)
+        seen = self.logged_until.get(run_id, -1)
         metrics = [Metric(metric_key(k), float(v), now, step) for values, step in json.loads(result.get("zoo_history", "[]"))
-                   for k, v in values.items()]
+                   if step > seen or result.get("zoo_done") for k, v in values.items()]
         for i in range(0, len(metrics), 1000):
             self.client.log_batch(run_id, metrics=metrics[i:i + 1000])
+        for key, value in result.get("zoo_tags", {}).items():
+            self.client.set_tag(run_id, key, value)
         if result.get("zoo_done"):
             with tempfile.TemporaryDirectory() as tmp:
                 for name, hexed in result.get("zoo_figures", {}).items():
@@ -126,14 +135,18 @@ class MlflowSweepCallback(Callback):
             self.best = (value, self.name_of(trial.config))
 
     def _progress(self, trials):
+        """One line whenever the counts or the best value change."""
         done = sum(t.status == "TERMINATED" for t in trials)
         failed = sum(t.status == "ERROR" for t in trials)
         running = sum(t.status == "RUNNING" for t in trials)
-        total = len(trials) if self.spec.search is None else self.spec.search.num_samples
+        total = self.total
         elapsed = time.time() - self.started
         eta = f"{elapsed / (done + failed) * (total - done - failed) / 60:.1f} min" if done + failed else "?"
         best = f" | best {self._best_metric()} {self.best[0]:.4g} ({self.best[1]})" if self.best else ""
-        print(f"[sweep] {done}/{total} done, {running} running, {failed} failed{best} | ETA {eta}", flush=True)
+        state = (done, running, failed, best)
+        if state != self.shown:
+            self.shown = state
+            print(f"[sweep] {done}/{total} done, {running} running, {failed} failed{best} | ETA {eta}", flush=True)
 
     def _best_metric(self):
         return self.spec.search.metric if self.spec.search else self.spec.report.metrics[0]

@@ -27,9 +27,13 @@ class TuneReporter:
         self.latest: dict[str, float] = {}  # carried across reports: schedulers read their metric from every one
         self.figures: dict[str, bytes] = {}
         self.texts: dict[str, str] = {}
+        self.tags: dict[str, str] = {}
 
     def start(self, cfg, run_name, run_id=None):
         return run_id
+
+    def tag(self, key: str, value: str) -> None:
+        self.tags[key] = value
 
     def metrics(self, values: dict, step: int) -> None:
         self.history.append((dict(values), step))
@@ -55,7 +59,7 @@ class TuneReporter:
         for values, _ in self.history:
             self.latest.update(values)
         result = {**self.latest, "zoo_step": step if step is not None else (self.history[-1][1] if self.history else 0),
-                  "zoo_history": json.dumps(self.history), "zoo_done": done}
+                  "zoo_history": json.dumps(self.history), "zoo_done": done, "zoo_tags": dict(self.tags)}
         if done:
             result["zoo_figures"] = {k: v.hex() for k, v in self.figures.items()}
             result["zoo_texts"] = dict(self.texts)
@@ -74,10 +78,12 @@ def trial_fn(config: dict) -> None:
     overrides = config["trial"]["overrides"] if "trial" in config else config["overrides"]
     overrides = list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()]
     trial_dir = Path(tune.get_context().get_trial_dir())
-    cfg = load_config(overrides + [f"train.run_dir={trial_dir / 'checkpoints'}", f"device={config['device']}"])
+    cfg = load_config(overrides + [f"train.run_dir='{trial_dir / 'checkpoints'}'", f"device={config['device']}"])
     ckpt = tune.get_checkpoint()
     with ckpt.as_directory() if ckpt else contextlib.nullcontext(None) as restored:
-        train(cfg, TuneReporter(), resume=Path(restored) if restored else False, progress=False)
+        # Tune's checkpoint when it has one; else our own in the trial dir (Tune may not have recorded the newest
+        # before the driver died).
+        train(cfg, TuneReporter(), resume=Path(restored) if restored else True, progress=False)
 
 
 def _pretrain(spec: SweepSpec, client, experiment_id: str, parent_id: str, uri: str) -> list[str]:
@@ -198,6 +204,8 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
         raise ConfigError(f"--resume: sweep '{spec.name}' has no earlier run here ({state_file}); run it without --resume")
 
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # our own progress line replaces Tune's tables
+    os.environ.setdefault("TUNE_DISABLE_STRICT_METRIC_CHECKING", "1")  # search metrics arrive with the final result
     ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
              **({} if address else {"num_cpus": os.cpu_count()}))
     try:
@@ -244,8 +252,16 @@ def _tune_config(spec: SweepSpec, concurrency: int):
     from ray import tune
 
     if spec.search is None:
-        return tune.TuneConfig(max_concurrent_trials=concurrency, trial_name_creator=lambda t: trial_name(t.config))
+        return tune.TuneConfig(max_concurrent_trials=concurrency, trial_name_creator=lambda t: trial_name(t.config),
+                               trial_dirname_creator=lambda t: f"trial_{t.trial_id}")
     from ray.tune.search.optuna import OptunaSearch
+
+    class FinalMetricOptuna(OptunaSearch):
+        """Our search metrics (probe, util) come with a trial's final result; intermediate ones carry losses."""
+
+        def on_trial_result(self, trial_id, result):
+            if self.metric in result:
+                super().on_trial_result(trial_id, result)
 
     s = spec.search
     scheduler = None
@@ -254,7 +270,8 @@ def _tune_config(spec: SweepSpec, concurrency: int):
 
         scheduler = ASHAScheduler(metric=s.scheduler.metric, mode=s.scheduler.mode, time_attr="zoo_step",
                                   grace_period=s.scheduler.grace_period, reduction_factor=s.scheduler.reduction_factor)
-    return tune.TuneConfig(search_alg=OptunaSearch(metric=s.metric, mode=s.mode, seed=0), scheduler=scheduler,
+    return tune.TuneConfig(search_alg=FinalMetricOptuna(metric=s.metric, mode=s.mode, seed=0), scheduler=scheduler,
                            num_samples=s.num_samples, max_concurrent_trials=concurrency,
-                           trial_name_creator=lambda t: trial_name(t.config))
+                           trial_name_creator=lambda t: trial_name(t.config),
+                               trial_dirname_creator=lambda t: f"trial_{t.trial_id}")
 

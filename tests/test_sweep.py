@@ -1,0 +1,154 @@
+"""`zoo sweep`: Ray Tune trials, MLflow parent/child runs, Optuna, failures, bad files, killed-driver resume."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import mlflow
+import pytest
+import yaml
+
+from registry import ConfigError
+from zoo import PROJECT_ROOT
+from zoo.sweep.run import run
+from zoo.sweep.spec import load
+
+
+def _sweep(tmp_path, name, **spec):
+    body = {"name": name, "base": {"preset": "act_lam", "scale": "tiny", "data": "shapes",
+                                   "overrides": ["eval.metrics=[util,probe]", "train.steps=6", "train.val_every=3",
+                                                 "train.ckpt_every=3"]}, **spec}
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(body))
+    return path
+
+
+def _runs(uri):
+    client = mlflow.MlflowClient(uri)
+    runs = client.search_runs([client.get_experiment_by_name("lam-zoo").experiment_id], max_results=1000)
+    parents = [r for r in runs if r.data.tags.get("zoo.role") == "parent"]
+    children = [r for r in runs if r.data.tags.get("zoo.role") == "trial"]
+    return client, parents, children
+
+
+def test_grid_sweep_one_parent_four_children(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    path = _sweep(tmp_path, "t_grid", grid={"fdm": ["add", "at"], "seed": [0, 1]},
+                  report={"metrics": ["util/U@1", "probe/mse"]})
+    assert run(str(path), tracking_uri=uri) == 0
+    client, parents, children = _runs(uri)
+    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    assert sorted(r.info.run_name for r in children) == ["fdm=add seed=0", "fdm=add seed=1", "fdm=at seed=0",
+                                                        "fdm=at seed=1"]
+    for r in children:
+        assert r.info.status == "FINISHED"
+        assert r.data.tags["mlflow.parentRunId"] == parents[0].info.run_id
+        assert r.data.tags["zoo.sweep"] == "t_grid" and r.data.tags["zoo.trial_id"] and r.data.tags["zoo.config_hash"]
+        assert r.data.tags["fdm"] in ("add", "at") and r.data.tags["seed"] in ("0", "1")
+        assert {"util/U_1", "probe/mse", "val/rec_loss"} <= set(r.data.metrics)
+    tables = [a.path for a in client.list_artifacts(parents[0].info.run_id, "tables")]
+    assert tables == ["tables/t_grid.md"]
+
+
+def test_optuna_search_logs_sampled_weights(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    path = _sweep(tmp_path, "t_search", search={
+        "metric": "probe/mse", "mode": "min", "num_samples": 3,
+        "space": {"loss.lambda_g": {"type": "loguniform", "low": 0.01, "high": 0.5},
+                  "loss.lambda_v": {"type": "uniform", "low": 0.0, "high": 0.1}}})
+    assert run(str(path), tracking_uri=uri) == 0
+    _, _, children = _runs(uri)
+    assert len(children) == 3
+    sampled = {(r.data.params["loss.lambda_g"], r.data.params["loss.lambda_v"]) for r in children}
+    assert len(sampled) == 3  # three different points
+    for g, v in sampled:
+        assert 0.01 <= float(g) <= 0.5 and 0.0 <= float(v) <= 0.1
+
+
+def test_a_failed_trial_does_not_stop_the_others(tmp_path, capsys):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    path = _sweep(tmp_path, "t_fail", grid={"train.lr": [0.001, "nan"]})  # AdamW rejects lr=nan at run time
+    assert run(str(path), tracking_uri=uri) == 1
+    _, _, children = _runs(uri)
+    status = {r.info.run_name: r.info.status for r in children}
+    assert status == {"train.lr=0.001": "FINISHED", "train.lr=nan": "FAILED"}
+    failed = next(r for r in children if r.info.status == "FAILED")
+    assert "Invalid learning rate" in failed.data.tags["zoo.error"]
+    assert "train.lr=nan" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("spec,message", [
+    ({"grid": {"fdm": ["add"]}, "gird": {}}, r"sweep\.gird: Key 'gird' not in 'SweepSpec'"),
+    ({"grid": {"fdm": ["add", "atx"]}}, r"unknown fdm 'atx': did you mean 'at'\?"),
+    ({"grid": {"fdm": []}}, r"sweep\.grid\.fdm is empty"),
+    ({"grid": {"loss.lambda_v": [0.01, -1.0]}}, r"loss\.lambda_v=-1\.0 is negative"),
+])
+def test_bad_sweep_files_are_rejected_up_front(tmp_path, spec, message):
+    path = _sweep(tmp_path, "t_bad", **spec)
+    with pytest.raises(ConfigError, match=message) as err:
+        load(str(path))
+    assert "\n" not in str(err.value)
+
+
+def test_missing_sweep_file_lists_known_sweeps():
+    with pytest.raises(ConfigError, match=r"sweep file 'fdm_conditionin' not found.*did you mean 'fdm_conditioning'"):
+        load("fdm_conditionin")
+
+
+def test_gpu_request_on_a_cpu_machine_is_rejected_before_any_trial(tmp_path):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    path = _sweep(tmp_path, "t_gpu", grid={"seed": [0]}, resources={"cpu": 1, "gpu": 0.5})
+    with pytest.raises(ConfigError, match="resources.gpu=0.5 but the Ray cluster has no GPUs: use gpu: auto"):
+        run(str(path), tracking_uri=uri)
+    _, _, children = _runs(uri)
+    assert children == []
+
+
+def test_paper_sweeps_validate():
+    for path in sorted((PROJECT_ROOT / "sweeps").glob("*.yaml")):
+        load(str(path))
+
+
+@pytest.mark.slow
+def test_resume_after_the_driver_is_killed(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    path = _sweep(tmp_path, "t_kill", grid={"fdm": ["add", "at"], "seed": [0, 1]}, max_concurrent=1)
+    body = yaml.safe_load(path.read_text())
+    body["base"]["overrides"] = ["eval.metrics=[util]", "train.steps=60", "train.val_every=5", "train.ckpt_every=5"]
+    path.write_text(yaml.safe_dump(body))
+    cmd = [sys.executable, "-m", "zoo.cli", "sweep", str(path), "--tracking-uri", uri]
+    driver = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    try:
+        while time.time() < deadline:
+            time.sleep(1)
+            if os.path.exists(tmp_path / "mlflow.db"):
+                _, _, children = _runs(uri)
+                if any(r.info.status == "FINISHED" for r in children) and len(children) >= 2:
+                    break
+        else:
+            pytest.fail("no trial finished in time")
+    finally:
+        os.killpg(driver.pid, signal.SIGKILL)  # the driver and everything it started, as a crash would
+        driver.wait()
+    _, _, before = _runs(uri)
+    finished = {r.info.run_name: r.info.run_id for r in before if r.info.status == "FINISHED"}
+    steps_before = {r.info.run_name: len(mlflow.MlflowClient(uri).get_metric_history(r.info.run_id, "train/loss"))
+                    for r in before}
+    assert subprocess.run(cmd + ["--resume"], cwd=tmp_path, timeout=300).returncode == 0
+    client, _, after = _runs(uri)
+    assert len(after) == 4 and all(r.info.status == "FINISHED" for r in after)
+    by_name = {r.info.run_name: r for r in after}
+    for name, run_id in finished.items():
+        assert by_name[name].info.run_id == run_id  # same run, reopened nowhere
+        history = client.get_metric_history(run_id, "train/loss")
+        assert len(history) == steps_before[name]  # it did not train again
+    for r in after:
+        steps = [m.step for m in client.get_metric_history(r.info.run_id, "train/loss")]
+        assert sorted(steps) == list(range(10, 61, 10)), (r.info.run_name, steps)  # each step once, none lost

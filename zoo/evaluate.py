@@ -1,0 +1,58 @@
+"""`zoo eval RUN_ID_OR_CHECKPOINT [--metrics ...]`: the paper's metrics on a trained model, logged to its run."""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from registry import ConfigError
+from zoo import checkpoint
+from zoo.config import build_lam
+from zoo.metrics import FAMILIES
+from zoo.tracking import MlflowTracker
+
+
+def locate(target: str, tracker: MlflowTracker) -> tuple[Path, str | None]:
+    """A checkpoint or run directory on disk, or an MLflow run id whose `zoo.run_dir` tag names one."""
+    path = Path(target).expanduser()
+    if path.exists():
+        found = checkpoint.resolve(path)
+        return found, checkpoint.read_state(found).get("run_id")
+    try:
+        run = tracker.client.get_run(target)
+    except Exception:  # MLflow raises its own exception types for unknown ids
+        raise ConfigError(f"'{target}' is neither a checkpoint path nor a run id in {tracker.uri}") from None
+    run_dir = run.data.tags.get("zoo.run_dir")
+    if not run_dir:
+        raise ConfigError(f"run {target} has no zoo.run_dir tag: pass its checkpoint directory instead")
+    return checkpoint.resolve(run_dir), target
+
+
+def main(target: str, metrics: list[str] | None, tracking_uri: str | None) -> int:
+    from zoo.train import FeatureData, final_metrics, pick_device
+
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    tracker = MlflowTracker(tracking_uri)
+    path, run_id = locate(target, tracker)
+    cfg = OmegaConf.create(checkpoint.read_state(path)["config"])
+    if metrics:
+        unknown = sorted(set(metrics) - set(FAMILIES))
+        if unknown:
+            raise ConfigError(f"--metrics: unknown {', '.join(unknown)} (choose from {', '.join(FAMILIES)})")
+        cfg.eval.metrics = list(metrics)
+    device = pick_device(cfg.device)
+    lam = build_lam(cfg)
+    checkpoint.load(path, lam)
+    lam.to(device)
+    if run_id:
+        tracker.attach(run_id)
+    else:
+        tracker.start(cfg, f"eval {path.parent.name}/{path.name}")
+    values = final_metrics(lam, FeatureData(cfg, lam), cfg, device, tracker)
+    if not run_id:
+        tracker.finish("FINISHED")
+    print(f"evaluated {path} -> run {tracker.run_id}")
+    for key in sorted(values):
+        print(f"  {key:<28} {values[key]:.5g}")
+    return 0
