@@ -22,8 +22,8 @@ class LAMOutput:
     ds_hat: torch.Tensor  # (B,T',P,ds) predicted residuals
     s_hat: torch.Tensor  # (B,T',P,ds) predicted next states
     z: torch.Tensor  # (B,T',dz) latent actions
-    z_pred: torch.Tensor  # (B,T',dz) IDM on (s_t, s_hat_{t+1}): latent action consistency
-    z_bwd: torch.Tensor  # (B,T',dz) IDM on the reversed transition: symmetry
+    z_pred: torch.Tensor | None  # (B,T',dz) IDM on (s_t, s_hat_{t+1}): latent action consistency
+    z_bwd: torch.Tensor | None  # (B,T',dz) IDM on the reversed transition: symmetry
     aux: torch.Tensor  # bottleneck loss (0 without one)
 
 
@@ -65,16 +65,17 @@ class LAM(nn.Module):
             history.append(history[-1] + ds_hat)
         return torch.stack(history[1:], 1)
 
-    def forward(self, f: torch.Tensor) -> LAMOutput:
-        """Teacher forcing on features f (B,T,P,D): every transition uses the true s_t."""
+    def forward(self, f: torch.Tensor, consistency: bool = True, symmetry: bool = True) -> LAMOutput:
+        """Teacher forcing on features f (B,T,P,D): every transition uses the true s_t.
+        `consistency` / `symmetry` False skip the extra IDM passes whose loss weight is 0."""
         s = self.states(f)
         s_prev, s_next = s[:, :-1], s[:, 1:]
         z, aux = self.infer(s_prev, s_next)
         ds_hat = self.fdm(s_prev, z)
         s_hat = s_prev + ds_hat
         f_hat = self.decoder(s_hat, f[:, 0])
-        z_pred = self.infer(s_prev, s_hat)[0]
-        z_bwd = self.infer(s_next, s_prev)[0]
+        z_pred = self.infer(s_prev, s_hat)[0] if consistency else None
+        z_bwd = self.infer(s_next, s_prev)[0] if symmetry else None
         return LAMOutput(f[:, 1:], f_hat, s, ds_hat, s_hat, z, z_pred, z_bwd, aux)
 
     def part_params(self, trainable_only: bool = False) -> dict[str, int]:

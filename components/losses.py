@@ -65,11 +65,12 @@ def variance(z: torch.Tensor, cfg: LossConfig) -> torch.Tensor:
 def lam_loss(out: LAMOutput, cfg: LossConfig) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The weighted total and each term (unweighted), for logging."""
     ds = out.s[:, 1:] - out.s[:, :-1]
+    zero = out.z.new_zeros(())
     terms = {
         "rec_loss": reconstruction(out.f_hat, out.f_next),
         "grid_loss": grid(out.ds_hat, ds, cfg.form),
-        "action_loss": action_consistency(out.z_pred, out.z, cfg.form),
-        "sym_loss": symmetry(out.z, out.z_bwd, ds, cfg),
+        "action_loss": zero if out.z_pred is None else action_consistency(out.z_pred, out.z, cfg.form),
+        "sym_loss": zero if out.z_bwd is None else symmetry(out.z, out.z_bwd, ds, cfg),
         "var_loss": variance(out.z, cfg),
     }
     total = (cfg.lambda_r * terms["rec_loss"] + cfg.lambda_g * terms["grid_loss"] + cfg.lambda_a * terms["action_loss"]

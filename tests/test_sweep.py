@@ -128,10 +128,12 @@ def test_resume_after_the_driver_is_killed(tmp_path):
     try:
         while time.time() < deadline:
             time.sleep(1)
-            if os.path.exists(tmp_path / "mlflow.db"):
-                _, _, children = _runs(uri)
-                if any(r.info.status == "FINISHED" for r in children) and len(children) >= 2:
-                    break
+            try:  # the driver may still be creating the store
+                _, _, children = _runs(uri) if os.path.exists(tmp_path / "mlflow.db") else (None, None, [])
+            except Exception:
+                continue
+            if any(r.info.status == "FINISHED" for r in children) and len(children) >= 2:
+                break
         else:
             pytest.fail("no trial finished in time")
     finally:
