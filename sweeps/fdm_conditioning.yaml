@@ -10,7 +10,7 @@ base:
   overrides: ["eval.metrics=[util,rollout]"]
 pretrain:
   overrides: ["eval.metrics=[probe]"]
-  freeze: [adapter, idm]
+  freeze: [adapter, idm, decoder]   # "train only the FDMs" (App. B.8)
 grid:
   fdm: [add, concat, xattn, adaln, at]
   seed: [0, 1]

@@ -161,7 +161,7 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
             opt.step()
             step += 1
             bar.update(1)
-            bar.set_postfix(loss=f"{loss_value:.4f}", rec=f"{float(terms['rec_loss'].detach()):.4f}")
+            bar.set_postfix(loss=f"{loss_value:.4f}", rec=f"{float(terms['rec_loss'].detach()):.4f}", refresh=False)
             if tracker is not None and (step % 10 == 0 or step == t.steps):
                 tracker.metrics({"train/loss": loss_value, "train/grad_norm": float(grad_norm),
                                  **{f"train/{k}": float(v.detach()) for k, v in terms.items()}}, step)

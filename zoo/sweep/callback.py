@@ -43,6 +43,9 @@ class MlflowSweepCallback(Callback):
         self.shown = None
         self.total = spec.search.num_samples if spec.search else len(trials(spec))
 
+    def setup(self, **info):
+        self.started = time.time()  # also on resume, where Tune restores this callback from its pickle
+
     def __getstate__(self):  # Tune pickles its run config; the client is rebuilt on demand
         return {**self.__dict__, "_client": None}
 

@@ -86,7 +86,7 @@ def trial_fn(config: dict) -> None:
         train(cfg, TuneReporter(), resume=Path(restored) if restored else True, progress=False)
 
 
-def _pretrain(spec: SweepSpec, client, experiment_id: str, parent_id: str, uri: str) -> list[str]:
+def _pretrain(spec: SweepSpec, parent_id: str, uri: str) -> list[str]:
     """Train the shared stage once per resolved config (cached), return the overrides every trial adds."""
     from zoo.train import run_key, train
     from zoo.tracking import MlflowTracker
@@ -96,14 +96,12 @@ def _pretrain(spec: SweepSpec, client, experiment_id: str, parent_id: str, uri: 
     done = run_dir / "done.json"
     if not done.exists():
         print(f"[sweep] pretraining {cfg.preset} once (cached in {run_dir})", flush=True)
-        tracker = MlflowTracker(uri, cfg.tracking.experiment)
         cfg.train.run_dir = str(run_dir)
-        tracker.start_child = True
-        train(cfg, _ChildTracker(tracker, parent_id, spec.name), resume=True)
+        train(cfg, _ChildTracker(MlflowTracker(uri, cfg.tracking.experiment), parent_id, spec.name), resume=True)
         done.write_text(json.dumps({"step": int(cfg.train.steps)}))
     else:
         print(f"[sweep] reusing pretrained stage {run_dir}", flush=True)
-    parts = list(spec.pretrain.freeze)
+    parts = list(spec.pretrain.freeze)  # loaded from the pretrained checkpoint and kept fixed in every trial
     return [f"train.init_from={run_dir}", f"train.init_parts=[{','.join(parts)}]", f"train.freeze=[{','.join(parts)}]"]
 
 
@@ -194,14 +192,14 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
 
     from zoo.sweep.callback import MlflowSweepCallback, find_or_create_parent
 
-    uri = resolve_uri(tracking_uri)
-    experiment_id = init_store(uri)  # once, before any trial, so no two processes migrate a fresh store
-    client = mlflow.MlflowClient(tracking_uri=uri)
-    concurrency = max_concurrent or spec.max_concurrent
     state_file = RAY_DIR / f"{spec.name}.json"
     previous = json.loads(state_file.read_text()) if state_file.exists() else None
     if resume and previous is None:
         raise ConfigError(f"--resume: sweep '{spec.name}' has no earlier run here ({state_file}); run it without --resume")
+    uri = resolve_uri(tracking_uri or (previous["uri"] if resume else None))
+    experiment_id = init_store(uri)  # once, before any trial, so no two processes migrate a fresh store
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    concurrency = max_concurrent or spec.max_concurrent
 
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # our own progress line replaces Tune's tables
@@ -218,17 +216,18 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             RAY_DIR.mkdir(parents=True, exist_ok=True)
             state_file.write_text(json.dumps({"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri}))
         client.update_run(parent_id, status="RUNNING")
-        extra = _pretrain(spec, client, experiment_id, parent_id, uri) if spec.pretrain else []
-        callback = MlflowSweepCallback(uri, experiment_id, parent_id, spec, trial_name)
+        extra = _pretrain(spec, parent_id, uri) if spec.pretrain else []
         trainable = tune.with_resources(trial_fn, resources)
         name = Path(exp_dir).name
         if resume and tune.Tuner.can_restore(exp_dir):
+            # The run config, our callback included, is restored from Tune's own pickle of it.
             tuner = tune.Tuner.restore(exp_dir, trainable, resume_unfinished=True, resume_errored=True)
-            tuner._local_tuner._run_config.callbacks = [callback]  # callbacks are not restored by Ray
         else:
             tuner = tune.Tuner(trainable, param_space=_param_space(spec, extra, resources["cpu"], device),
                                tune_config=_tune_config(spec, concurrency),
-                               run_config=tune.RunConfig(name=name, storage_path=str(RAY_DIR), callbacks=[callback],
+                               run_config=tune.RunConfig(name=name, storage_path=str(RAY_DIR),
+                                                         callbacks=[MlflowSweepCallback(uri, experiment_id, parent_id,
+                                                                                        spec, trial_name)],
                                                          verbose=0, failure_config=tune.FailureConfig(max_failures=0)))
         results = tuner.fit()
         failed = [(r.config and trial_name(r.config), r.error) for r in results if r.error]
@@ -238,8 +237,10 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     print(f"[sweep] {spec.name}: parent run {parent_id} in {uri}")
     from zoo.table import print_table
 
-    with contextlib.suppress(Exception):  # the table is a convenience; the runs are what matters
+    try:
         print_table(client, parent_id, spec)
+    except Exception as err:  # the table is a convenience; the runs are what matters
+        print(f"[sweep] no table ({type(err).__name__}: {err}); the runs are in MLflow", file=sys.stderr)
     if failed:
         print(f"[sweep] {len(failed)} trial(s) failed:", file=sys.stderr)
         for name, err in failed:
