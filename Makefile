@@ -1,4 +1,4 @@
-# Quickstart: `make run` (the main job on the built-in world), `make test` (the whole suite).
+# Quickstart: `make run` (the main job: the utilization sweep on the built-in world), `make test` (the whole suite).
 PYTHON ?= python3
 VENV ?= .venv
 # The CPU build of torch; a CUDA user sets e.g. TORCH_SPEC="torch==2.13.0 --index-url <their CUDA index>".
@@ -16,7 +16,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 run: setup
-	$(BIN)/zoo train scale=cpu
+	$(BIN)/zoo sweep fdm_conditioning
 
 test: setup
 	$(BIN)/pytest -q

@@ -1,15 +1,17 @@
-# Paper App. B.8 (utilization table, Tab. B.10): pretrain act_lam, freeze its encoder, adapter and IDM, then train
-# the five FDMs x seeds on the same frozen states and report U(h) = (E_const - E_action) / E_const * 100.
-# The default (built-in world, cpu scale) finishes on 2 CPU cores in about 15 minutes.
+# Paper App. B.8 (utilization table, Tab. B.10): pretrain act_lam, freeze its encoder, adapter, IDM (and decoder),
+# then train the five FDMs x seeds on the same frozen states and latents and report
+# U(h) = (E_constant - E_action) / E_constant * 100 at h = 1, 4, 8, 15.
+# The default (built-in world, cpu scale) finishes on 2 CPU cores in about 15 minutes: `make run`.
 name: fdm_conditioning
 description: Action utilization of five FDM conditioning mechanisms on a frozen act_lam encoder, adapter and IDM.
 base:
   preset: act_lam
   scale: cpu
   data: shapes
-  overrides: ["eval.metrics=[util,rollout]"]
+  overrides: ["eval.metrics=[util,rollout]", eval.windows=100, train.steps=200, train.val_every=100,
+              train.ckpt_every=100]
 pretrain:
-  overrides: ["eval.metrics=[probe]"]
+  overrides: ["eval.metrics=[probe,spectrum]", train.steps=600, train.val_every=200, train.ckpt_every=200]
   freeze: [adapter, idm, decoder]   # "train only the FDMs" (App. B.8)
 grid:
   fdm: [add, concat, xattn, adaln, at]

@@ -114,3 +114,11 @@ def test_zoo_eval_unknown_target_is_one_line(tmp_path):
 
     with pytest.raises(ConfigError, match="neither a checkpoint path nor a run id"):
         eval_main("deadbeef", None, _store(tmp_path))
+
+
+def test_probe_on_push_t_held_out_windows(tiny, tmp_path):
+    pytest.importorskip("gym_pusht")
+    cfg = tiny("train.steps=2", f"train.run_dir={tmp_path / 'run'}", "eval.metrics=[probe]", "eval.probe_data=pusht",
+               "data.episodes=6")
+    result = train(cfg, progress=False)
+    assert {"probe/mse", "probe/pusht/mse", "probe/pusht/mse_std"} <= set(result.metrics)

@@ -214,8 +214,30 @@ def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.de
             tracker.figure(name, png)
         if notes:
             tracker.text("eval_notes.txt", "\n".join(notes))
+    if cfg.eval.get("probe_data") and "probe" in cfg.eval.metrics:
+        values.update(probe_elsewhere(lam, cfg, str(cfg.eval.probe_data), device, tracker))
     for note in notes:
         log.info("eval: %s", note)
+    return values
+
+
+def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, tracker) -> dict[str, float]:
+    """The linear probe on another dataset's held-out windows, never seen in training (paper App. B.1)."""
+    from zoo.metrics import evaluate
+
+    other = load_config([f"data={name}", f"scale={cfg.scale}"]).data
+    other.image_size = cfg.data.image_size  # the frozen encoder fixes the resolution
+    data = FeatureData(OmegaConf.merge(cfg, {"data": other}), lam)
+    test = data.splits.test
+    if test.actions is None:
+        raise ConfigError(f"eval.probe_data={name}: that dataset has no actions to probe")
+    n = min(data.size("test"), cfg.eval.windows)
+    values, _, _ = evaluate(lam, data.batch("train", np.arange(min(data.size("train"), n))),
+                            data.batch("test", np.arange(n)), torch.as_tensor(test.actions[:n]), None,
+                            metrics=["probe"], device=device)
+    values = {k.replace("probe/", f"probe/{name}/"): v for k, v in values.items()}
+    if tracker is not None:
+        tracker.metrics(values, int(cfg.train.steps))
     return values
 
 

@@ -52,11 +52,12 @@ class AQIDM(nn.Module):
     def __init__(self, cfg: AQIDMConfig, dims: Dims):
         super().__init__()
         self.grid, self.radius = dims.grid, cfg.radius
-        self.inp = nn.Linear(dims.state, cfg.hidden)
+        # Normalise each patch's transition first: a small motion must not be drowned by the static patches'
+        # constant tokens (without it, attention-only readout learned nothing in a supervised check at cpu scale).
+        self.inp = nn.Sequential(nn.LayerNorm(dims.state), nn.Linear(dims.state, cfg.hidden))
         blocks = (ConvBlock(cfg.hidden, cfg.kernel, cfg.conv_mult) for _ in range(cfg.conv_blocks))
         self.encoder = nn.Sequential(*blocks)  # the transition encoder
         self.pos = nn.Parameter(torch.randn(dims.patches, cfg.hidden) * 0.02)  # learned grid x grid position
-        self.norm_e = nn.LayerNorm(cfg.hidden)
         self.queries = nn.Parameter(torch.randn(cfg.queries, cfg.hidden) * 0.02)
         self.xattn = Attention(cfg.hidden, cfg.heads, cfg.head_dim)
         block = lambda: TransformerBlock(cfg.hidden, cfg.heads, cfg.head_dim, cfg.ffn_mult)  # noqa: E731
@@ -71,7 +72,7 @@ class AQIDM(nn.Module):
         """Transition patch tokens E_t (B,T',P,C) from Δs_t = s_{t+1} - s_t."""
         x = self.inp(s_next - s_prev).unflatten(2, (self.grid, self.grid))  # (B,T',h,w,C), row-major P
         x = self.encoder(x).flatten(2, 3)  # convs see neighbouring patches and steps
-        return self.norm_e(x + self.pos)
+        return x + self.pos
 
     def forward(self, s_prev: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
         B, T = s_prev.shape[:2]

@@ -38,6 +38,7 @@ train:
 eval:
   metrics: [probe, util, rollout, spectrum, eff, attention, umap, ssim]
   windows: 200         # held-out test windows used by the metrics
+  probe_data: null     # also probe on another data group's held-out windows, e.g. pusht -> probe/pusht/mse
 
 tracking:
   uri: null            # null = sqlite:///<project>/mlruns/mlflow.db; or any MLflow URI, e.g. http://host:5000

@@ -92,7 +92,7 @@ def _pretrain(spec: SweepSpec, parent_id: str, uri: str) -> list[str]:
     from zoo.tracking import MlflowTracker
 
     cfg = load_config(base_overrides(spec) + spec.pretrain.overrides)
-    run_dir = PRETRAIN_DIR / run_key(cfg)
+    run_dir = PRETRAIN_DIR / f"{run_key(cfg)}-{cfg.train.steps}steps"  # the key leaves steps out for --resume
     done = run_dir / "done.json"
     if not done.exists():
         print(f"[sweep] pretraining {cfg.preset} once (cached in {run_dir})", flush=True)
