@@ -86,8 +86,3 @@ class ResidualMLP(nn.Module):
         for block in self.blocks:
             h = h + block(h)
         return self.outp(self.norm(h))
-
-
-def temporal(fn, x: torch.Tensor, **kw) -> torch.Tensor:
-    """Apply a token op across frames per patch: x (B,T,P,C) -> attend over T."""
-    return fn(x.transpose(1, 2), **kw).transpose(1, 2)

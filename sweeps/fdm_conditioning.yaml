@@ -8,10 +8,10 @@ base:
   preset: act_lam
   scale: cpu
   data: shapes
-  overrides: ["eval.metrics=[util,rollout]", eval.windows=100, train.steps=200, train.val_every=100,
-              train.ckpt_every=100]
+  overrides: ["eval.metrics=[util,rollout]", eval.windows=100, train.steps=100, train.val_every=50,
+              train.ckpt_every=50]
 pretrain:
-  overrides: ["eval.metrics=[probe,spectrum]", train.steps=600, train.val_every=200, train.ckpt_every=200]
+  overrides: ["eval.metrics=[probe,spectrum]", train.steps=450, train.val_every=150, train.ckpt_every=150]
   freeze: [adapter, idm, decoder]   # "train only the FDMs" (App. B.8)
 grid:
   fdm: [add, concat, xattn, adaln, at]

@@ -19,6 +19,7 @@ def child_runs(client, parent_id: str) -> pd.DataFrame:
     parent = client.get_run(parent_id)
     runs = client.search_runs([parent.info.experiment_id], f"tags.`mlflow.parentRunId` = '{parent_id}'",
                               max_results=5000)
+    runs = sorted(runs, key=lambda r: r.info.start_time)  # rows in the order the sweep ran them
     rows = [{"run_id": r.info.run_id, "name": r.data.tags.get("mlflow.runName", r.info.run_id),
              "role": r.data.tags.get("zoo.role", "trial"), "status": r.info.status, **r.data.metrics} for r in runs]
     df = pd.DataFrame(rows)
