@@ -53,6 +53,17 @@ class LAM(nn.Module):
         """Latent actions and the bottleneck's loss."""
         return self.bottleneck(self.idm(s_prev, s_next))
 
+    def _infer_frozen(self, s_prev: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
+        """The IDM with its weights held fixed: L_act's gradient reaches the FDM through s_next only, so the IDM is
+        not rewarded for ignoring the difference between true and predicted states (which collapses z)."""
+        from torch.func import functional_call
+
+        def frozen(module):
+            return {k: v.detach() for k, v in [*module.named_parameters(), *module.named_buffers()]}
+
+        z = functional_call(self.idm, frozen(self.idm), (s_prev, s_next))
+        return functional_call(self.bottleneck, frozen(self.bottleneck), (z,))[0]
+
     def latents(self, s: torch.Tensor) -> torch.Tensor:
         """One latent action per transition of a state sequence (B,T,P,ds) -> (B,T-1,dz)."""
         return self.infer(s[:, :-1], s[:, 1:])[0]
@@ -74,7 +85,7 @@ class LAM(nn.Module):
         ds_hat = self.fdm(s_prev, z)
         s_hat = s_prev + ds_hat
         f_hat = self.decoder(s_hat, f[:, 0])
-        z_pred = self.infer(s_prev, s_hat)[0] if consistency else None
+        z_pred = self._infer_frozen(s_prev, s_hat) if consistency else None
         z_bwd = self.infer(s_next, s_prev)[0] if symmetry else None
         return LAMOutput(f[:, 1:], f_hat, s, ds_hat, s_hat, z, z_pred, z_bwd, aux)
 

@@ -40,7 +40,8 @@ def grid(ds_hat: torch.Tensor, ds: torch.Tensor, form: str = "paper") -> torch.T
 
 def action_consistency(z_pred: torch.Tensor, z: torch.Tensor, form: str = "paper") -> torch.Tensor:
     """L_act: the IDM must recover the same action from the predicted state. The true transition's latent is the
-    target (detached, our interpretation) so this term trains the FDM to make the action recoverable."""
+    target and the IDM's weights are fixed in this pass (our interpretation; LAM._infer_frozen), so this term trains
+    the FDM to make the action recoverable."""
     target = z.detach()
     return F.smooth_l1_loss(z_pred, target) if form == "paper" else F.mse_loss(z_pred, target)
 
