@@ -122,23 +122,20 @@ def test_resume_after_the_driver_is_killed(tmp_path):
     body["base"]["overrides"] = ["eval.metrics=[util]", "train.steps=60", "train.val_every=5", "train.ckpt_every=5"]
     path.write_text(yaml.safe_dump(body))
     cmd = [sys.executable, "-m", "zoo.cli", "sweep", str(path), "--tracking-uri", uri]
-    driver = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+    log = open(tmp_path / "driver.log", "w")
+    driver = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=log, stderr=subprocess.STDOUT)
     deadline = time.time() + 240
     try:
-        while time.time() < deadline:
-            time.sleep(1)
-            try:  # the driver may still be creating the store
-                _, _, children = _runs(uri) if os.path.exists(tmp_path / "mlflow.db") else (None, None, [])
-            except Exception:
-                continue
-            if any(r.info.status == "FINISHED" for r in children) and len(children) >= 2:
-                break
-        else:
-            pytest.fail("no trial finished in time")
+        # Read the driver's own progress line, not the store: polling SQLite while the driver creates it races.
+        while "1/4 done" not in (tmp_path / "driver.log").read_text():
+            if time.time() > deadline or driver.poll() is not None:
+                pytest.fail("no trial finished in time; driver log:\n" + (tmp_path / "driver.log").read_text()[-3000:])
+            time.sleep(0.5)
+        time.sleep(6)  # the second trial is now part-way through training
     finally:
         os.killpg(driver.pid, signal.SIGKILL)  # the driver and everything it started, as a crash would
         driver.wait()
+        log.close()
     _, _, before = _runs(uri)
     finished = {r.info.run_name: r.info.run_id for r in before if r.info.status == "FINISHED"}
     steps_before = {r.info.run_name: len(mlflow.MlflowClient(uri).get_metric_history(r.info.run_id, "train/loss"))
