@@ -95,6 +95,14 @@ def run_tags(cfg: DictConfig) -> dict[str, str]:
     }
 
 
+def log_png(client, run_id: str, name: str, png: bytes) -> None:
+    """A figure as `figures/<name>.png` of a run."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / (name if name.endswith(".png") else f"{name}.png")
+        path.write_bytes(png)
+        client.log_artifact(run_id, str(path), "figures")
+
+
 class MlflowTracker:
     """Logs one run. Used by `zoo train`; sweeps log from the driver instead (zoo/sweep)."""
 
@@ -136,10 +144,7 @@ class MlflowTracker:
             self.client.log_batch(self.run_id, metrics=batch[i:i + 1000])
 
     def figure(self, name: str, png: bytes) -> None:
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / (name if name.endswith(".png") else f"{name}.png")
-            path.write_bytes(png)
-            self.client.log_artifact(self.run_id, str(path), "figures")
+        log_png(self.client, self.run_id, name, png)
 
     def text(self, name: str, text: str) -> None:
         self.client.log_text(self.run_id, text, name)

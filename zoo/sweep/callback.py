@@ -4,31 +4,25 @@ Child runs are found by their `zoo.trial_id` tag before one is created, so a res
 """
 from __future__ import annotations
 
+import dataclasses
 import json
-import tempfile
 import time
 from pathlib import Path
 
 from ray.tune import Callback
 
 from zoo.config import load_config
-from zoo.sweep.spec import trials
+from zoo.sweep.spec import trial_overrides, trials
 from zoo.train import run_key
-from zoo.tracking import flatten, metric_key, run_tags
+from zoo.tracking import flatten, log_png, metric_key, run_tags
 
 
 def find_or_create_parent(client, experiment_id: str, spec, spec_hash: str) -> str:
     run = client.create_run(experiment_id, run_name=f"sweep {spec.name}",
                             tags={"zoo.sweep": spec.name, "zoo.role": "parent", "zoo.spec_hash": spec_hash,
                                   "mlflow.note.content": spec.description or spec.name})
-    client.log_text(run.info.run_id, json.dumps(_asdict(spec), indent=1, default=str), "sweep.json")
+    client.log_text(run.info.run_id, json.dumps(dataclasses.asdict(spec), indent=1, default=str), "sweep.json")
     return run.info.run_id
-
-
-def _asdict(spec):
-    import dataclasses
-
-    return dataclasses.asdict(spec)
 
 
 class MlflowSweepCallback(Callback):
@@ -77,11 +71,8 @@ class MlflowSweepCallback(Callback):
     def _create(self, trial) -> str:
         from mlflow.entities import Param
 
-        config = trial.config
-        overrides = config["trial"]["overrides"] if "trial" in config else config["overrides"]
-        overrides = list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()]
-        cfg = load_config(overrides)
-        name = self.name_of(config)
+        cfg = load_config(trial_overrides(trial.config))
+        name = self.name_of(trial.config)
         tags = {**run_tags(cfg), "mlflow.runName": name, "mlflow.parentRunId": self.parent_id,
                 "zoo.sweep": self.spec.name, "zoo.trial_id": trial.trial_id, "zoo.config_hash": run_key(cfg),
                 "seed": str(cfg.seed), "zoo.role": "trial"}
@@ -107,11 +98,8 @@ class MlflowSweepCallback(Callback):
         for key, value in result.get("zoo_tags", {}).items():
             self.client.set_tag(run_id, key, value)
         if result.get("zoo_done"):
-            with tempfile.TemporaryDirectory() as tmp:
-                for name, hexed in result.get("zoo_figures", {}).items():
-                    path = Path(tmp) / (name if name.endswith(".png") else f"{name}.png")
-                    path.write_bytes(bytes.fromhex(hexed))
-                    self.client.log_artifact(run_id, str(path), "figures")
+            for name, hexed in result.get("zoo_figures", {}).items():
+                log_png(self.client, run_id, name, bytes.fromhex(hexed))
             for name, text in result.get("zoo_texts", {}).items():
                 self.client.log_text(run_id, text, name)
             self._track_best(trial, result)

@@ -12,7 +12,7 @@ from pathlib import Path
 from registry import ConfigError
 from zoo import PROJECT_ROOT
 from zoo.config import build_lam, load_config
-from zoo.sweep.spec import SweepSpec, Trial, base_overrides, load, spec_hash, trials
+from zoo.sweep.spec import SweepSpec, Trial, base_overrides, load, spec_hash, trial_overrides, trials
 from zoo.tracking import init_store, resolve_uri
 
 RAY_DIR = PROJECT_ROOT / ".cache" / "ray"
@@ -75,8 +75,7 @@ def trial_fn(config: dict) -> None:
     from zoo.train import train
 
     torch.set_num_threads(max(1, int(config["threads"])))
-    overrides = config["trial"]["overrides"] if "trial" in config else config["overrides"]
-    overrides = list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()]
+    overrides = trial_overrides(config)
     trial_dir = Path(tune.get_context().get_trial_dir())
     cfg = load_config(overrides + [f"train.run_dir='{trial_dir / 'checkpoints'}'", f"device={config['device']}"])
     ckpt = tune.get_checkpoint()

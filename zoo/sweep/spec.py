@@ -141,6 +141,12 @@ def trials(spec: SweepSpec) -> list[Trial]:
     return out
 
 
+def trial_overrides(config: dict) -> list[str]:
+    """A Tune trial config's overrides: the grid point's, or the base plus Optuna's sampled values."""
+    overrides = config["trial"]["overrides"] if "trial" in config else config["overrides"]
+    return list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()]
+
+
 def validate(spec: SweepSpec) -> None:
     if spec.name in ("", "???"):
         raise ConfigError("sweep.name is missing: give the sweep a name")
