@@ -38,6 +38,22 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--max-concurrent", type=int, help="trials at once (default: the sweep's max_concurrent)")
     sweep.add_argument("--dry-run", action="store_true", help="expand and validate every trial, print them, train nothing")
 
+    table = sub.add_parser("table", help="a sweep's ablation table from MLflow: zoo table fdm_conditioning")
+    table.add_argument("sweep", help="a sweep name, a sweep file or a parent run id")
+    table.add_argument("--format", choices=["md", "latex", "csv"], help="default: from --out's suffix, else md")
+    table.add_argument("--metrics", nargs="+", help="columns (default: the sweep's report.metrics), e.g. util/U@8")
+    table.add_argument("--out", help="also write the table to this file")
+    table.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+
+    report = sub.add_parser("report", help="one self-contained HTML report of a sweep: zoo report fdm_conditioning")
+    report.add_argument("sweep", help="a sweep name, a sweep file or a parent run id")
+    report.add_argument("--out", help="the HTML file (default: reports/<sweep>.html at the project root)")
+    report.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+
+    ui = sub.add_parser("ui", help="the MLflow UI on this project's store, bound to 127.0.0.1")
+    ui.add_argument("--port", type=int, default=0, help="default: a free port")
+    ui.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+
     sub.add_parser("data", help="make or inspect datasets (zoo data make|info ...)", add_help=False)
     return parser
 
@@ -67,6 +83,18 @@ def main(argv: list[str] | None = None) -> int:
 
             return run(args.file, args.overrides, resume=args.resume, address=args.address,
                        tracking_uri=args.tracking_uri, max_concurrent=args.max_concurrent, is_dry_run=args.dry_run)
+        if args.command == "table":
+            from zoo.table import main as table_main
+
+            return table_main(args.sweep, args.format, args.metrics, args.out, args.tracking_uri)
+        if args.command == "report":
+            from zoo.report import main as report_main
+
+            return report_main(args.sweep, args.out, args.tracking_uri)
+        if args.command == "ui":
+            from zoo.ui import main as ui_main
+
+            return ui_main(args.port, args.tracking_uri)
     except (ConfigError, CheckpointError, DataError) as err:
         print(f"zoo: error: {err}", file=sys.stderr)
         return 2

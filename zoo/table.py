@@ -1,86 +1,146 @@
-"""Ablation tables from MLflow: a sweep's child runs grouped by configuration over seeds, mean ± std, best bold."""
+"""`zoo table SWEEP`: a sweep's ablation table from MLflow, trials grouped by configuration over seeds.
+
+Rows are the sweep's configurations (its grid keys other than seed, or `report.rows`), columns its `report.metrics`
+(the paper table the sweep names). Cells are mean ± sample std over seeds, the best mean per column in bold.
+"""
 from __future__ import annotations
 
-import re
+import html
+import sys
+from pathlib import Path
 
 import pandas as pd
 
+from registry import ConfigError
+from zoo.results import SweepRuns, child_runs, open_sweep, trial_params
 from zoo.tracking import metric_key
 
-HIGHER_IS_BETTER = ("util/U_", "spectrum/rankme", "eff/frames_per_s", "planning/success", "planning/coverage")
+HIGHER_IS_BETTER = ("util/U_", "spectrum/rankme", "eff/frames_per_s", "planning/success", "planning/coverage",
+                    "planning/aggregate")
+FORMATS = {"md": ".md", "latex": ".tex", "csv": ".csv", "html": ".html"}
 
 
 def higher_is_better(metric: str) -> bool:
-    return metric.startswith(HIGHER_IS_BETTER)
-
-
-def child_runs(client, parent_id: str) -> pd.DataFrame:
-    """One row per trial run: its name, status and latest metric values."""
-    parent = client.get_run(parent_id)
-    runs = client.search_runs([parent.info.experiment_id], f"tags.`mlflow.parentRunId` = '{parent_id}'",
-                              max_results=5000)
-    runs = sorted(runs, key=lambda r: r.info.start_time)  # rows in the order the sweep ran them
-    rows = [{"run_id": r.info.run_id, "name": r.data.tags.get("mlflow.runName", r.info.run_id),
-             "role": r.data.tags.get("zoo.role", "trial"), "status": r.info.status, **r.data.metrics} for r in runs]
-    df = pd.DataFrame(rows)
-    return df[df["role"] == "trial"] if len(df) else df
-
-
-def row_label(name: str) -> str:
-    """A trial's configuration without its seed: 'fdm=at seed=1' -> 'fdm=at'."""
-    return re.sub(r"\s*\bseed=\S+", "", name).strip() or "(base)"
+    return metric_key(metric).startswith(HIGHER_IS_BETTER)
 
 
 def summarise(runs: pd.DataFrame, metrics: list[str]) -> pd.DataFrame:
-    """Mean and std over seeds per configuration; columns (metric, 'mean'|'std'|'n')."""
-    runs = runs.assign(row=runs["name"].map(row_label))
-    present = [metric_key(m) for m in metrics if metric_key(m) in runs]
-    grouped = runs.groupby("row", sort=False)[present]
-    out = pd.concat({"mean": grouped.mean(), "std": grouped.std(ddof=0), "n": grouped.count()}, axis=1)
+    """Mean, std and count over seeds per configuration; columns (metric as named, 'mean'|'std'|'n')."""
+    present = [m for m in metrics if metric_key(m) in runs]
+    if not present:
+        have = sorted(c for c in runs.columns if "/" in c)
+        raise ConfigError(f"none of the metrics {', '.join(metrics)} was logged by this sweep's trials "
+                          f"(logged: {', '.join(have) or 'none'}); pick some with --metrics")
+    values = runs[["config", *[metric_key(m) for m in present]]].set_axis(["config", *present], axis=1)
+    grouped = values.groupby("config", sort=False)[present]
+    out = pd.concat({"mean": grouped.mean(), "std": grouped.std(ddof=1), "n": grouped.count()}, axis=1)
     return out.swaplevel(axis=1).sort_index(axis=1, level=0, sort_remaining=False)[present]
 
 
-def format_table(summary: pd.DataFrame, fmt: str = "md", digits: int = 3) -> str:
-    metrics = list(dict.fromkeys(summary.columns.get_level_values(0)))
+def best_rows(summary: pd.DataFrame) -> dict[str, str]:
+    """The configuration with the best mean per metric (lower is better unless HIGHER_IS_BETTER)."""
     best = {}
-    for m in metrics:
+    for m in dict.fromkeys(summary.columns.get_level_values(0)):
         means = summary[(m, "mean")]
         if means.notna().any():
             best[m] = means.idxmax() if higher_is_better(m) else means.idxmin()
+    return best
+
+
+def row_header(rows: list[str]) -> tuple[str, list[str]]:
+    """Paper layout: when every row varies the same keys, the header names them and cells hold only values."""
+    params = [trial_params(r) for r in rows]
+    keys = list(params[0]) if params else []
+    if keys and all(list(p) == keys for p in params):
+        return ", ".join(keys), [", ".join(p.values()) for p in params]
+    return "config", rows
+
+
+def format_table(summary: pd.DataFrame, fmt: str = "md", digits: int = 3) -> str:
+    if fmt not in FORMATS:
+        raise ConfigError(f"--format {fmt}: choose from {', '.join(FORMATS)}")
+    metrics = list(dict.fromkeys(summary.columns.get_level_values(0)))
+    rows = list(summary.index)
+    best = best_rows(summary)
+    header, labels = row_header(rows)
+    if fmt == "csv":
+        flat = summary.copy()
+        flat.columns = [f"{m}_{stat}" for m, stat in flat.columns]
+        flat.insert(0, "best", [" ".join(m for m in metrics if best.get(m) == r) for r in rows])
+        flat.index = labels
+        return flat.to_csv(index_label=header)
 
     def cell(row, m):
         mean, std = summary.loc[row, (m, "mean")], summary.loc[row, (m, "std")]
         if pd.isna(mean):
             return "–"
-        text = f"{mean:.{digits}f} ± {0.0 if pd.isna(std) else std:.{digits}f}"
+        text = f"{mean:.{digits}f}" + ("" if pd.isna(std) else f" ± {std:.{digits}f}")
+        bold = best.get(m) == row
         if fmt == "latex":
             text = text.replace("±", r"\pm")
-            return f"$\\mathbf{{{text}}}$" if best.get(m) == row else f"${text}$"
-        return f"**{text}**" if best.get(m) == row and fmt == "md" else text
+            return f"$\\mathbf{{{text}}}$" if bold else f"${text}$"
+        if fmt == "html":
+            return f"<b>{text}</b>" if bold else text
+        return f"**{text}**" if bold else text
 
-    rows = list(summary.index)
-    if fmt == "csv":
-        flat = summary.copy()
-        flat.columns = [f"{m}_{stat}" for m, stat in flat.columns]
-        flat.insert(0, "best", [",".join(m for m in metrics if best.get(m) == r) for r in rows])
-        return flat.to_csv(index_label="config")
     arrows = [f"{m} {'↑' if higher_is_better(m) else '↓'}" for m in metrics]
+    body = [[label, *(cell(r, m) for m in metrics)] for r, label in zip(rows, labels)]
     if fmt == "latex":
-        arrows = [a.replace("↑", r"$\uparrow$").replace("↓", r"$\downarrow$").replace("_", r"\_") for a in arrows]
+        def tex(s):
+            return s.replace("_", r"\_").replace("↑", r"$\uparrow$").replace("↓", r"$\downarrow$")
+
         lines = [r"\begin{tabular}{l" + "c" * len(metrics) + "}", r"\toprule",
-                 " & ".join(["config", *arrows]) + r" \\", r"\midrule"]
-        lines += [" & ".join([r.replace("_", r"\_"), *(cell(r, m) for m in metrics)]) + r" \\" for r in rows]
+                 " & ".join(tex(h) for h in [header, *arrows]) + r" \\", r"\midrule"]
+        lines += [" & ".join([tex(b[0]), *b[1:]]) + r" \\" for b in body]
         return "\n".join(lines + [r"\bottomrule", r"\end{tabular}"])
-    lines = ["| config | " + " | ".join(arrows) + " |", "|---|" + "---|" * len(metrics)]
-    lines += ["| " + " | ".join([r, *(cell(r, m) for m in metrics)]) + " |" for r in rows]
+    if fmt == "html":
+        head = "".join(f"<th>{html.escape(h)}</th>" for h in [header, *arrows])
+        trs = "".join("<tr>" + "".join(f"<td>{c if i else html.escape(c)}</td>" for i, c in enumerate(b)) + "</tr>"
+                      for b in body)
+        return f"<table><thead><tr>{head}</tr></thead><tbody>{trs}</tbody></table>"
+    lines = ["| " + " | ".join([header, *arrows]) + " |", "|---|" + "---|" * len(metrics)]
+    lines += ["| " + " | ".join(b) + " |" for b in body]
     return "\n".join(lines)
 
 
+def table_metrics(sweep: SweepRuns, metrics: list[str] | None = None) -> list[str]:
+    """--metrics, else the sweep's report.metrics, else every evaluation metric its trials logged."""
+    return list(metrics or sweep.report.get("metrics") or
+                sorted(c for c in sweep.runs.columns if "/" in c and not c.startswith("train/")))
+
+
+def title(sweep: SweepRuns) -> str:
+    table = sweep.report.get("table")
+    return sweep.name + (f" ({table})" if table else "")
+
+
+def sweep_table(sweep: SweepRuns, fmt: str = "md", metrics: list[str] | None = None) -> str:
+    if sweep.runs.empty:
+        raise ConfigError(f"sweep '{sweep.name}' (parent run {sweep.parent_id}) has no trial runs yet")
+    return format_table(summarise(sweep.runs, table_metrics(sweep, metrics)), fmt)
+
+
 def print_table(client, parent_id: str, spec, fmt: str = "md") -> str:
-    runs = child_runs(client, parent_id)
-    metrics = spec.report.metrics or sorted(c for c in runs.columns if "/" in c and not c.startswith("train/"))
-    text = format_table(summarise(runs, metrics), fmt)
-    title = f"{spec.name}" + (f" ({spec.report.table})" if spec.report.table else "")
-    print(f"\n{title}\n{text}\n")
-    client.log_text(parent_id, text, f"tables/{spec.name}.{fmt}")
+    """The table `zoo sweep` prints when it ends, also logged to the parent run."""
+    import dataclasses
+
+    runs = child_runs(client, parent_id, spec.report.rows or None)
+    sweep = SweepRuns(client.tracking_uri, client.get_run(parent_id), dataclasses.asdict(spec), runs)
+    text = sweep_table(sweep, fmt)
+    print(f"\n{title(sweep)}\n{text}\n")
+    client.log_text(parent_id, text, f"tables/{spec.name}{FORMATS[fmt]}")
     return text
+
+
+def main(target: str, fmt: str | None, metrics: list[str] | None, out: str | None, tracking_uri: str | None) -> int:
+    import mlflow
+
+    fmt = fmt or next((f for f, ext in FORMATS.items() if out and out.endswith(ext)), "md")
+    sweep = open_sweep(target, tracking_uri)
+    text = sweep_table(sweep, fmt, metrics)
+    print(text if fmt == "csv" else f"{title(sweep)}\n\n{text}")
+    mlflow.MlflowClient(sweep.uri).log_text(sweep.parent_id, text, f"tables/{sweep.name}{FORMATS[fmt]}")
+    if out:
+        Path(out).write_text(text + "\n")
+        print(f"written to {out}", file=sys.stderr)
+    return 0

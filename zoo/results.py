@@ -1,0 +1,134 @@
+"""A finished (or running) sweep read back from MLflow: its parent run, its spec and its trials as a DataFrame.
+
+`open_sweep(target)` takes what a user types: a sweep name (`fdm_conditioning`), a sweep file, or a parent run id.
+A name picks the newest parent run of that sweep in the store.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+import tempfile
+from pathlib import Path
+
+import pandas as pd
+
+from registry import ConfigError, closest
+from zoo.sweep.spec import SWEEPS_DIR
+from zoo.tracking import resolve_uri
+
+RUN_ID = re.compile(r"^[0-9a-f]{32}$")
+PARAM = re.compile(r"(\S+?)=(.+?)(?=\s+\S+?=|$)")  # "fdm=at loss.lambda_v=0.1 seed=1" -> key/value pairs
+
+
+@dataclasses.dataclass
+class SweepRuns:
+    uri: str
+    parent: object            # mlflow.entities.Run
+    spec: dict                # the sweep spec as logged (sweep.json), or as read from its file
+    runs: pd.DataFrame        # one row per trial: run_id, name, status, config (row label), latest metrics
+
+    @property
+    def name(self) -> str:
+        return self.parent.data.tags.get("zoo.sweep", self.spec.get("name", "sweep"))
+
+    @property
+    def parent_id(self) -> str:
+        return self.parent.info.run_id
+
+    @property
+    def report(self) -> dict:
+        return self.spec.get("report") or {}
+
+
+def trial_params(name: str) -> dict[str, str]:
+    """The grid point a trial's run name spells out, seed included."""
+    return dict(PARAM.findall(name))
+
+
+def row_label(name: str, keys: list[str] | None = None) -> str:
+    """A trial's configuration without its seed: 'fdm=at seed=1' -> 'fdm=at' (only `keys`, when given)."""
+    params = {k: v for k, v in trial_params(name).items() if k != "seed" and (not keys or k in keys)}
+    return " ".join(f"{k}={v}" for k, v in params.items()) or "(base)"
+
+
+def child_runs(client, parent_id: str, row_keys: list[str] | None = None) -> pd.DataFrame:
+    """One row per trial run, in the order the sweep started them, with its latest metric values."""
+    parent = client.get_run(parent_id)
+    runs = client.search_runs([parent.info.experiment_id], f"tags.`mlflow.parentRunId` = '{parent_id}'",
+                              max_results=5000)
+    runs = sorted(runs, key=lambda r: r.info.start_time)
+    rows = [{"run_id": r.info.run_id, "name": r.data.tags.get("mlflow.runName", r.info.run_id),
+             "role": r.data.tags.get("zoo.role", "trial"), "status": r.info.status, **r.data.metrics} for r in runs]
+    df = pd.DataFrame(rows, columns=["run_id", "name", "role", "status"] if not rows else None)
+    df = df[df["role"] == "trial"].reset_index(drop=True)
+    df.insert(2, "config", [row_label(n, row_keys) for n in df["name"]])
+    return df
+
+
+def known_sweeps(client) -> list[str]:
+    files = {p.stem for p in SWEEPS_DIR.glob("*.yaml")}
+    stored = {r.data.tags["zoo.sweep"] for r in _parents(client, None)}
+    return sorted(files | stored)
+
+
+def _parents(client, name: str | None) -> list:
+    experiments = [e.experiment_id for e in client.search_experiments()]
+    query = "tags.`zoo.role` = 'parent'" + (f" and tags.`zoo.sweep` = '{name}'" if name else "")
+    return client.search_runs(experiments, query, order_by=["attributes.start_time DESC"], max_results=1000)
+
+
+def _logged_spec(client, run_id: str) -> dict | None:
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            return json.loads(Path(client.download_artifacts(run_id, "sweep.json", tmp)).read_text())
+        except Exception:  # missing or unreadable artifact: fall back to the sweep file
+            return None
+
+
+def _file_spec(name: str) -> dict:
+    from zoo.sweep.spec import load
+
+    try:
+        return dataclasses.asdict(load(name))
+    except ConfigError:
+        return {"name": name}
+
+
+def open_sweep(target: str, tracking_uri: str | None = None) -> SweepRuns:
+    import mlflow
+
+    uri = resolve_uri(tracking_uri)
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    if RUN_ID.match(target):
+        try:
+            parent = client.get_run(target)
+        except Exception:  # MLflow's own exception types for an unknown id
+            raise ConfigError(f"run {target} is not in {uri}; pass --tracking-uri for another store") from None
+        if parent.data.tags.get("zoo.role") != "parent":
+            raise ConfigError(f"run {target} is not a sweep's parent run (its tag zoo.role is "
+                              f"'{parent.data.tags.get('zoo.role', 'unset')}'); pass the parent's id or the sweep name")
+    else:
+        path = Path(target)
+        name = _spec_name(path) if path.suffix in (".yaml", ".yml") and path.is_file() else target
+        found = _parents(client, name)
+        if not found:
+            known = known_sweeps(client)
+            if name in known:
+                raise ConfigError(f"sweep '{name}' has no runs in {uri}: run `zoo sweep {name}` first, or pass "
+                                  "--tracking-uri for another store")
+            raise ConfigError(f"unknown sweep '{target}': {closest(target, known)}")
+        parent = found[0]
+    name = parent.data.tags.get("zoo.sweep", "")
+    spec = _logged_spec(client, parent.info.run_id) or _file_spec(name)
+    rows = (spec.get("report") or {}).get("rows") or None
+    return SweepRuns(uri, parent, spec, child_runs(client, parent.info.run_id, rows))
+
+
+def _spec_name(path: Path) -> str:
+    from omegaconf import OmegaConf
+
+    try:
+        return str(OmegaConf.load(path).get("name", path.stem))
+    except Exception:
+        raise ConfigError(f"{path}: not valid YAML; fix it or pass the sweep's name or parent run id") from None
