@@ -72,10 +72,13 @@ class FeatureData:
 
         self.splits = load_splits(cfg.data, frames=cfg.dims.frames, seed=cfg.seed, root=PROJECT_ROOT)
         self.feats = features(self.splits, lam.encoder, PROJECT_ROOT / ".cache" / "features")
+        # torch wraps the same pages (copy-on-write, so writable, and never written): one gather per batch, and
+        # torch's fp16 -> fp32 conversion, which is several times faster than numpy's
+        self.table = torch.from_numpy(np.load(self.feats.filename, mmap_mode="c"))
 
     def batch(self, split: str, idx) -> torch.Tensor:
-        windows = getattr(self.splits, split)
-        return torch.from_numpy(np.asarray(self.feats[windows.frame_index[idx]], dtype=np.float32))
+        rows = torch.from_numpy(getattr(self.splits, split).frame_index[idx])
+        return self.table.index_select(0, rows.flatten()).view(*rows.shape, *self.table.shape[1:]).float()
 
     def size(self, split: str) -> int:
         return len(getattr(self.splits, split))

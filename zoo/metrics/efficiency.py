@@ -135,6 +135,89 @@ def _clip_inputs(lam, frames, device, clip_len, image_size, batch_size):
     return torch.randint(0, 256, shape, generator=gen, dtype=torch.uint8).to(device), True
 
 
+class TrainStep:
+    """One training step of a deep copy of `lam` (the caller's model and its gradients are untouched), split so that
+    FLOPs, timing and memory can be measured separately and several models can be timed interleaved.
+
+    autocast: bf16 autocast on CUDA (paper numbers are FP32; off by default). compile: torch.compile the LAM copy.
+    """
+
+    def __init__(self, lam, frames=None, device=None, *, clip_len: int | None = None, image_size: int | None = None,
+                 batch_size: int = 1, loss_cfg=None, lr: float = 1e-4, autocast: bool = False, compile: bool = False):
+        from components.losses import LossConfig
+
+        self.device = torch.device(device) if device is not None else model_device(lam)
+        self.cuda = self.device.type == "cuda"
+        self.loss_cfg = loss_cfg or LossConfig()
+        self.trainable = sum(p.numel() for p in lam.parameters() if p.requires_grad)
+        self.frozen = sum(p.numel() for p in lam.parameters() if not p.requires_grad)
+        self.base = torch.cuda.memory_allocated(self.device) if self.cuda else 0
+        self.model = copy.deepcopy(lam).to(self.device)
+        self.model.train()
+        self.model.encoder.eval()  # frozen: the training loop keeps it in eval mode
+        self.forward = torch.compile(self.model) if compile else self.model
+        self.autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=autocast and self.cuda)
+        self.x, self.is_frames = _clip_inputs(self.model, frames, self.device, clip_len, image_size, batch_size)
+        self.n_frames = self.x.shape[0] * self.x.shape[1]
+        self.params = [p for p in self.model.parameters() if p.requires_grad]
+        for p in self.params:
+            p.grad = None
+        self.opt = torch.optim.AdamW(self.params, lr=lr) if self.params else None
+
+    def encode(self):
+        return self.model.encode(self.x) if self.is_frames else self.x
+
+    def forward_backward(self, f) -> None:
+        from components.losses import lam_loss
+
+        with self.autocast:
+            loss, _ = lam_loss(self.forward(f), self.loss_cfg)
+        if loss.requires_grad:
+            loss.backward()
+
+    def __call__(self) -> None:
+        """A full training step: encoder, LAM forward + loss + backward, AdamW update."""
+        self.forward_backward(self.encode())
+        if self.opt is not None:
+            self.opt.step()
+            self.opt.zero_grad(set_to_none=True)
+
+    def sync(self) -> None:
+        if self.cuda:
+            torch.cuda.synchronize(self.device)
+
+    def flops(self, corrected: bool = True) -> tuple[int, int]:
+        """(encoder, LAM) FLOPs of one step without the optimizer update; counted on the eager model."""
+        with flop_counter(corrected) as enc_count:
+            f = self.encode()
+        forward, self.forward = self.forward, self.model  # the counter needs eager ops
+        try:
+            with flop_counter(corrected) as lam_count:
+                self.forward_backward(f)
+        finally:
+            self.forward = forward
+        for p in self.params:
+            p.grad = None
+        return enc_count.get_total_flops(), lam_count.get_total_flops()
+
+    def timed(self) -> float:
+        """Wall seconds of one synchronised training step."""
+        self.sync()
+        start = time.perf_counter()
+        self()
+        self.sync()
+        return time.perf_counter() - start
+
+    def peak_bytes(self) -> float:
+        """Peak bytes held during a step (see the module docstring): CUDA's allocator peak since the model copy, or
+        on CPU the static tensors plus the profiler's peak of live allocations during one step."""
+        if self.cuda:
+            return float(torch.cuda.max_memory_allocated(self.device) - self.base)
+        static = _tensor_bytes([*self.model.parameters(), *self.model.buffers(), self.x,
+                                *(_optimizer_tensors(self.opt) if self.opt is not None else ())])
+        return static + _cpu_step_peak_bytes(self)
+
+
 def efficiency(lam, frames=None, device=None, *, clip_len: int | None = None, image_size: int | None = None,
                batch_size: int = 1, warmup: int = 2, steps: int = 5, loss_cfg=None, lr: float = 1e-4,
                corrected_flops: bool = True) -> dict[str, float]:
@@ -144,76 +227,22 @@ def efficiency(lam, frames=None, device=None, *, clip_len: int | None = None, im
     `image_size`), a uint8 tensor (B,T,3,H,W), a frames shape (B,T,3,H,W), or a feature shape (B,T,P,D) to skip the
     encoder (then `eff/gflops_per_frame_encoder` is 0 and frames count as T per clip). device: default the LAM's.
     """
-    from components.losses import LossConfig, lam_loss
-
-    device = torch.device(device) if device is not None else model_device(lam)
-    cuda = device.type == "cuda"
-    cfg = loss_cfg or LossConfig()
-    trainable = sum(p.numel() for p in lam.parameters() if p.requires_grad)
-    frozen = sum(p.numel() for p in lam.parameters() if not p.requires_grad)
-
-    base = torch.cuda.memory_allocated(device) if cuda else 0
-    model = copy.deepcopy(lam).to(device)
-    model.train()
-    model.encoder.eval()  # frozen: the training loop keeps it in eval mode
-    x, is_frames = _clip_inputs(model, frames, device, clip_len, image_size, batch_size)
-    n_frames = x.shape[0] * x.shape[1]
-    params = [p for p in model.parameters() if p.requires_grad]
-    for p in params:
-        p.grad = None
-
-    def encode():
-        return model.encode(x) if is_frames else x
-
-    def forward_backward(f):
-        loss, _ = lam_loss(model(f), cfg)
-        if loss.requires_grad:
-            loss.backward()
-
-    # FLOPs of one step: encoder forward, LAM forward + loss + backward; no optimizer update
-    with flop_counter(corrected_flops) as enc_count:
-        f = encode()
-    with flop_counter(corrected_flops) as lam_count:
-        forward_backward(f)
-    del f
-    enc_flops, lam_flops = enc_count.get_total_flops(), lam_count.get_total_flops()
-    for p in params:
-        p.grad = None
-
-    opt = torch.optim.AdamW(params, lr=lr) if params else None
-
-    def train_step():
-        forward_backward(encode())
-        if opt is not None:
-            opt.step()
-            opt.zero_grad(set_to_none=True)
-
-    if cuda:
-        torch.cuda.synchronize(device)
-        torch.cuda.reset_peak_memory_stats(device)
+    step = TrainStep(lam, frames, device, clip_len=clip_len, image_size=image_size, batch_size=batch_size,
+                     loss_cfg=loss_cfg, lr=lr)
+    enc_flops, lam_flops = step.flops(corrected_flops)
+    if step.cuda:
+        step.sync()
+        torch.cuda.reset_peak_memory_stats(step.device)
     for _ in range(max(1, warmup)):  # at least one: AdamW creates its state on the first step
-        train_step()
-    if cuda:
-        torch.cuda.synchronize(device)
-    start = time.perf_counter()
-    for _ in range(max(1, steps)):
-        train_step()
-    if cuda:
-        torch.cuda.synchronize(device)
-    elapsed = (time.perf_counter() - start) / max(1, steps)
-
-    if cuda:
-        peak = float(torch.cuda.max_memory_allocated(device) - base)
-    else:
-        static = _tensor_bytes([*model.parameters(), *model.buffers(), x,
-                                *(_optimizer_tensors(opt) if opt is not None else ())])
-        peak = static + _cpu_step_peak_bytes(train_step)
+        step()
+    elapsed = sum(step.timed() for _ in range(max(1, steps))) / max(1, steps)
+    n = step.n_frames
     return {
-        "eff/params_trainable": float(trainable),
-        "eff/params_frozen": float(frozen),
-        "eff/gflops_per_frame": (enc_flops + lam_flops) / n_frames / 1e9,
-        "eff/gflops_per_frame_encoder": enc_flops / n_frames / 1e9,
-        "eff/gflops_per_frame_lam": lam_flops / n_frames / 1e9,
-        "eff/peak_mem_mb": peak / 2**20,
-        "eff/frames_per_s": n_frames / elapsed,
+        "eff/params_trainable": float(step.trainable),
+        "eff/params_frozen": float(step.frozen),
+        "eff/gflops_per_frame": (enc_flops + lam_flops) / n / 1e9,
+        "eff/gflops_per_frame_encoder": enc_flops / n / 1e9,
+        "eff/gflops_per_frame_lam": lam_flops / n / 1e9,
+        "eff/peak_mem_mb": step.peak_bytes() / 2**20,
+        "eff/frames_per_s": n / elapsed,
     }
