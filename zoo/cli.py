@@ -29,6 +29,12 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--metrics", nargs="+", help="metric families (default: the run's eval.metrics)")
     ev.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
+    plan = sub.add_parser("plan", help="visual planning with a trained model: zoo plan RUN_ID --task shapes-reach")
+    plan.add_argument("target", help="an MLflow run id, a run directory or a checkpoint directory")
+    plan.add_argument("--task", nargs="+", help="shapes-reach, shapes-push, pusht (default: eval.planning.tasks)")
+    plan.add_argument("--episodes", type=int, help="episodes per task (default: eval.planning.episodes)")
+    plan.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+
     sweep = sub.add_parser("sweep", help="run a YAML sweep on Ray Tune, logged to MLflow: zoo sweep fdm_conditioning")
     sweep.add_argument("file", help="a sweep file, or a bare name looked up in sweeps/")
     sweep.add_argument("overrides", nargs="*", help="dotted overrides of the sweep file, e.g. base.scale=tiny")
@@ -78,6 +84,10 @@ def main(argv: list[str] | None = None) -> int:
             from zoo.evaluate import main as eval_main
 
             return eval_main(args.target, args.metrics, args.tracking_uri)
+        if args.command == "plan":
+            from zoo.planning.run import main as plan_main
+
+            return plan_main(args.target, args.task, args.episodes, args.tracking_uri)
         if args.command == "sweep":
             from zoo.sweep.run import run
 

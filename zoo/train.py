@@ -219,6 +219,10 @@ def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.de
             tracker.text("eval_notes.txt", "\n".join(notes))
     if cfg.eval.get("probe_data") and "probe" in cfg.eval.metrics:
         values.update(probe_elsewhere(lam, cfg, str(cfg.eval.probe_data), device, tracker))
+    if "planning" in cfg.eval.metrics:  # adapter, finetuning and MPPI episodes (zoo/planning), logged as planning/*
+        from zoo.planning.run import planning_metrics
+
+        values.update(planning_metrics(lam, cfg, device, tracker))
     for note in notes:
         log.info("eval: %s", note)
     return values

@@ -39,6 +39,17 @@ eval:
   metrics: [probe, util, rollout, spectrum, eff, attention, umap, ssim]
   windows: 200         # held-out test windows used by the metrics
   probe_data: null     # also probe on another data group's held-out windows, e.g. pusht -> probe/pusht/mse
+  planning:            # the `planning` family and `zoo plan` (zoo/planning): paper App. B.9 numbers; scales shrink them
+    tasks: [shapes-reach, shapes-push]   # also: pusht
+    episodes: 100
+    steps: 15
+    episode_seed: 1000
+    cost: feature      # feature | state | pixel (pixel decoders only)
+    pyramid: true
+    adapter: {hidden: 256, trajectories: 100, epochs: 3000, lr: 0.01, batch_size: 10}
+    finetune: {steps: 3000, lr: 1.0e-4, weight_decay: 1.0e-5, batch_size: 8, grad_clip: 1.0}
+    mppi: {context: 2, horizon: 10, samples: 200, temperature: 0.05, iterations: 1, noise_std: 0.5, noise_beta: 0.5,
+           warm_start: true, replan_every: 1}
 
 tracking:
   uri: null            # null = sqlite:///<project>/mlruns/mlflow.db; or any MLflow URI, e.g. http://host:5000

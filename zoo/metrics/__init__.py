@@ -35,7 +35,8 @@ from zoo.metrics.spectrum import rankme, spectrum_figure, spectrum_metrics
 from zoo.metrics.ssim import ssim, video_ssim, video_ssim_from_scores, video_ssim_per_frame
 from zoo.metrics.utilization import state_mse, utilization, utilization_from_errors
 
-FAMILIES = ("probe", "util", "rollout", "spectrum", "eff", "attention", "umap", "ssim")
+# "planning" is run by zoo.planning from train.final_metrics (it needs the config and an environment), not here
+FAMILIES = ("probe", "util", "rollout", "spectrum", "eff", "attention", "umap", "ssim", "planning")
 
 __all__ = [
     "FAMILIES",

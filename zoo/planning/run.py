@@ -1,0 +1,216 @@
+"""The planning protocol (DESIGN.md section 4, `planning/*`; paper Sec. 4.4, App. B.9) and `zoo plan`.
+
+Per environment (shapes, pusht): fit the action adapter to the frozen IDM's latents on ~100 trajectories, jointly
+finetune adapter and FDM (a copy: the trained model is untouched), then run MPPI episodes on each task with that
+world model and, once per task and episode set (cached under .cache/planning), with the true simulator.
+
+Logged: planning/success_<task> and planning/sim_success_<task> (% of episodes), planning/coverage_pusht,
+planning/success (mean over tasks, %), planning/aggregate_norm (that mean over the Simulator's, %),
+planning/adapter_mse_<env>, planning/finetune_rec_<env>.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import logging
+import time
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from components.lam import LAM
+from registry import ConfigError, typed_config
+from zoo import PROJECT_ROOT
+from zoo.planning.adapter import ActionAdapter, AdapterConfig, fit_adapter
+from zoo.planning.finetune import FinetuneConfig, finetune
+from zoo.planning.model import LatentWorldModel
+from zoo.planning.mppi import MPPI, MPPIConfig
+from zoo.planning.tasks import TASKS, make_task
+
+log = logging.getLogger("zoo.planning")
+SIM_CACHE_VERSION = 1
+
+
+@dataclasses.dataclass
+class PlanConfig:
+    tasks: list[str] = dataclasses.field(default_factory=lambda: ["shapes-reach", "shapes-push"])
+    episodes: int = 100  # per task (VP²: 100 RoboSuite, 30 RoboDesk)
+    steps: int = 15  # actions per episode
+    episode_seed: int = 1000  # world seed of the planning episodes (the training data use data.seed)
+    cost: str = "feature"  # feature | state | pixel (pixel needs a pixel decoder)
+    pyramid: bool = True  # distance over pooled grids too (see model.pyramid_distance)
+    adapter: AdapterConfig = dataclasses.field(default_factory=AdapterConfig)
+    finetune: FinetuneConfig = dataclasses.field(default_factory=FinetuneConfig)
+    mppi: MPPIConfig = dataclasses.field(default_factory=MPPIConfig)
+
+    def __post_init__(self):
+        for name in self.tasks:
+            if name not in TASKS:
+                raise ValueError(f"eval.planning.tasks: unknown task '{name}' (tasks: {', '.join(TASKS)})")
+        if self.episodes < 1 or self.steps < 1:
+            raise ValueError("eval.planning.episodes and eval.planning.steps must be >= 1")
+
+
+def plan_config(cfg: DictConfig, **overrides) -> PlanConfig:
+    node = OmegaConf.merge(cfg.eval.get("planning") or {}, {k: v for k, v in overrides.items() if v is not None})
+    try:
+        return typed_config(PlanConfig, node, "eval.planning")
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+
+
+def _data(cfg: DictConfig, source: str, lam: LAM):
+    """Feature windows of the environment's dataset at the model's resolution (pusht: the delta action space)."""
+    from zoo.config import load_config
+    from zoo.train import FeatureData
+
+    if cfg.data.get("source") == source and (source != "pusht" or cfg.data.get("action") == "delta"):
+        return FeatureData(cfg, lam)
+    other = load_config([f"data={source}", f"scale={cfg.scale}"]).data
+    other.image_size = cfg.data.image_size  # the frozen encoder fixes the resolution
+    if source == "pusht":
+        other.action = "delta"
+    return FeatureData(OmegaConf.merge(cfg, {"data": other}), lam)
+
+
+def adapt(lam: LAM, cfg: DictConfig, pc: PlanConfig, source: str, device) -> tuple[LatentWorldModel, dict]:
+    """Adapter fit + joint finetuning on the first `adapter.trajectories` training episodes of `source`."""
+    data = _data(cfg, source, lam)
+    train = data.splits.train
+    if train.actions is None:
+        raise ConfigError(f"planning on {source}: its training windows have no actions to fit the adapter to")
+    episodes = np.unique(train.episode)[:pc.adapter.trajectories]
+    idx = np.flatnonzero(np.isin(train.episode, episodes))
+    feats = data.batch("train", idx)
+    actions = torch.as_tensor(train.actions[idx])
+    model = copy.deepcopy(lam).to(device).eval()
+    with torch.no_grad():
+        z = torch.cat([model.latents(model.states(feats[i:i + 32].to(device))).cpu() for i in range(0, len(idx), 32)])
+    torch.manual_seed(cfg.seed)
+    adapter = ActionAdapter(actions.shape[-1], z.shape[-1], pc.adapter.hidden).to(device)
+    mse = fit_adapter(adapter, actions.flatten(0, 1), z.flatten(0, 1), pc.adapter, cfg.seed)
+    from zoo.config import loss_config
+
+    losses = finetune(model, adapter, feats, actions, pc.finetune, loss_config(cfg), cfg.seed)
+    info = {f"planning/adapter_mse_{source}": mse, f"planning/finetune_rec_{source}": losses["rec_loss"],
+            f"planning/finetune_grid_{source}": losses["grid_loss"]}
+    log.info("planning %s: adapter on %d trajectories (%d transitions), mse %.4g; finetuned %d steps, rec %.4g",
+             source, len(episodes), actions.shape[0] * actions.shape[1], mse, pc.finetune.steps, losses["rec_loss"])
+    return LatentWorldModel(model, adapter, pc.cost, pc.pyramid), info
+
+
+def play(task, episode: int, planner: MPPI, cost_for, steps: int) -> dict[str, float]:
+    """One episode of receding-horizon control: plan, execute `replan_every` actions, repeat."""
+    frames, done = [task.reset(episode)], []
+    planner.reset()
+    plan, k = None, 0
+    every = planner.cfg.replan_every
+    for _ in range(steps):
+        if plan is None or k == every:
+            if plan is not None:
+                planner.advance(every)
+            plan, k = planner.plan(lambda a: cost_for(frames, done, a)), 0
+        frames.append(task.step(plan[k].cpu().numpy()))
+        done.append(plan[k].cpu())
+        k += 1
+    return task.result()
+
+
+def model_episodes(task, wm: LatentWorldModel, pc: PlanConfig, episodes: int, seed: int, device) -> list[dict]:
+    c = pc.mppi.context
+
+    def cost_for(frames, done, actions):
+        ctx = np.stack(frames[-c:])
+        acts = torch.stack(done[-(len(ctx) - 1):]) if len(ctx) > 1 else torch.zeros(0, task.action_dim)
+        return wm.cost(ctx, acts[None], actions)
+
+    results = []
+    for e in range(episodes):
+        planner = MPPI(pc.mppi, task.action_dim, seed=seed * 100_003 + e, device=device)
+        task.reset(e)
+        wm.set_goal(task.goal_frame())
+        results.append(play(task, e, planner, cost_for, pc.steps))
+    return results
+
+
+def simulator_episodes(task, pc: PlanConfig, episodes: int) -> list[dict]:
+    """The same MPPI on the true simulator (true-state costs); model-independent, so cached on disk."""
+    key = json.dumps({"v": SIM_CACHE_VERSION, "task": task.key(), "episodes": episodes, "steps": pc.steps,
+                      "mppi": dataclasses.asdict(pc.mppi)}, sort_keys=True, default=str)
+    path = PROJECT_ROOT / ".cache" / "planning" / f"sim-{task.name}-{hashlib.sha256(key.encode()).hexdigest()[:12]}.json"
+    if path.exists():
+        return json.loads(path.read_text())["results"]
+    results = [play(task, e, MPPI(pc.mppi, task.action_dim, seed=e), lambda f, d, a: task.sim_cost(a), pc.steps)
+               for e in range(episodes)]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"key": json.loads(key), "results": results}))
+    tmp.replace(path)  # atomic: concurrent trials may compute the same baseline
+    return results
+
+
+def planning_metrics(lam: LAM, cfg: DictConfig, device, tracker=None, tasks: list[str] | None = None,
+                     episodes: int | None = None, step: int | None = None) -> dict[str, float]:
+    """The whole protocol on a trained LAM; logs planning/* through `tracker` at `step` (default train.steps)."""
+    pc = plan_config(cfg, tasks=tasks, episodes=episodes)
+    values: dict[str, float] = {}
+    successes, sim_successes = [], []
+    models: dict[str, LatentWorldModel] = {}
+    for name in pc.tasks:
+        task = make_task(name, cfg.data, pc.episode_seed)
+        if task.source not in models:
+            models[task.source], info = adapt(lam, cfg, pc, task.source, device)
+            values.update(info)
+        start = time.time()
+        res = model_episodes(task, models[task.source], pc, pc.episodes, int(cfg.seed), device)
+        sim = simulator_episodes(task, pc, pc.episodes)
+        success = 100 * float(np.mean([r["success"] for r in res]))
+        sim_success = 100 * float(np.mean([r["success"] for r in sim]))
+        values[f"planning/success_{name}"] = success
+        values[f"planning/sim_success_{name}"] = sim_success
+        if "coverage" in res[0]:
+            values[f"planning/coverage_{name}"] = 100 * float(np.mean([r["coverage"] for r in res]))
+            values[f"planning/sim_coverage_{name}"] = 100 * float(np.mean([r["coverage"] for r in sim]))
+        successes.append(success)
+        sim_successes.append(sim_success)
+        log.info("planning %s: success %.1f%% (simulator %.1f%%) over %d episodes in %.0f s", name, success,
+                 sim_success, pc.episodes, time.time() - start)
+    values["planning/success"] = float(np.mean(successes))
+    sim_mean = float(np.mean(sim_successes))  # undefined (NaN) when the simulator itself never succeeds
+    values["planning/aggregate_norm"] = 100 * float(np.mean(successes)) / sim_mean if sim_mean > 0 else float("nan")
+    if tracker is not None:
+        tracker.metrics(values, int(cfg.train.steps if step is None else step))
+    return values
+
+
+def main(target: str, tasks: list[str] | None, episodes: int | None, tracking_uri: str | None) -> int:
+    """`zoo plan RUN_ID_OR_CHECKPOINT --task ... --episodes N`: plan with a trained run, log into that run."""
+    from zoo import checkpoint
+    from zoo.config import build_lam
+    from zoo.evaluate import locate
+    from zoo.tracking import MlflowTracker
+    from zoo.train import pick_device
+
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    tracker = MlflowTracker(tracking_uri)
+    path, run_id = locate(target, tracker)
+    state = checkpoint.read_state(path)
+    cfg = OmegaConf.create(state["config"])
+    device = pick_device(cfg.device)
+    lam = build_lam(cfg)
+    checkpoint.load(path, lam)
+    lam.to(device)
+    if run_id:
+        tracker.attach(run_id)
+    else:
+        tracker.start(cfg, f"plan {path.parent.name}/{path.name}")
+    values = planning_metrics(lam, cfg, device, tracker, tasks=tasks, episodes=episodes, step=state.get("step"))
+    if not run_id:
+        tracker.finish("FINISHED")
+    print(f"planned with {path} -> run {tracker.run_id}")
+    for key in sorted(values):
+        print(f"  {key:<34} {values[key]:.5g}")
+    return 0
