@@ -61,6 +61,7 @@ def _parser() -> argparse.ArgumentParser:
     ui.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
     sub.add_parser("data", help="make or inspect datasets (zoo data make|info ...)", add_help=False)
+    sub.add_parser("bench", help="measure and write BENCHMARKS.md (zoo bench efficiency|sweep ...)", add_help=False)
     return parser
 
 
@@ -70,6 +71,10 @@ def main(argv: list[str] | None = None) -> int:
         from zoo.data.cli import main as data_main
 
         return data_main(argv[1:])
+    if argv[:1] == ["bench"]:  # so does the benchmark tool
+        from zoo.bench import main as bench_main
+
+        return bench_main(argv[1:])
     args = _parser().parse_args(argv)
     try:
         if args.command == "list":

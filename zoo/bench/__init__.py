@@ -1,0 +1,60 @@
+"""`zoo bench efficiency|sweep`: measured side by side in one run, written into BENCHMARKS.md."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from registry import ConfigError
+from zoo import PROJECT_ROOT
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="zoo bench", description=__doc__)
+    sub = parser.add_subparsers(dest="bench", required=True)
+    eff = sub.add_parser("efficiency", help="paper Tab. 15: params, GFLOPs, peak memory, frames/s per row")
+    eff.add_argument("--scale", default="paper", choices=["paper", "cpu", "tiny"])
+    eff.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    eff.add_argument("--rounds", type=int, default=3, help="timed steps per model, interleaved (default 3)")
+    eff.add_argument("--warmup", type=int, default=1, help="untimed rounds first (default 1)")
+    eff.add_argument("--presets", nargs="+", help="a subset of the rows (default: all six)")
+    eff.add_argument("--bf16", action="store_true", help="bf16 autocast (CUDA only; the paper is FP32)")
+    eff.add_argument("--compile", action="store_true", help="torch.compile each model")
+    sw = sub.add_parser("sweep", help="sweep efficiency, Ray + MLflow overhead, scaling, feature-cache speedup")
+    sw.add_argument("--steps", type=int, default=600, help="training steps per trial (default 600)")
+    sw.add_argument("--repeats", type=int, default=3, help="cache epochs of each kind (default 3)")
+    for p in (eff, sw):
+        p.add_argument("--out", type=Path, default=PROJECT_ROOT / "BENCHMARKS.md", help="the Markdown file to update")
+        p.add_argument("--no-write", action="store_true", help="print only")
+    return parser
+
+
+def main(argv: list[str]) -> int:
+    from zoo.bench.report import write_section
+
+    args = _parser().parse_args(argv)
+    try:
+        if args.bench == "efficiency":
+            from zoo.bench import efficiency
+
+            if args.rounds < 1 or args.warmup < 0:
+                raise ConfigError("bench efficiency: --rounds must be >= 1 and --warmup >= 0")
+            rows = efficiency.measure(args.scale, args.device, args.presets or efficiency.ROWS, args.rounds,
+                                      args.warmup, bf16=args.bf16, compile=args.compile)
+            body = efficiency.report(rows, args.scale, args.device, args.rounds, args.bf16, args.compile)
+            section = f"Efficiency (paper Tab. 15), scale={args.scale}, device={args.device}"
+        else:
+            from zoo.bench import sweep
+
+            if args.steps < 1 or args.repeats < 1:
+                raise ConfigError("bench sweep: --steps and --repeats must be >= 1")
+            result = sweep.measure(args.steps, args.repeats)
+            body, section = sweep.report(result), "Sweep throughput and the feature cache"
+    except ConfigError as err:
+        print(f"zoo: error: {err}", file=sys.stderr)
+        return 2
+    print(body)
+    if not args.no_write:
+        write_section(args.out, section, body)
+        print(f"\nwritten to {args.out}")
+    return 0
