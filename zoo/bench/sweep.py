@@ -71,15 +71,15 @@ def direct_times(steps: int, root: Path, log=print) -> list[float]:
     return out
 
 
-def cache_epochs(repeats: int = 3, threads: int = 1) -> dict[str, float]:
-    """Best-of-`repeats` seconds of one epoch over the cpu scale's training windows, three ways, interleaved."""
+def cache_epochs(repeats: int = 3, threads: int = 1, scale: str = "cpu") -> dict[str, float]:
+    """Best-of-`repeats` seconds of one epoch over the scale's training windows, three ways, interleaved."""
     from zoo.config import build_lam, load_config
     from zoo.train import FeatureData
 
     previous = torch.get_num_threads()
     torch.set_num_threads(threads)  # as in a trial
     try:
-        cfg = load_config(["scale=cpu"])
+        cfg = load_config([f"scale={scale}"])
         lam = build_lam(cfg)
         data = FeatureData(cfg, lam)
         windows = data.splits.train

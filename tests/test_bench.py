@@ -1,0 +1,78 @@
+"""The benchmark code's structure and exactness (never its timings): rows and columns, FLOP counts, the report file."""
+import pytest
+import torch
+from torch import nn
+
+from zoo.bench import efficiency, main
+from zoo.bench.report import HEADER, write_section
+from zoo.metrics.efficiency import flop_counter
+
+
+def test_tiny_efficiency_bench_has_every_row_and_column(tiny):
+    from components.losses import LossConfig, lam_loss
+    from zoo.config import build_lam
+
+    rows = efficiency.measure("tiny", rounds=2, warmup=0, log=lambda _: None)
+    assert [r.preset for r in rows] == list(efficiency.ROWS)
+    for r in rows:
+        assert len(r.step_s) == 2 and r.frames == 16 and r.frames_per_s > 0 and r.peak_mb > 0 and r.gflops_lam > 0
+    # the bench's count is the LAM's forward + loss + backward on the encoder's features, per frame
+    cfg = tiny("preset=act_lam", "dims.frames=16")
+    torch.manual_seed(0)
+    lam = build_lam(cfg)
+    f = torch.randn(1, 16, cfg.dims.grid**2, cfg.dims.feat)
+    with flop_counter() as count:
+        lam_loss(lam(f), LossConfig())[0].backward()
+    act = rows[-1]
+    assert act.preset == "act_lam" and act.gflops_lam == pytest.approx(count.get_total_flops() / 16 / 1e9)
+    assert act.params == sum(lam.part_params(trainable_only=True).values())
+    table = efficiency.table(rows).splitlines()
+    assert len(table) == 2 + len(rows) and all(line.count("|") == 16 for line in table)
+    assert table[-1].startswith("| act_lam |") and " 1.00 | 1.00 |" in table[-1]  # act_lam's ratios to itself
+    assert len(efficiency.targets(rows, "paper")) == 3 and len(efficiency.targets(rows, "tiny")) == 2
+
+
+def test_bench_flop_counts_are_exact_for_linear_and_attention():
+    layer, x = nn.Linear(24, 10), torch.randn(8, 24, requires_grad=True)
+    with flop_counter() as count:
+        layer(x).sum().backward()
+    assert count.get_total_flops() == 3 * 2 * 8 * 24 * 10  # forward, grad input, grad weight
+    q, k, v = (torch.randn(1, 2, 6, 8, requires_grad=True) for _ in range(3))
+    with flop_counter() as count:
+        nn.functional.scaled_dot_product_attention(q, k, v)
+    assert count.get_total_flops() == 2 * 2 * 6 * 6 * (8 + 8)  # QK^T and AV
+
+
+def test_dinov2_base_count_matches_the_vit_b_formula():
+    pytest.importorskip("transformers")
+    n, d, layers = 257, 768, 12  # 16x16 patches + CLS at 224x224, ViT-B
+    per_layer = 2 * n * d * d * (3 + 1 + 8) + 2 * 2 * n * n * d  # qkv, out, MLP x4; QK^T and AV
+    patch_embed = 2 * 256 * d * 3 * 14 * 14
+    assert efficiency.dinov2_base_gflops() == pytest.approx((layers * per_layer + patch_embed) / 1e9, rel=1e-9)
+
+
+def test_write_section_replaces_only_its_own_section(tmp_path):
+    path = tmp_path / "BENCHMARKS.md"
+    write_section(path, "A", "first")
+    write_section(path, "B", "| x |\n|---|")
+    write_section(path, "A", "second")
+    text = path.read_text()
+    assert text.startswith(HEADER.strip().splitlines()[0])
+    assert text.count("## A") == 1 and "second" in text and "first" not in text
+    assert text.index("## A") < text.index("## B") and "| x |" in text
+
+
+def test_cache_bench_reads_the_same_values_three_ways():
+    from zoo.bench.sweep import cache_epochs
+
+    out = cache_epochs(repeats=1, scale="tiny")
+    assert set(out) == {"cached", "cached, numpy read (before)", "re-encoding", "frames"}
+    assert all(v > 0 for v in out.values())
+
+
+def test_bad_bench_arguments_are_one_line_errors(capsys):
+    assert main(["efficiency", "--rounds", "0", "--no-write"]) == 2
+    assert "--rounds must be >= 1" in capsys.readouterr().err
+    assert main(["efficiency", "--scale", "tiny", "--presets", "act_lamm", "--no-write"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "act_lamm" in err and "act_lam" in err
