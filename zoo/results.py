@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import re
 import tempfile
 from pathlib import Path
@@ -17,6 +18,7 @@ from registry import ConfigError, closest
 from zoo.sweep.spec import SWEEPS_DIR
 from zoo.tracking import resolve_uri
 
+os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # no tqdm bars per downloaded file
 RUN_ID = re.compile(r"^[0-9a-f]{32}$")
 PARAM = re.compile(r"(\S+?)=(.+?)(?=\s+\S+?=|$)")  # "fdm=at loss.lambda_v=0.1 seed=1" -> key/value pairs
 
@@ -68,17 +70,17 @@ def child_runs(client, parent_id: str, row_keys: list[str] | None = None) -> pd.
 
 def known_sweeps(client) -> list[str]:
     files = {p.stem for p in SWEEPS_DIR.glob("*.yaml")}
-    stored = {r.data.tags["zoo.sweep"] for r in _parents(client, None)}
+    stored = {r.data.tags["zoo.sweep"] for r in sweep_parents(client, None)}
     return sorted(files | stored)
 
 
-def _parents(client, name: str | None) -> list:
+def sweep_parents(client, name: str | None) -> list:
     experiments = [e.experiment_id for e in client.search_experiments()]
     query = "tags.`zoo.role` = 'parent'" + (f" and tags.`zoo.sweep` = '{name}'" if name else "")
     return client.search_runs(experiments, query, order_by=["attributes.start_time DESC"], max_results=1000)
 
 
-def _logged_spec(client, run_id: str) -> dict | None:
+def logged_spec(client, run_id: str) -> dict | None:
     with tempfile.TemporaryDirectory() as tmp:
         try:
             return json.loads(Path(client.download_artifacts(run_id, "sweep.json", tmp)).read_text())
@@ -111,7 +113,7 @@ def open_sweep(target: str, tracking_uri: str | None = None) -> SweepRuns:
     else:
         path = Path(target)
         name = _spec_name(path) if path.suffix in (".yaml", ".yml") and path.is_file() else target
-        found = _parents(client, name)
+        found = sweep_parents(client, name)
         if not found:
             known = known_sweeps(client)
             if name in known:
@@ -120,7 +122,7 @@ def open_sweep(target: str, tracking_uri: str | None = None) -> SweepRuns:
             raise ConfigError(f"unknown sweep '{target}': {closest(target, known)}")
         parent = found[0]
     name = parent.data.tags.get("zoo.sweep", "")
-    spec = _logged_spec(client, parent.info.run_id) or _file_spec(name)
+    spec = logged_spec(client, parent.info.run_id) or _file_spec(name)
     rows = (spec.get("report") or {}).get("rows") or None
     return SweepRuns(uri, parent, spec, child_runs(client, parent.info.run_id, rows))
 

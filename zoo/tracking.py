@@ -61,8 +61,17 @@ def init_store(uri: str, experiment: str = EXPERIMENT) -> str:
 
 
 def flatten(cfg: DictConfig) -> dict[str, str]:
-    """The resolved config as MLflow params: dotted keys, values as strings (MLflow caps them at 6000 chars)."""
+    """The resolved config as MLflow params: dotted keys, values as strings (MLflow caps them at 6000 chars).
+
+    A component's sizes are logged as they apply at the run's scale (`fdm.depth`), not per scale, so runs compare
+    on what was built."""
+    from zoo.config import MODEL_SLOTS, component_node
+
     out: dict[str, str] = {}
+    container = OmegaConf.to_container(cfg, resolve=True)
+    for slot in MODEL_SLOTS:
+        if slot in cfg:
+            container[slot] = OmegaConf.to_container(component_node(cfg, slot), resolve=True)
 
     def walk(node, prefix):
         if isinstance(node, dict):
@@ -71,7 +80,7 @@ def flatten(cfg: DictConfig) -> dict[str, str]:
         else:
             out[prefix[:-1]] = str(node)[:6000]
 
-    walk(OmegaConf.to_container(cfg, resolve=True), "")
+    walk(container, "")
     return out
 
 

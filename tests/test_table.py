@@ -1,0 +1,112 @@
+"""`zoo table`: golden tables from a store filled with known numbers, target resolution, errors."""
+import io
+
+import pandas as pd
+import pytest
+
+from registry import ConfigError
+from zoo.cli import main as zoo
+from zoo.results import open_sweep, row_label
+
+TRIALS = {
+    "fdm=add seed=0": {"util/U_1": 10.0, "util/U_8": 1.0, "probe/mse": 0.3, "val/rec_loss": 2.0},
+    "fdm=add seed=1": {"util/U_1": 14.0, "util/U_8": 3.0, "probe/mse": 0.5, "val/rec_loss": 2.0},
+    "fdm=at seed=0": {"util/U_1": 20.0, "util/U_8": 5.0, "probe/mse": 0.5, "val/rec_loss": 2.0},
+    "fdm=at seed=1": {"util/U_1": 22.0, "util/U_8": 7.0, "probe/mse": 0.7, "val/rec_loss": 2.0},
+    "fdm=concat seed=0": {"util/U_1": 5.0, "probe/mse": 0.9, "val/rec_loss": 2.0},
+}
+REPORT = {"table": "utilization", "metrics": ["util/U@1", "util/U@8", "probe/mse"]}
+
+GOLDEN_MD = """\
+| fdm | util/U@1 ↑ | util/U@8 ↑ | probe/mse ↓ |
+|---|---|---|---|
+| add | 12.000 ± 2.828 | 2.000 ± 1.414 | **0.400 ± 0.141** |
+| at | **21.000 ± 1.414** | **6.000 ± 1.414** | 0.600 ± 0.141 |
+| concat | 5.000 | – | 0.900 |"""
+
+GOLDEN_LATEX = r"""\begin{tabular}{lccc}
+\toprule
+fdm & util/U@1 $\uparrow$ & util/U@8 $\uparrow$ & probe/mse $\downarrow$ \\
+\midrule
+add & $12.000 \pm 2.828$ & $2.000 \pm 1.414$ & $\mathbf{0.400 \pm 0.141}$ \\
+at & $\mathbf{21.000 \pm 1.414}$ & $\mathbf{6.000 \pm 1.414}$ & $0.600 \pm 0.141$ \\
+concat & $5.000$ & – & $0.900$ \\
+\bottomrule
+\end{tabular}"""
+
+
+def _table(capsys, *args):
+    assert zoo(["table", *args]) == 0
+    return capsys.readouterr().out
+
+
+def test_golden_markdown_latex_csv(fake_sweep, capsys, tmp_path):
+    uri, parent, _ = fake_sweep("golden", TRIALS, REPORT)
+    out = _table(capsys, "golden", "--tracking-uri", uri)
+    assert out == f"golden (utilization)\n\n{GOLDEN_MD}\n"
+    assert GOLDEN_LATEX in _table(capsys, "golden", "--tracking-uri", uri, "--format", "latex")
+
+    csv = pd.read_csv(io.StringIO(_table(capsys, "golden", "--tracking-uri", uri, "--format", "csv")),
+                      index_col="fdm")
+    assert list(csv.index) == ["add", "at", "concat"]
+    assert csv.loc["add", "util/U@1_mean"] == pytest.approx(12.0)
+    assert csv.loc["add", "util/U@1_std"] == pytest.approx(2 ** 1.5)
+    assert csv.loc["at", "util/U@8_n"] == 2 and csv.loc["concat", "util/U@1_n"] == 1
+    assert pd.isna(csv.loc["concat", "util/U@8_mean"])
+    assert csv.loc["add", "best"] == "probe/mse" and csv.loc["at", "best"] == "util/U@1 util/U@8"
+
+    # --out infers the format from its suffix; every table is logged to the parent run.
+    out_file = tmp_path / "t.tex"
+    _table(capsys, "golden", "--tracking-uri", uri, "--out", str(out_file))
+    assert out_file.read_text().strip() == GOLDEN_LATEX
+    import mlflow
+
+    logged = sorted(a.path for a in mlflow.MlflowClient(uri).list_artifacts(parent, "tables"))
+    assert logged == ["tables/golden.csv", "tables/golden.md", "tables/golden.tex"]
+
+
+def test_metrics_option_and_lower_is_better(fake_sweep, capsys):
+    uri, _, _ = fake_sweep("pick", TRIALS, REPORT)
+    out = _table(capsys, "pick", "--tracking-uri", uri, "--metrics", "probe/mse")
+    assert "| fdm | probe/mse ↓ |" in out and "| add | **0.400 ± 0.141** |" in out and "U@1" not in out
+
+
+def test_sweep_by_name_file_or_parent_id_newest_first(fake_sweep, tmp_path):
+    uri, first, _ = fake_sweep("again", TRIALS, REPORT)
+    _, newest, _ = fake_sweep("again", {"fdm=at seed=0": {"util/U_1": 1.0}}, REPORT)
+    assert open_sweep("again", uri).parent_id == newest
+    assert len(open_sweep(first, uri).runs) == len(TRIALS)
+    spec_file = tmp_path / "whatever.yaml"
+    spec_file.write_text("name: again\n")
+    assert open_sweep(str(spec_file), uri).parent_id == newest
+
+
+def test_unknown_sweep_lists_known_ones(fake_sweep, capsys):
+    uri, parent, ids = fake_sweep("stored_only", TRIALS, REPORT)
+    with pytest.raises(ConfigError, match=r"unknown sweep 'stored_onyl': did you mean 'stored_only'\? available: "
+                                          r".*fdm_conditioning.*stored_only"):
+        open_sweep("stored_onyl", uri)
+    with pytest.raises(ConfigError, match="has no runs in .*run `zoo sweep mismatch` first"):
+        open_sweep("mismatch", uri)
+    with pytest.raises(ConfigError, match="not a sweep's parent run"):
+        open_sweep(ids["fdm=add seed=0"], uri)
+    capsys.readouterr()
+    assert zoo(["table", "nope", "--tracking-uri", uri]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("zoo: error: unknown sweep 'nope'") and err.count("\n") == 1
+
+
+def test_missing_metrics_name_what_was_logged(fake_sweep):
+    uri, _, _ = fake_sweep("few", TRIALS, {"metrics": ["planning/success"]})
+    with pytest.raises(ConfigError, match=r"none of the metrics planning/success .*logged: probe/mse, util/U_1"):
+        from zoo.table import sweep_table
+
+        sweep_table(open_sweep("few", uri))
+
+
+def test_row_labels_drop_the_seed_and_keep_spaced_values():
+    assert row_label("fdm=at seed=1") == "fdm=at"
+    assert row_label('eval.metrics=["util", "probe"] seed=0 loss.lambda_v=0.1') == \
+        'eval.metrics=["util", "probe"] loss.lambda_v=0.1'
+    assert row_label("preset=act_lam seed=2 fdm=at", keys=["preset"]) == "preset=act_lam"
+    assert row_label("seed=0") == "(base)"

@@ -1,0 +1,259 @@
+"""`zoo report SWEEP`: one self-contained HTML page (figures inlined as PNG) of a sweep, logged to its parent run.
+
+Sections: the ablation table; the reconstruction-action mismatch (rank correlations across trials between
+`val/rec_loss` and each action metric, with scatter plots and a plain verdict); the validation curves of paper
+Fig. 1; utilization against horizon; the singular-value spectra; the attention heatmaps.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+from scipy import stats
+
+from zoo import PROJECT_ROOT
+from zoo.metrics.common import figure_png, new_figure
+from zoo.results import SweepRuns, open_sweep
+from zoo.table import FORMATS, higher_is_better, sweep_table, title
+
+REC = "val/rec_loss"
+CURVES = ("val/rec_loss", "val/grid_loss", "val/action_loss")
+# Action-quality metrics, as logged (zoo.tracking.metric_key): probes, utilization, rollout beyond one step (a
+# one-step rollout is the reconstruction itself), planning.
+ACTION_METRIC = re.compile(r"^(probe/(\w+/)?mse|util/U_\d+|rollout/mse_([2-9]|\d\d+)"
+                           r"|planning/(success|aggregate|coverage)\S*)$")
+ALIGNED, INVERTED, MIN_TRIALS = 0.5, -0.5, 4
+
+
+def mismatch(runs: pd.DataFrame) -> pd.DataFrame:
+    """Spearman and Kendall rank correlations across trials between val/rec_loss and each action metric.
+
+    `alignment` is the Spearman rho signed so that +1 means better reconstruction always goes with better actions
+    (rec_loss is lower-better; an action metric may be higher-better). The paper claims it is weak or negative.
+    """
+    rows = []
+    if REC not in runs:
+        return pd.DataFrame(rows)
+    for metric in sorted(c for c in runs.columns if ACTION_METRIC.match(c)):
+        pair = runs[[REC, metric]].dropna()
+        n = len(pair)
+        if n < 3 or pair[REC].nunique() < 2 or pair[metric].nunique() < 2:
+            continue
+        rho, p_rho = stats.spearmanr(pair[REC], pair[metric])
+        tau, p_tau = stats.kendalltau(pair[REC], pair[metric])
+        alignment = -rho if higher_is_better(metric) else rho
+        rows.append({"metric": metric, "n": n, "spearman": rho, "spearman_p": p_rho, "kendall": tau,
+                     "kendall_p": p_tau, "alignment": alignment, "verdict": verdict(alignment, n)})
+    return pd.DataFrame(rows)
+
+
+def verdict(alignment: float, n: int) -> str:
+    if n < MIN_TRIALS:
+        return "too few trials to tell"
+    if alignment >= ALIGNED:
+        return "aligned: better reconstruction goes with better actions (the claim does not hold)"
+    if alignment <= INVERTED:
+        return "inverted: better reconstruction goes with worse actions (the claim holds)"
+    return "weak: reconstruction says little about action quality (the claim holds)"
+
+
+def conclusion(table: pd.DataFrame) -> str:
+    decided = table[table["n"] >= MIN_TRIALS] if len(table) else table
+    if not len(decided):
+        return (f"Not enough data to test the paper's claim: it needs val/rec_loss and at least one action metric on "
+                f"{MIN_TRIALS} or more trials.")
+    holds = decided[decided["alignment"] < ALIGNED]
+    few = " With fewer than 10 trials, read these as indicative." if decided["n"].max() < 10 else ""
+    if len(holds) == len(decided):
+        return (f"The paper's claim holds on this sweep: for all {len(decided)} action metrics, a lower "
+                f"reconstruction loss does not reliably mean better actions (Spearman alignment < {ALIGNED}).{few}")
+    if not len(holds):
+        return (f"The paper's claim does not hold on this sweep: for all {len(decided)} action metrics, better "
+                f"reconstruction goes with better actions (Spearman alignment >= {ALIGNED}).{few}")
+    return (f"The paper's claim holds for {len(holds)} of {len(decided)} action metrics "
+            f"({', '.join(holds['metric'])}) and not for the others.{few}")
+
+
+# ------------------------------------------------------------------------------------------------------------ figures
+def _colours(configs) -> dict[str, object]:
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10"]
+    return {c: cmap(i % 10) for i, c in enumerate(dict.fromkeys(configs))}
+
+
+def scatter_figure(runs: pd.DataFrame, metrics: list[str], table: pd.DataFrame) -> bytes:
+    fig = new_figure(3.6 * len(metrics), 3.2)
+    colours = _colours(runs["config"])
+    for i, metric in enumerate(metrics):
+        ax = fig.add_subplot(1, len(metrics), i + 1)
+        for config, group in runs.groupby("config", sort=False):
+            ax.scatter(group[REC], group[metric], color=colours[config], label=config, s=22)
+        row = table[table["metric"] == metric].iloc[0]
+        ax.set_title(f"{metric}\nSpearman {row.spearman:+.2f}, Kendall {row.kendall:+.2f}", fontsize=9)
+        ax.set_xlabel(REC)
+        ax.grid(alpha=0.3)
+    fig.axes[0].legend(fontsize=7)
+    return figure_png(fig)
+
+
+def curves_figure(histories: dict[str, dict[str, list[tuple[int, float]]]], runs: pd.DataFrame) -> bytes:
+    """Paper Fig. 1: reconstruction, grid and action losses against step, one line per trial, a colour per model."""
+    fig = new_figure(11, 3.2)
+    colours = _colours(runs["config"])
+    for i, key in enumerate(CURVES):
+        ax = fig.add_subplot(1, len(CURVES), i + 1)
+        for _, r in runs.iterrows():
+            points = histories.get(r.run_id, {}).get(key)
+            if points:
+                steps, values = zip(*points)
+                first = not any(line.get_label() == r.config for line in ax.lines)
+                ax.plot(steps, values, color=colours[r.config], label=r.config if first else "_", lw=1.2)
+        ax.set_title(key)
+        ax.set_xlabel("step")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    fig.axes[0].legend(fontsize=7)
+    return figure_png(fig)
+
+
+def utilization_figure(runs: pd.DataFrame) -> bytes | None:
+    """Paper's utilization figure: U(h) against horizon h, mean ± std over seeds per configuration."""
+    keys = sorted((c for c in runs.columns if re.fullmatch(r"util/U_\d+", c)), key=lambda c: int(c.split("_")[-1]))
+    if not keys:
+        return None
+    horizons = [int(k.split("_")[-1]) for k in keys]
+    fig = new_figure(5.5, 3.6)
+    ax = fig.add_subplot()
+    for config, group in runs.groupby("config", sort=False):
+        ax.errorbar(horizons, group[keys].mean(), yerr=group[keys].std(ddof=1).fillna(0), marker="o", capsize=3,
+                    label=config)
+    ax.axhline(0, color="grey", lw=0.8)
+    ax.set_xlabel("horizon h (autoregressive steps)")
+    ax.set_ylabel("U(h) %")
+    ax.set_xticks(horizons)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return figure_png(fig)
+
+
+# ------------------------------------------------------------------------------------------------------------ reading
+def _histories(client, runs: pd.DataFrame) -> dict[str, dict[str, list[tuple[int, float]]]]:
+    return {r: {k: sorted((m.step, m.value) for m in client.get_metric_history(r, k)) for k in CURVES}
+            for r in runs["run_id"]}
+
+
+def _child_figures(client, runs: pd.DataFrame, name: str) -> dict[str, bytes]:
+    """One logged figure (figures/<name>) per configuration: its first seed that has it."""
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for _, r in runs.iterrows():
+            if r.config in out:
+                continue
+            try:
+                path = client.download_artifacts(r.run_id, f"figures/{name}", tmp)
+            except Exception:  # this trial did not log the figure
+                continue
+            out[r.config] = Path(path).read_bytes()
+            Path(path).unlink()
+    return out
+
+
+# ------------------------------------------------------------------------------------------------------------- HTML
+def _img(png: bytes, alt: str) -> str:
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode()}">'
+
+
+def _section(anchor: str, heading: str, body: str) -> str:
+    return f'<section id="{anchor}"><h2>{html.escape(heading)}</h2>{body}</section>'
+
+
+def _missing(what: str, fix: str) -> str:
+    return f'<p class="missing">No trial of this sweep logged {html.escape(what)}. {html.escape(fix)}</p>'
+
+
+def _mismatch_html(table: pd.DataFrame, runs: pd.DataFrame) -> str:
+    if not len(table):
+        return _missing(f"{REC} together with an action metric (probe, util, rollout, planning) on 3+ trials",
+                        "Add them to eval.metrics and run more trials.")
+    cols = ["metric", "n", "spearman", "spearman_p", "kendall", "kendall_p", "alignment", "verdict"]
+    shown = table[cols].to_html(index=False, float_format=lambda v: f"{v:+.3f}", classes="mismatch", border=0)
+    return (f'<p class="verdict"><b>{html.escape(conclusion(table))}</b></p>'
+            f"<p>Each point is one trial (final values). alignment = Spearman rho signed so that +1 means a lower "
+            f"{REC} always goes with better actions; aligned at ≥ {ALIGNED}, inverted at ≤ {INVERTED}.</p>"
+            f"{shown}{_img(scatter_figure(runs, list(table['metric']), table), 'mismatch scatter plots')}")
+
+
+def _figures_html(figures: dict[str, bytes], what: str) -> str:
+    return "".join(f"<figure>{_img(png, f'{what} {config}')}<figcaption>{html.escape(config)}</figcaption></figure>"
+                   for config, png in figures.items())
+
+
+STYLE = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:1em 0}td,th{padding:.3em .7em;border-bottom:1px solid #ddd;text-align:right}
+td:first-child,th:first-child,td:last-child{text-align:left}img{max-width:100%}figure{display:inline-block;margin:.5em}
+.missing{color:#a60}.verdict{font-size:1.1em}code{background:#f4f4f4;padding:0 .2em}"""
+
+
+def build(sweep: SweepRuns, client) -> str:
+    runs = sweep.runs
+    parent = sweep.parent
+    table = mismatch(runs)
+    curves = _histories(client, runs)
+    util = utilization_figure(runs)
+    spectra = _child_figures(client, runs, "spectrum.png")
+    attention = _child_figures(client, runs, "attention.png")
+    has_curves = any(points for h in curves.values() for points in h.values())
+    finished = (runs["status"] == "FINISHED").sum()
+    started = time.strftime("%Y-%m-%d %H:%M", time.localtime(parent.info.start_time / 1000))
+    sections = [
+        _section("table", f"Table: {title(sweep)}",
+                 f"<p>Mean ± std over seeds; best per column in bold; ↑/↓: higher/lower is better.</p>"
+                 f"{sweep_table(sweep, 'html')}"),
+        _section("mismatch", "Reconstruction-action mismatch", _mismatch_html(table, runs)),
+        _section("curves", "Validation curves (paper Fig. 1)",
+                 _img(curves_figure(curves, runs), "validation curves") if has_curves else
+                 _missing("validation losses", "Set train.val_every below train.steps.")),
+        _section("utilization", "Utilization against horizon",
+                 _img(util, "utilization against horizon") if util else
+                 _missing("util/U@h", "Add util to eval.metrics.")),
+        _section("spectra", "Singular-value spectra of the latent actions",
+                 _figures_html(spectra, "spectrum") if spectra else
+                 _missing("spectrum figures", "Add spectrum to eval.metrics.")),
+        _section("attention", "Attention heatmaps (AQ-IDM action queries over patches)",
+                 _figures_html(attention, "attention") if attention else
+                 _missing("attention heatmaps", "Add attention to eval.metrics (AQ-IDM only).")),
+    ]
+    head = (f"<h1>Sweep {html.escape(sweep.name)}</h1><p>{html.escape(sweep.spec.get('description') or '')}</p>"
+            f"<p>Parent run <code>{sweep.parent_id}</code> in <code>{html.escape(sweep.uri)}</code>, started "
+            f"{started}; {finished} of {len(runs)} trials finished.</p>")
+    return (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>LAM Zoo: {html.escape(sweep.name)}'
+            f"</title><style>{STYLE}</style></head><body>{head}{''.join(sections)}</body></html>")
+
+
+def main(target: str, out: str | None, tracking_uri: str | None) -> int:
+    import mlflow
+
+    sweep = open_sweep(target, tracking_uri)
+    client = mlflow.MlflowClient(sweep.uri)
+    page = build(sweep, client)
+    path = Path(out) if out else PROJECT_ROOT / "reports" / f"{sweep.name}.html"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(page)
+    client.log_text(sweep.parent_id, page, f"report/{sweep.name}{FORMATS['html']}")
+    table = mismatch(sweep.runs)
+    print(f"report of sweep {sweep.name} ({len(sweep.runs)} trials): {path}")
+    print(conclusion(table))
+    if len(table):
+        print(table[["metric", "n", "spearman", "kendall", "alignment"]].to_string(index=False,
+                                                                                   float_format="%+.3f"))
+    print(f"logged to parent run {sweep.parent_id} as report/{sweep.name}.html", file=sys.stderr)
+    return 0
+
+

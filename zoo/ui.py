@@ -1,0 +1,113 @@
+"""`zoo ui`: the MLflow UI on the project's store, bound to 127.0.0.1, opened on the latest sweep.
+
+Each sweep gets a saved view of its experiment (an MLflow "shared view state", stored as the experiment tag
+`mlflow.sharedViewState.<sweep>`): its trials filtered by `tags.zoo.sweep`, grouped by the components the sweep
+varies (group means shown), with its report metrics as columns. The printed URLs open that view and the
+side-by-side comparison of the latest sweep's trials.
+"""
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+import urllib.parse
+import urllib.request
+
+from zoo.results import child_runs, logged_spec, sweep_parents, trial_params
+from zoo.tracking import artifact_root, init_store, metric_key, resolve_uri
+
+VIEW_TAG = "mlflow.sharedViewState."
+TAGGED = {"data": "dataset", **{k: k for k in ("preset", "idm", "fdm", "processor", "scale")}}  # grid key -> tag
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+def view_state(sweep: str, names: list[str], metrics: list[str], grouped: bool = True) -> dict:
+    """The runs-table view of one sweep: filtered to it, grouped by what its trials vary, metrics as columns."""
+    keys = list(dict.fromkeys(k for n in names for k in trial_params(n) if k != "seed"))
+    columns = ["attributes.`Run Name`", "attributes.`Created`", "attributes.`Duration`"]
+    columns += [f"tags.`{TAGGED[k]}`" if k in TAGGED else f"params.`{k}`" for k in keys] + ["tags.`seed`"]
+    columns += [f"metrics.`{metric_key(m)}`" for m in dict.fromkeys([*metrics, "val/rec_loss"])]
+    state = {"searchFilter": f"tags.`zoo.sweep` = '{sweep}'", "orderByKey": "attributes.start_time",
+             "orderByAsc": True, "selectedColumns": columns}
+    if grouped and keys:
+        state["groupBy"] = {"aggregateFunction": "average", "groupByKeys": [
+            {"mode": "tag", "groupByData": TAGGED[k]} if k in TAGGED else {"mode": "param", "groupByData": k}
+            for k in keys]}
+    return state
+
+def save_view(client, parent) -> str:
+    """Write the sweep's view onto its experiment; returns the view's share key (the sweep name)."""
+
+    sweep = parent.data.tags["zoo.sweep"]
+    spec = logged_spec(client, parent.info.run_id) or {}
+    names = list(child_runs(client, parent.info.run_id)["name"])
+    state = view_state(sweep, names, (spec.get("report") or {}).get("metrics") or [], not spec.get("search"))
+    client.set_experiment_tag(parent.info.experiment_id, VIEW_TAG + sweep, json.dumps(state))
+    return sweep
+
+def urls(base: str, client) -> list[tuple[str, str]]:
+    """(what, URL) of the latest sweep's saved view and of its trials side by side; the home page if none."""
+    parents = sweep_parents(client, None)
+    if not parents:
+        return [("no sweep in this store yet; the UI", f"{base}/#/experiments")]
+    latest = {}
+    for p in parents:  # newest first: keep each sweep's latest parent
+        latest.setdefault(p.data.tags["zoo.sweep"], p)
+    for p in latest.values():
+        save_view(client, p)
+    parent = parents[0]
+    exp, sweep = parent.info.experiment_id, parent.data.tags["zoo.sweep"]
+    query = urllib.parse.urlencode({"viewStateShareKey": sweep, "workflowType": "machine_learning"})
+    ids = list(child_runs(client, parent.info.run_id)["run_id"])
+    compact = {"separators": (",", ":")}
+    compare = urllib.parse.urlencode({"runs": json.dumps(ids, **compact), "experiments": json.dumps([exp], **compact)})
+    return [(f"sweep {sweep}: trials grouped by component", f"{base}/#/experiments/{exp}/runs?{query}"),
+            (f"sweep {sweep}: trials side by side", f"{base}/#/compare-runs?{compare}")]
+
+def wait_until_up(url: str, server: subprocess.Popen, timeout: float = 120) -> bool:
+    deadline = time.time() + timeout
+    while time.time() < deadline and server.poll() is None:
+        try:
+            with urllib.request.urlopen(f"{url}/health", timeout=2):
+                return True
+        except OSError:
+            time.sleep(0.5)
+    return False
+
+def main(port: int = 0, tracking_uri: str | None = None) -> int:
+    import mlflow
+
+    uri = resolve_uri(tracking_uri)
+    init_store(uri)
+    port = port or free_port()
+    base = f"http://127.0.0.1:{port}"
+    cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", "127.0.0.1", "--port", str(port),
+           "--workers", "1"]
+    if artifact_root(uri):
+        cmd += ["--default-artifact-root", artifact_root(uri)]
+    print(f"[ui] MLflow UI on {uri}, starting at {base} (Ctrl-C stops it)", flush=True)
+    server = subprocess.Popen(cmd)
+    try:
+        if not wait_until_up(base, server):
+            print(f"zoo: error: the MLflow UI did not start on port {port} (is it taken? pass --port)", file=sys.stderr)
+            return 1
+        for what, url in urls(base, mlflow.MlflowClient(uri)):
+            print(f"[ui] {what}:\n  {url}", flush=True)
+        print("[ui] in any view: filter with tags.`zoo.sweep` = '<sweep>', group by a tag (fdm, idm, preset)",
+              flush=True)
+        return server.wait()
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        if server.poll() is None:
+            server.terminate()
+            try:
+                server.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                server.kill()
+
