@@ -20,6 +20,7 @@ def _parser() -> argparse.ArgumentParser:
     eff.add_argument("--presets", nargs="+", help="a subset of the rows (default: all six)")
     eff.add_argument("--bf16", action="store_true", help="bf16 autocast (CUDA only; the paper is FP32)")
     eff.add_argument("--compile", action="store_true", help="torch.compile each model")
+    eff.add_argument("--profile", action="store_true", help="instead: profile act_lam's training step at --scale")
     sw = sub.add_parser("sweep", help="sweep efficiency, Ray + MLflow overhead, scaling, feature-cache speedup")
     sw.add_argument("--steps", type=int, default=600, help="training steps per trial (default 600)")
     sw.add_argument("--repeats", type=int, default=3, help="cache epochs of each kind (default 3)")
@@ -37,12 +38,16 @@ def main(argv: list[str]) -> int:
         if args.bench == "efficiency":
             from zoo.bench import efficiency
 
-            if args.rounds < 1 or args.warmup < 0:
+            if args.profile:
+                body = efficiency.profile_report(efficiency.training_profile(args.scale))
+                section = f"Training step profile, scale={args.scale}"
+            elif args.rounds < 1 or args.warmup < 0:
                 raise ConfigError("bench efficiency: --rounds must be >= 1 and --warmup >= 0")
-            rows = efficiency.measure(args.scale, args.device, args.presets or efficiency.ROWS, args.rounds,
-                                      args.warmup, bf16=args.bf16, compile=args.compile)
-            body = efficiency.report(rows, args.scale, args.device, args.rounds, args.bf16, args.compile)
-            section = f"Efficiency (paper Tab. 15), scale={args.scale}, device={args.device}"
+            else:
+                rows = efficiency.measure(args.scale, args.device, args.presets or efficiency.ROWS, args.rounds,
+                                          args.warmup, bf16=args.bf16, compile=args.compile)
+                body = efficiency.report(rows, args.scale, args.device, args.rounds, args.bf16, args.compile)
+                section = f"Efficiency (paper Tab. 15), scale={args.scale}, device={args.device}"
         else:
             from zoo.bench import sweep
 

@@ -157,3 +157,40 @@ def report(rows: list[Row], scale: str, device: str, rounds: int, bf16: bool, co
         *[f"- {t}" for t in targets(rows, scale)],
     ]
     return "\n".join(lines)
+
+
+def training_profile(scale: str = "cpu", preset: str = "act_lam", steps: int = 5, top: int = 8) -> dict:
+    """Training-step throughput at `scale` as `zoo train` runs it (cached features in, the scale's batch size), and
+    the ops that cost the most self CPU time over `steps` profiled steps (torch.profiler)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    from zoo.config import build_lam, load_config
+
+    cfg = load_config([f"preset={preset}", f"scale={scale}"])
+    d = cfg.dims
+    torch.manual_seed(0)
+    step = TrainStep(build_lam(cfg), frames=(int(cfg.train.batch_size), d.frames, d.grid**2, d.feat), device="cpu")
+    step()  # AdamW's state
+    seconds = statistics.median(step.timed() for _ in range(steps))
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(steps):
+            step()
+    events = sorted(prof.key_averages(), key=lambda e: e.self_cpu_time_total, reverse=True)
+    total = sum(e.self_cpu_time_total for e in events) or 1
+    ops = [(e.key, e.count // steps, e.self_cpu_time_total / total) for e in events[:top]]
+    return {"preset": preset, "scale": scale, "batch": int(cfg.train.batch_size), "frames": step.n_frames,
+            "frames_per_s": step.n_frames / seconds, "ops": ops}
+
+
+def profile_report(p: dict) -> str:
+    rows = [[f"`{name}`", str(calls), f"{100 * share:.1f}%"] for name, calls, share in p["ops"]]
+    return "\n".join([
+        f"Measured by `zoo bench efficiency --profile` at commit `{commit()}`. Machine: {machine()}.",
+        "",
+        (f"{p['preset']} at scale={p['scale']}, a training step as `zoo train` runs it (cached features, batch "
+         f"{p['batch']} x {p['frames'] // p['batch']} frames, all loss terms, AdamW; no gradient clipping): "
+         f"**{p['frames_per_s']:.0f} frames/s**, {torch.get_num_threads()} threads. The ops with the most self CPU "
+         "time (torch.profiler, per step):"),
+        "",
+        markdown_table(["op", "calls/step", "self CPU"], rows),
+    ])
