@@ -1,0 +1,89 @@
+"""`zoo report`: every section, valid PNG figures, mismatch correlations equal to scipy's on the same numbers."""
+import base64
+import io
+import re
+
+import numpy as np
+import pytest
+from PIL import Image
+from scipy import stats
+
+from zoo.cli import main as zoo
+from zoo.metrics import attention_heatmap, spectrum_figure
+from zoo.report import conclusion, mismatch
+from zoo.results import open_sweep
+
+REC = [1.0, 1.2, 1.5, 1.9, 2.4, 3.0]
+PROBE = [0.10, 0.12, 0.11, 0.20, 0.22, 0.30]        # rises with rec_loss: aligned (lower rec, better probe)
+UTIL8 = [1.0, 2.0, 4.0, 3.0, 6.0, 8.0]             # higher-is-better, rises with rec_loss: inverted
+ROLLOUT4 = [0.5, 0.1, 0.4, 0.2, 0.45, 0.15]         # unrelated: weak
+NAMES = [f"fdm={f} seed={s}" for f in ("add", "concat", "at") for s in (0, 1)]
+
+
+@pytest.fixture
+def sweep_store(fake_sweep):
+    trials = {n: {"val/rec_loss": r, "probe/mse": p, "util/U_1": u / 2, "util/U_8": u, "rollout/mse_4": o,
+                  "rollout/mse_1": r}
+              for n, r, p, u, o in zip(NAMES, REC, PROBE, UTIL8, ROLLOUT4)}
+    curves = {n: {"val/rec_loss": [(10, 3 * r), (20, 2 * r), (30, r)], "val/grid_loss": [(10, 0.3), (30, 0.2)],
+                  "val/action_loss": [(10, 0.01), (30, 0.02)]} for n, r in zip(NAMES, REC)}
+    rng = np.random.default_rng(0)
+    figures = {n: {"spectrum.png": spectrum_figure({"lam": rng.normal(size=(40, 8))}),
+                   "attention.png": attention_heatmap(rng.dirichlet(np.ones(16), size=(3, 2)), grid=4)}
+               for n in NAMES[::2]}
+    return fake_sweep("mismatch_demo", trials, {"table": "mismatch", "metrics": ["val/rec_loss", "probe/mse"]},
+                      curves, figures)
+
+
+def test_correlations_match_scipy(sweep_store):
+    uri, _, _ = sweep_store
+    table = mismatch(open_sweep("mismatch_demo", uri).runs).set_index("metric")
+    # A one-step rollout is the reconstruction itself: not an action metric.
+    assert sorted(table.index) == ["probe/mse", "rollout/mse_4", "util/U_1", "util/U_8"]
+    for metric, values in {"probe/mse": PROBE, "util/U_8": UTIL8, "rollout/mse_4": ROLLOUT4}.items():
+        rho, p_rho = stats.spearmanr(REC, values)
+        tau, p_tau = stats.kendalltau(REC, values)
+        row = table.loc[metric]
+        assert row.spearman == pytest.approx(rho) and row.spearman_p == pytest.approx(p_rho)
+        assert row.kendall == pytest.approx(tau) and row.kendall_p == pytest.approx(p_tau)
+        assert row.n == len(REC)
+    assert table.loc["probe/mse", "alignment"] == pytest.approx(stats.spearmanr(REC, PROBE)[0])
+    assert table.loc["util/U_8", "alignment"] == pytest.approx(-stats.spearmanr(REC, UTIL8)[0])
+    assert table.loc["probe/mse", "verdict"].startswith("aligned")
+    assert table.loc["util/U_8", "verdict"].startswith("inverted")
+    assert table.loc["rollout/mse_4", "verdict"].startswith("weak")
+    text = conclusion(table.reset_index())
+    assert text.startswith("The paper's claim holds for 3 of 4 action metrics") and "probe/mse" not in text
+
+
+def test_report_has_every_section_and_valid_pngs(sweep_store, tmp_path, capsys):
+    uri, parent, _ = sweep_store
+    out = tmp_path / "report.html"
+    assert zoo(["report", "mismatch_demo", "--tracking-uri", uri, "--out", str(out)]) == 0
+    page = out.read_text()
+    for anchor in ("table", "mismatch", "curves", "utilization", "spectra", "attention"):
+        section = re.search(f'<section id="{anchor}">(.*?)</section>', page, re.S)
+        assert section, anchor
+        assert 'class="missing"' not in section.group(1), anchor
+    images = re.findall(r'src="data:image/png;base64,([^"]+)"', page)
+    assert len(images) == 3 + 3 + 3  # scatter, curves, utilization; a spectrum and an attention map per config
+    for encoded in images:
+        png = base64.b64decode(encoded)
+        assert png.startswith(b"\x89PNG\r\n\x1a\n")
+        with Image.open(io.BytesIO(png)) as img:
+            img.verify()
+    assert "<b>1.100 ± 0.141</b>" in page  # the table: add's val/rec_loss is the best (lowest) mean
+    assert "claim holds for 3 of 4" in page and "claim holds for 3 of 4" in capsys.readouterr().out
+    import mlflow
+
+    logged = [a.path for a in mlflow.MlflowClient(uri).list_artifacts(parent, "report")]
+    assert logged == ["report/mismatch_demo.html"]
+
+
+def test_sections_say_what_is_missing(fake_sweep, tmp_path):
+    uri, _, _ = fake_sweep("bare", {"fdm=add seed=0": {"probe/mse": 0.1}, "fdm=at seed=0": {"probe/mse": 0.2}})
+    out = tmp_path / "bare.html"
+    assert zoo(["report", "bare", "--tracking-uri", uri, "--out", str(out)]) == 0
+    page = out.read_text()
+    assert page.count('class="missing"') == 5 and "Add spectrum to eval.metrics" in page
+    assert "Not enough data to test the paper's claim" not in page  # no pairs at all: the missing note says why
