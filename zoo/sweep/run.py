@@ -236,8 +236,12 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     print(f"[sweep] {spec.name}: parent run {parent_id} in {uri}")
     from zoo.table import print_table
 
+    from zoo.ui import save_view
+
     try:
         print_table(client, parent_id, spec)
+        save_view(client, client.get_run(parent_id))
+        print(f"[sweep] more: zoo table {spec.name} --format latex | zoo report {spec.name} | zoo ui")
     except Exception as err:  # the table is a convenience; the runs are what matters
         print(f"[sweep] no table ({type(err).__name__}: {err}); the runs are in MLflow", file=sys.stderr)
     if failed:
