@@ -140,6 +140,7 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
         tracker.tag("zoo.run_dir", str(run_dir))
 
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(t.bf16) and device.type == "cuda")
+    forward = torch.compile(lam) if t.compile else lam  # shares lam's weights; checkpoints still save lam
     bar = tqdm(total=t.steps, initial=step, disable=not progress, dynamic_ncols=True, file=sys.stderr, desc="train",
                mininterval=0.5 if sys.stderr.isatty() else 30)  # a log file gets a line every 30 s
     lam.train()
@@ -150,8 +151,8 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
             torch.manual_seed(cfg.seed * 1_000_003 + step)
             idx = np.sort(rng.choice(data.size("train"), size=min(t.batch_size, data.size("train")), replace=False))
             with autocast:
-                out = lam(data.batch("train", idx).to(device), consistency=loss_cfg.lambda_a > 0,
-                          symmetry=loss_cfg.lambda_s > 0)
+                out = forward(data.batch("train", idx).to(device), consistency=loss_cfg.lambda_a > 0,
+                              symmetry=loss_cfg.lambda_s > 0)
                 loss, terms = lam_loss(out, loss_cfg)
             loss_value = float(loss.detach())
             if not math.isfinite(loss_value):

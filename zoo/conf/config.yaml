@@ -29,6 +29,7 @@ train:
   val_windows: 256     # validation batches come from this many fixed val windows
   ckpt_every: 200
   bf16: false          # autocast on CUDA
+  compile: false       # torch.compile the LAM for training (first steps compile)
   threads: 0           # torch intra-op threads; 0 = torch's default
   run_dir: null        # checkpoints; null = .cache/runs/<config hash> under the project root
   init_from: null      # a checkpoint (or run dir) to initialise parts from
