@@ -30,7 +30,8 @@ def pyramid_distance(x: torch.Tensor, goal: torch.Tensor, grid: int, levels: boo
 class LatentWorldModel:
     """Context frames + executed actions + candidate action sequences -> predicted states, and their cost."""
 
-    def __init__(self, lam: LAM, adapter: ActionAdapter, cost: str = "feature", pyramid: bool = True):
+    def __init__(self, lam: LAM, adapter: ActionAdapter, cost: str = "feature", pyramid: bool = True,
+                 context: int = 2):
         if cost not in COSTS:
             raise ConfigError(f"eval.planning.cost={cost!r}: use one of {', '.join(COSTS)}")
         if cost == "pixel" and not callable(getattr(lam.decoder, "to_pixels", None)):
@@ -38,7 +39,9 @@ class LatentWorldModel:
                               f"{type(lam.decoder).__name__} decodes to features: use cost=feature")
         self.lam, self.adapter, self.cost_kind, self.pyramid = lam.eval(), adapter.eval(), cost, pyramid
         self.device = next(adapter.parameters()).device
-        self.max_transitions = lam.dims.frames - 1  # the FDM saw windows this long in training
+        # The FDM sees the last `context` states (real, then predicted): every step then costs the same, where the
+        # full history makes a horizon-H rollout O(H^2) FDM frames (minutes per episode on a CPU).
+        self.window = max(1, min(context, lam.dims.frames - 1))
         self.goal = None
 
     def _frames(self, frames) -> torch.Tensor:
@@ -61,7 +64,7 @@ class LatentWorldModel:
         out = []
         for _ in range(actions.shape[1]):
             t = len(history)  # transitions so far: the last one's action is z[:, t-1]
-            w = min(t, self.max_transitions)
+            w = min(t, self.window)
             ds = self.lam.fdm(torch.stack(history[t - w:], 1), z[:, t - w:t])[:, -1]
             history.append(history[-1] + ds)
             out.append(history[-1])

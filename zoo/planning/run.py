@@ -55,7 +55,13 @@ class PlanConfig:
 
 
 def plan_config(cfg: DictConfig, **overrides) -> PlanConfig:
-    node = OmegaConf.merge(cfg.eval.get("planning") or {}, {k: v for k, v in overrides.items() if v is not None})
+    node = cfg.eval.get("planning")
+    if node is None:  # a run trained before the planning keys existed: its scale's current defaults
+        from zoo.config import load_config
+
+        node = load_config([f"scale={cfg.scale}"]).eval.planning
+    node = OmegaConf.to_container(node, resolve=True)
+    node = OmegaConf.merge(node, {k: v for k, v in overrides.items() if v is not None})
     try:
         return typed_config(PlanConfig, node, "eval.planning")
     except ValueError as err:
@@ -89,17 +95,20 @@ def adapt(lam: LAM, cfg: DictConfig, pc: PlanConfig, source: str, device) -> tup
     model = copy.deepcopy(lam).to(device).eval()
     with torch.no_grad():
         z = torch.cat([model.latents(model.states(feats[i:i + 32].to(device))).cpu() for i in range(0, len(idx), 32)])
+    # windows overlap: one (action, latent) pair per distinct transition, as the paper's 100 trajectories give 3400
+    _, first = np.unique(train.frame_index[idx, :-1].reshape(-1), return_index=True)
+    pairs_a, pairs_z = actions.flatten(0, 1)[first], z.flatten(0, 1)[first]
     torch.manual_seed(cfg.seed)
     adapter = ActionAdapter(actions.shape[-1], z.shape[-1], pc.adapter.hidden).to(device)
-    mse = fit_adapter(adapter, actions.flatten(0, 1), z.flatten(0, 1), pc.adapter, cfg.seed)
+    mse = fit_adapter(adapter, pairs_a, pairs_z, pc.adapter, cfg.seed)
     from zoo.config import loss_config
 
     losses = finetune(model, adapter, feats, actions, pc.finetune, loss_config(cfg), cfg.seed)
     info = {f"planning/adapter_mse_{source}": mse, f"planning/finetune_rec_{source}": losses["rec_loss"],
             f"planning/finetune_grid_{source}": losses["grid_loss"]}
     log.info("planning %s: adapter on %d trajectories (%d transitions), mse %.4g; finetuned %d steps, rec %.4g",
-             source, len(episodes), actions.shape[0] * actions.shape[1], mse, pc.finetune.steps, losses["rec_loss"])
-    return LatentWorldModel(model, adapter, pc.cost, pc.pyramid), info
+             source, len(episodes), len(first), mse, pc.finetune.steps, losses["rec_loss"])
+    return LatentWorldModel(model, adapter, pc.cost, pc.pyramid, pc.mppi.context), info
 
 
 def play(task, episode: int, planner: MPPI, cost_for, steps: int) -> dict[str, float]:

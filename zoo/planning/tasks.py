@@ -3,7 +3,7 @@
 Each task owns its simulator, renders frames at the model's resolution, gives a goal image, scores the final state
 and has a true-dynamics cost for the Simulator baseline (MPPI on cloned simulator states).
 
-Goals and thresholds (our choices, documented in zoo/planning/README.md):
+Goals and thresholds (our choices):
 - shapes-reach: the agent's goal is the world's goal[0:2], pulled to within REACH_RANGE of the start so it can be
   reached in 15 steps (the agent moves at most 0.05 per axis per step); success: agent within REACH_TOL.
 - shapes-push: the block's goal is the world's goal[2:4], pulled to within PUSH_RANGE of the block; success: block

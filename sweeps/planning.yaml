@@ -1,0 +1,19 @@
+# Paper Sec. 4.4 / Tab. 4 protocol on the environments we have (zoo/planning): train each preset, fit the action
+# adapter, finetune adapter + FDM, plan with MPPI; success % per task and the aggregate normalised by the same MPPI
+# on the true simulator (cached, model-independent). Add pusht with
+#   zoo sweep planning "base.overrides=[eval.metrics=[planning],eval.planning.tasks=[shapes-reach,shapes-push,pusht]]"
+name: planning
+description: Visual planning success (VP²-style) of act_lam against the baseline on the built-in reach and push tasks.
+base:
+  scale: cpu
+  data: shapes
+  overrides: ["eval.metrics=[planning]"]
+grid:
+  preset: [act_lam, baseline]
+  seed: [0, 1]
+resources: {cpu: 1, gpu: auto}
+max_concurrent: 2
+report:
+  table: visual planning, success % (VP²-style, paper Tab. 4)
+  rows: [preset]
+  metrics: [planning/success_shapes-reach, planning/success_shapes-push, planning/aggregate_norm]
