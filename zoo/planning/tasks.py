@@ -23,7 +23,7 @@ from zoo.data import world as W
 
 REACH_RANGE, REACH_TOL = 0.4, 0.05
 PUSH_RANGE, PUSH_TOL = 0.2, 0.05
-PUSHT_SHIFT, PUSHT_TURN, PUSHT_SUCCESS = 40.0, 0.4, 0.8
+PUSHT_SHIFT, PUSHT_TURN, PUSHT_SUCCESS = 25.0, 0.3, 0.8
 
 
 def _pull(start: np.ndarray, target: np.ndarray, reach: float) -> np.ndarray:
@@ -138,7 +138,7 @@ class PushT:
         goal = np.asarray(self.env.goal_pose, np.float64)
         block = goal + np.array([*rng.uniform(-PUSHT_SHIFT, PUSHT_SHIFT, 2), rng.uniform(-PUSHT_TURN, PUSHT_TURN)])
         angle = rng.uniform(0, 2 * np.pi)
-        agent = np.clip(block[:2] + rng.uniform(90, 130) * np.array([np.cos(angle), np.sin(angle)]), 30, 482)
+        agent = np.clip(block[:2] + rng.uniform(70, 100) * np.array([np.cos(angle), np.sin(angle)]), 30, 482)
         self.start = np.concatenate([agent, block])
         self._goal_frame = self._frame(self.env.reset(options={"reset_to_state": np.concatenate([agent, goal])})[0])
         obs, _ = self.env.reset(options={"reset_to_state": self.start})
@@ -159,7 +159,8 @@ class PushT:
         return self._goal_frame
 
     def sim_cost(self, actions: torch.Tensor) -> torch.Tensor:
-        """Mean over the horizon of 1 - coverage, each sample from a copy of the real env's bodies."""
+        """Mean over the horizon of 1 - coverage plus a small agent-to-block term (so the agent first goes to the T),
+        each sample from a copy of the real env's bodies."""
         src, sim = self.env, self.sim
         state = [(b.position, b.velocity, b.angle, b.angular_velocity) for b in (src.agent, src.block)]
         a = actions.detach().cpu().double().numpy()
@@ -169,7 +170,7 @@ class PushT:
                 body.position, body.velocity, body.angle, body.angular_velocity = p, v, ang, w
             for act in seq:
                 sim.step(self._target(sim, act))
-                cost[i] += 1 - sim._get_coverage()
+                cost[i] += 1 - sim._get_coverage() + 0.5 * np.linalg.norm(sim.agent.position - sim.block.position) / 512
         return torch.from_numpy(cost / a.shape[1])
 
     def result(self) -> dict[str, float]:
