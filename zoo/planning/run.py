@@ -24,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from components.lam import LAM
 from registry import ConfigError, typed_config
 from zoo import PROJECT_ROOT
+from zoo.config import load_config, loss_config
 from zoo.planning.adapter import ActionAdapter, AdapterConfig, fit_adapter
 from zoo.planning.finetune import FinetuneConfig, finetune
 from zoo.planning.model import LatentWorldModel
@@ -57,8 +58,6 @@ class PlanConfig:
 def plan_config(cfg: DictConfig, **overrides) -> PlanConfig:
     node = cfg.eval.get("planning")
     if node is None:  # a run trained before the planning keys existed: its scale's current defaults
-        from zoo.config import load_config
-
         node = load_config([f"scale={cfg.scale}"]).eval.planning
     node = OmegaConf.to_container(node, resolve=True)
     node = OmegaConf.merge(node, {k: v for k, v in overrides.items() if v is not None})
@@ -70,8 +69,7 @@ def plan_config(cfg: DictConfig, **overrides) -> PlanConfig:
 
 def _data(cfg: DictConfig, source: str, lam: LAM):
     """Feature windows of the environment's dataset at the model's resolution (pusht: the delta action space)."""
-    from zoo.config import load_config
-    from zoo.train import FeatureData
+    from zoo.train import FeatureData  # zoo.train imports this module lazily; import it lazily too
 
     if cfg.data.get("source") == source and (source != "pusht" or cfg.data.get("action") == "delta"):
         return FeatureData(cfg, lam)
@@ -101,8 +99,6 @@ def adapt(lam: LAM, cfg: DictConfig, pc: PlanConfig, source: str, device) -> tup
     torch.manual_seed(cfg.seed)
     adapter = ActionAdapter(actions.shape[-1], z.shape[-1], pc.adapter.hidden).to(device)
     mse = fit_adapter(adapter, pairs_a, pairs_z, pc.adapter, cfg.seed)
-    from zoo.config import loss_config
-
     losses = finetune(model, adapter, feats, actions, pc.finetune, loss_config(cfg), cfg.seed)
     info = {f"planning/adapter_mse_{source}": mse, f"planning/finetune_rec_{source}": losses["rec_loss"],
             f"planning/finetune_grid_{source}": losses["grid_loss"]}
