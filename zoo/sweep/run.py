@@ -256,8 +256,9 @@ def _tune_config(spec: SweepSpec, concurrency: int):
     from ray import tune
 
     if spec.search is None:
+        # reuse_actors: a slot's worker process (torch, zoo and the config already imported) runs its next trial
         return tune.TuneConfig(max_concurrent_trials=concurrency, trial_name_creator=lambda t: trial_name(t.config),
-                               trial_dirname_creator=lambda t: f"trial_{t.trial_id}")
+                               trial_dirname_creator=lambda t: f"trial_{t.trial_id}", reuse_actors=True)
     from ray.tune.search.optuna import OptunaSearch
 
     class FinalMetricOptuna(OptunaSearch):
@@ -275,7 +276,7 @@ def _tune_config(spec: SweepSpec, concurrency: int):
         scheduler = ASHAScheduler(metric=s.scheduler.metric, mode=s.scheduler.mode, time_attr="zoo_step",
                                   grace_period=s.scheduler.grace_period, reduction_factor=s.scheduler.reduction_factor)
     return tune.TuneConfig(search_alg=FinalMetricOptuna(metric=s.metric, mode=s.mode, seed=0), scheduler=scheduler,
-                           num_samples=s.num_samples, max_concurrent_trials=concurrency,
+                           num_samples=s.num_samples, max_concurrent_trials=concurrency, reuse_actors=True,
                            trial_name_creator=lambda t: trial_name(t.config),
                                trial_dirname_creator=lambda t: f"trial_{t.trial_id}")
 
