@@ -76,3 +76,14 @@ def test_bad_bench_arguments_are_one_line_errors(capsys):
     assert main(["efficiency", "--scale", "tiny", "--presets", "act_lamm", "--no-write"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "act_lamm" in err and "act_lam" in err
+
+
+def test_sweep_report_has_every_row_and_target():
+    from zoo.bench.sweep import report
+
+    result = {"steps": 10, "repeats": 1, "direct": [10.0] * 4, "slots": {1: (44.0, [10.5] * 4), 2: (25.0, [10.5] * 4)},
+              "cache": {"cached": 0.1, "cached, numpy read (before)": 0.3, "re-encoding": 1.0, "frames": 1000.0}}
+    text = report(result)
+    assert "| 1 | 44.0 | 10.5 | 0.95 |" in text and "| 2 | 25.0 | 10.5 | 0.84 |" in text
+    assert "overhead per trial = (44.0 s - 40.0 s) / 4 = 1.0 s, 1.7% of a 60-second trial" in text
+    assert "scaling 1 -> 2 concurrent trials: 1.76x" in text and "cached vs re-encoding = 10.0x" in text

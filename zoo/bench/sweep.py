@@ -3,8 +3,8 @@
 - Sweep efficiency: sum of trial time / (wall time x slots) for the same 4-trial tiny sweep on 1 and on 2 slots; wall
   time is the whole `zoo sweep` call (Ray start-up, MLflow store, every trial, the table), trial time each child
   run's MLflow start-to-end.
-- Ray + MLflow overhead per trial: (1-slot wall time - the same trials trained in this process without Ray or MLflow)
-  / trials, also as a share of a 60-second trial.
+- Ray + MLflow overhead per trial: (1-slot wall time - the same trials trained in this process without Ray or MLflow,
+  the mean of a run before and one after the sweep) / trials, also as a share of a 60-second trial.
 - Scaling from 1 to 2 concurrent trials: 1-slot wall time / 2-slot wall time (2.0 is perfect).
 - Feature-cache speedup: one training epoch of batches at the `cpu` scale read from the cache against re-encoding
   the frames with the default encoder; also the earlier numpy read path, for before/after.
@@ -115,10 +115,12 @@ def measure(steps: int = 600, repeats: int = 3, log=print) -> dict:
     log("[bench] cache epochs: " + ", ".join(f"{k} {v:.3f}s" for k, v in cache.items() if k != "frames"))
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        direct = direct_times(steps, root, log)
+        before = direct_times(steps, root, log)
         one = sweep_times(steps, 1, root, log)
+        after = direct_times(steps, root, log)  # before and after the 1-slot sweep: a load that drifts cancels
         two = sweep_times(steps, 2, root, log)
-    return {"steps": steps, "cache": cache, "direct": direct, "slots": {1: one, 2: two}}
+    direct = [(a + b) / 2 for a, b in zip(before, after, strict=True)]
+    return {"steps": steps, "repeats": repeats, "cache": cache, "direct": direct, "slots": {1: one, 2: two}}
 
 
 def report(result: dict) -> str:
@@ -140,7 +142,7 @@ def report(result: dict) -> str:
         "",
         (f"The same 4 trials (act_lam at scale=tiny, fdm add/at x seeds 0/1, {result['steps']} steps, util metrics, "
         f"1 CPU and 1 torch thread each) as a sweep on 1 and on 2 slots, and trained in-process without Ray or MLflow "
-        f"({', '.join(f'{t:.1f}' for t in direct)} s)."),
+        f"({', '.join(f'{t:.1f}' for t in direct)} s, the mean of a run before and one after the 1-slot sweep)."),
         "",
         markdown_table(["slots", "wall s", "mean trial s", "efficiency"], rows),
         "",
