@@ -8,6 +8,8 @@ side-by-side comparison of the latest sweep's trials.
 from __future__ import annotations
 
 import json
+import os
+import signal
 import socket
 import subprocess
 import sys
@@ -91,7 +93,9 @@ def main(port: int = 0, tracking_uri: str | None = None) -> int:
     if artifact_root(uri):
         cmd += ["--default-artifact-root", artifact_root(uri)]
     print(f"[ui] MLflow UI on {uri}, starting at {base} (Ctrl-C stops it)", flush=True)
-    server = subprocess.Popen(cmd)
+    # Its own process group, so stopping it also stops uvicorn's workers; no GenAI job runners (huey) are needed.
+    env = {**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}
+    server = subprocess.Popen(cmd, env=env, start_new_session=True)
     try:
         if not wait_until_up(base, server):
             print(f"zoo: error: the MLflow UI did not start on port {port} (is it taken? pass --port)", file=sys.stderr)
@@ -104,10 +108,17 @@ def main(port: int = 0, tracking_uri: str | None = None) -> int:
     except KeyboardInterrupt:
         return 0
     finally:
-        if server.poll() is None:
-            server.terminate()
-            try:
-                server.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                server.kill()
+        _stop(server)
+
+
+def _stop(server: subprocess.Popen) -> None:
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(server.pid, sig)
+            server.wait(timeout=10)
+            return
+        except ProcessLookupError:
+            return
+        except subprocess.TimeoutExpired:
+            continue
 
