@@ -81,9 +81,11 @@ def test_bad_bench_arguments_are_one_line_errors(capsys):
 def test_sweep_report_has_every_row_and_target():
     from zoo.bench.sweep import report
 
-    result = {"steps": 10, "repeats": 1, "direct": [10.0] * 4, "slots": {1: (44.0, [10.5] * 4), 2: (25.0, [10.5] * 4)},
+    result = {"steps": 10, "repeats": 1, "overhead_steps": 5, "direct": [2.0] * 4, "short": (14.0, [2.5] * 4, 4.0),
+              "slots": {1: (44.0, [10.5] * 4, 2.0), 2: (25.0, [10.5] * 4, 2.0)},
               "cache": {"cached": 0.1, "cached, numpy read (before)": 0.3, "re-encoding": 1.0, "frames": 1000.0}}
     text = report(result)
     assert "| 1 | 44.0 | 10.5 | 0.95 |" in text and "| 2 | 25.0 | 10.5 | 0.84 |" in text
-    assert "overhead per trial = (44.0 s - 40.0 s) / 4 = 1.0 s, 1.7% of a 60-second trial" in text
+    assert "of which 4.0 s come before" in text and "= 0.5 s per trial, 0.8% of a 60-second trial" in text
+    assert "spread over the 4 trials 2.5%" in text
     assert "scaling 1 -> 2 concurrent trials: 1.76x" in text and "cached vs re-encoding = 10.0x" in text

@@ -22,7 +22,8 @@ def _parser() -> argparse.ArgumentParser:
     eff.add_argument("--compile", action="store_true", help="torch.compile each model")
     eff.add_argument("--profile", action="store_true", help="instead: profile act_lam's training step at --scale")
     sw = sub.add_parser("sweep", help="sweep efficiency, Ray + MLflow overhead, scaling, feature-cache speedup")
-    sw.add_argument("--steps", type=int, default=600, help="training steps per trial (default 600)")
+    sw.add_argument("--steps", type=int, default=900, help="training steps per trial (default 900, ~20 s)")
+    sw.add_argument("--overhead-steps", type=int, default=50, help="steps per trial for the overhead (default 50)")
     sw.add_argument("--repeats", type=int, default=3, help="cache epochs of each kind (default 3)")
     for p in (eff, sw):
         p.add_argument("--out", type=Path, default=PROJECT_ROOT / "BENCHMARKS.md", help="the Markdown file to update")
@@ -51,9 +52,9 @@ def main(argv: list[str]) -> int:
         else:
             from zoo.bench import sweep
 
-            if args.steps < 1 or args.repeats < 1:
-                raise ConfigError("bench sweep: --steps and --repeats must be >= 1")
-            result = sweep.measure(args.steps, args.repeats)
+            if min(args.steps, args.repeats, args.overhead_steps) < 1:
+                raise ConfigError("bench sweep: --steps, --overhead-steps and --repeats must be >= 1")
+            result = sweep.measure(args.steps, args.repeats, args.overhead_steps)
             body, section = sweep.report(result), "Sweep throughput and the feature cache"
     except ConfigError as err:
         print(f"zoo: error: {err}", file=sys.stderr)

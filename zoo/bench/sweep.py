@@ -4,7 +4,7 @@
   time is the whole `zoo sweep` call (Ray start-up, MLflow store, every trial, the table), trial time each child
   run's MLflow start-to-end.
 - Ray + MLflow overhead per trial: (1-slot wall time - the same trials trained in this process without Ray or MLflow,
-  the mean of a run before and one after the sweep) / trials, also as a share of a 60-second trial.
+  the mean of a run before and one after the sweep) / trials, with short trials, as a share of a 60-second trial.
 - Scaling from 1 to 2 concurrent trials: 1-slot wall time / 2-slot wall time (2.0 is perfect).
 - Feature-cache speedup: one training epoch of batches at the `cpu` scale read from the cache against re-encoding
   the frames with the default encoder; also the earlier numpy read path, for before/after.
@@ -28,8 +28,9 @@ def _overrides(steps: int) -> list[str]:
     return ["eval.metrics=[util]", f"train.steps={steps}", f"train.val_every={steps}", f"train.ckpt_every={steps}"]
 
 
-def sweep_times(steps: int, slots: int, root: Path, log=print) -> tuple[float, list[float]]:
-    """(wall seconds, trial seconds) of one 4-trial tiny sweep on `slots` concurrent trials."""
+def sweep_times(steps: int, slots: int, root: Path, log=print) -> tuple[float, list[float], float]:
+    """(wall seconds, trial seconds, seconds before the first trial's run and after the last one's) of one 4-trial
+    tiny sweep on `slots` concurrent trials."""
     import mlflow
 
     from zoo.sweep.run import run
@@ -49,8 +50,11 @@ def sweep_times(steps: int, slots: int, root: Path, log=print) -> tuple[float, l
     runs = client.search_runs([client.get_experiment_by_name("lam-zoo").experiment_id],
                               f"tags.`zoo.role` = 'trial' and tags.`zoo.sweep` = '{name}'")
     trials = [(r.info.end_time - r.info.start_time) / 1000 for r in runs]
-    log(f"[bench] {slots} slot(s): wall {wall:.1f}s, trials {', '.join(f'{t:.1f}' for t in trials)}s")
-    return wall, trials
+    first, last = min(r.info.start_time for r in runs) / 1000, max(r.info.end_time for r in runs) / 1000
+    outside = (first - start) + (start + wall - last)
+    log(f"[bench] {slots} slot(s): wall {wall:.1f}s, trials {', '.join(f'{t:.1f}' for t in trials)}s, "
+        f"{outside:.1f}s before the first and after the last")
+    return wall, trials, outside
 
 
 def direct_times(steps: int, root: Path, log=print) -> list[float]:
@@ -110,47 +114,56 @@ def cache_epochs(repeats: int = 3, threads: int = 1, scale: str = "cpu") -> dict
         torch.set_num_threads(previous)
 
 
-def measure(steps: int = 600, repeats: int = 3, log=print) -> dict:
+def measure(steps: int = 900, repeats: int = 3, overhead_steps: int = 50, log=print) -> dict:
     cache = cache_epochs(repeats)
     log("[bench] cache epochs: " + ", ".join(f"{k} {v:.3f}s" for k, v in cache.items() if k != "frames"))
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        before = direct_times(steps, root, log)
+        # overhead from short trials: the in-process baseline's noise on a shared machine grows with trial length,
+        # the overhead does not; measured before and after the sweep, so a load that drifts cancels
+        before = direct_times(overhead_steps, root, log)
+        short = sweep_times(overhead_steps, 1, root, log)
+        after = direct_times(overhead_steps, root, log)
         one = sweep_times(steps, 1, root, log)
-        after = direct_times(steps, root, log)  # before and after the 1-slot sweep: a load that drifts cancels
         two = sweep_times(steps, 2, root, log)
     direct = [(a + b) / 2 for a, b in zip(before, after, strict=True)]
-    return {"steps": steps, "repeats": repeats, "cache": cache, "direct": direct, "slots": {1: one, 2: two}}
+    return {"steps": steps, "repeats": repeats, "overhead_steps": overhead_steps, "cache": cache, "direct": direct,
+            "short": short, "slots": {1: one, 2: two}}
 
 
 def report(result: dict) -> str:
     cache, direct, slots = result["cache"], result["direct"], result["slots"]
     n = len(direct)
     rows = []
-    for k, (wall, trials) in slots.items():
+    for k, (wall, trials, _) in slots.items():
         rows.append([str(k), f"{wall:.1f}", f"{np.mean(trials):.1f}", f"{sum(trials) / (wall * k):.2f}"])
     wall1, wall2 = slots[1][0], slots[2][0]
-    overhead = (wall1 - sum(direct)) / n
+    short_wall, _, fixed = result["short"]  # fixed: once per sweep (Ray start and stop, store, table)
+    overhead = (short_wall - fixed - sum(direct)) / n  # per trial: in each trial's run beyond training, and between
     eff2 = sum(slots[2][1]) / (wall2 * 2)
     frames = cache["frames"]
     cache_rows = [[k, f"{v:.3f}", f"{frames / v:.0f}", f"{cache['re-encoding'] / v:.1f}"]
                   for k, v in cache.items() if k != "frames"]
     speedup = cache["re-encoding"] / cache["cached"]
     lines = [
-        f"Measured by `zoo bench sweep --steps {result['steps']}` at commit `{commit()}`.",
+        (f"Measured by `zoo bench sweep --steps {result['steps']} --overhead-steps {result['overhead_steps']}` at "
+         f"commit `{commit()}`."),
         f"Machine: {machine()}.",
         "",
-        (f"The same 4 trials (act_lam at scale=tiny, fdm add/at x seeds 0/1, {result['steps']} steps, util metrics, "
-        f"1 CPU and 1 torch thread each) as a sweep on 1 and on 2 slots, and trained in-process without Ray or MLflow "
-        f"({', '.join(f'{t:.1f}' for t in direct)} s, the mean of a run before and one after the 1-slot sweep)."),
+        (f"The same 4 trials (act_lam at scale=tiny, fdm add/at x seeds 0/1, util metrics, 1 CPU and 1 torch thread "
+         f"each) as a sweep of {result['steps']}-step trials on 1 and on 2 slots:"),
         "",
         markdown_table(["slots", "wall s", "mean trial s", "efficiency"], rows),
         "",
         (f"- sweep efficiency on 2 slots = {eff2:.2f} (target >= 0.8): "
-        f"{'met' if eff2 >= 0.8 else f'missed by {0.8 - eff2:.2f}'}"),
-        (f"- Ray + MLflow overhead per trial = ({wall1:.1f} s - {sum(direct):.1f} s) / {n} = {overhead:.1f} s, "
-        f"{100 * overhead / 60:.1f}% of a 60-second trial (target < 5%): "
-        f"{'met' if overhead / 60 < 0.05 else 'missed'}"),
+         f"{'met' if eff2 >= 0.8 else f'missed by {0.8 - eff2:.2f}'}"),
+        (f"- Ray + MLflow overhead per trial, from the same 4 trials at {result['overhead_steps']} steps: a 1-slot "
+         f"sweep of {short_wall:.1f} s, of which {fixed:.1f} s come before the first trial's run and after the last "
+         f"one's (Ray start and stop, the store, the table: once per sweep), against {sum(direct):.1f} s trained "
+         f"in-process without Ray or MLflow (mean of a run before and one after the sweep) = {overhead:.1f} s per "
+         f"trial, {100 * overhead / 60:.1f}% of a 60-second trial (target < 5%): "
+         f"{'met' if overhead / 60 < 0.05 else 'missed'}; with the once-per-sweep part spread over the 4 trials "
+         f"{100 * (overhead + fixed / n) / 60:.1f}%"),
         f"- scaling 1 -> 2 concurrent trials: {wall1 / wall2:.2f}x (2.00 is perfect)",
         "",
         (f"Feature cache at scale=cpu: one epoch of {int(frames)} frames in batches, 1 torch thread, best of "
