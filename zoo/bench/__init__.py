@@ -21,6 +21,7 @@ def _parser() -> argparse.ArgumentParser:
     eff.add_argument("--bf16", action="store_true", help="bf16 autocast (CUDA only; the paper is FP32)")
     eff.add_argument("--compile", action="store_true", help="torch.compile each model")
     eff.add_argument("--profile", action="store_true", help="instead: profile act_lam's training step at --scale")
+    eff.add_argument("--threads", type=int, default=0, help="torch threads (default 0: torch's default)")
     sw = sub.add_parser("sweep", help="sweep efficiency, Ray + MLflow overhead, scaling, feature-cache speedup")
     sw.add_argument("--steps", type=int, default=900, help="training steps per trial (default 900, ~20 s)")
     sw.add_argument("--overhead-steps", type=int, default=50, help="steps per trial for the overhead (default 50)")
@@ -37,8 +38,12 @@ def main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.bench == "efficiency":
+            import torch
+
             from zoo.bench import efficiency
 
+            if args.threads > 0:  # fewer threads than cores keep small ops from waiting on a busy core
+                torch.set_num_threads(args.threads)
             if args.profile:
                 body = efficiency.profile_report(efficiency.training_profile(args.scale))
                 section = f"Training step profile, scale={args.scale}"

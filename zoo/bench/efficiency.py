@@ -143,8 +143,8 @@ def report(rows: list[Row], scale: str, device: str, rounds: int, bf16: bool, co
     enc = rows[0].gflops_encoder
     dino = dinov2_base_gflops()
     lines = [
-        (f"Measured by `zoo bench efficiency --scale {scale} --device {device} --rounds {rounds}"
-        f"{' --bf16' if bf16 else ''}{' --compile' if compile else ''}` at commit `{commit()}`."),
+        (f"Measured by `zoo bench efficiency --scale {scale} --device {device} --rounds {rounds} "
+        f"--threads {torch.get_num_threads()}{' --bf16' if bf16 else ''}{' --compile' if compile else ''}` at commit `{commit()}`."),
         f"Machine: {machine(device)}.",
         "",
         (f"Batch 1, {rows[0].frames}-frame clips, forward + backward, {'bf16 autocast' if bf16 else 'FP32'}. GFLOPs are "
@@ -185,7 +185,7 @@ def training_profile(scale: str = "cpu", preset: str = "act_lam", steps: int = 5
 def profile_report(p: dict) -> str:
     rows = [[f"`{name}`", str(calls), f"{100 * share:.1f}%"] for name, calls, share in p["ops"]]
     return "\n".join([
-        f"Measured by `zoo bench efficiency --profile` at commit `{commit()}`. Machine: {machine()}.",
+        f"Measured by `zoo bench efficiency --profile --scale {p['scale']} --threads {torch.get_num_threads()}` at commit `{commit()}`. Machine: {machine()}.",
         "",
         (f"{p['preset']} at scale={p['scale']}, a training step as `zoo train` runs it (cached features, batch "
          f"{p['batch']} x {p['frames'] // p['batch']} frames, all loss terms, AdamW; no gradient clipping): "
