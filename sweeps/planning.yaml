@@ -8,9 +8,9 @@ base:
   scale: cpu
   data: shapes
   overrides: ["eval.metrics=[planning]"]
-grid:
-  preset: [act_lam, baseline]
+grid:                   # seed first: both presets of seed 0 run first
   seed: [0, 1]
+  preset: [act_lam, baseline]
 resources: {cpu: 1, gpu: auto}
 max_concurrent: 2
 report:
