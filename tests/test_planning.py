@@ -169,7 +169,7 @@ def test_pusht_task_steps_scores_coverage_and_clones_the_simulator():
     assert 0 <= before["coverage"] <= 1 and before["success"] in (0.0, 1.0)
     agent = np.asarray(task.env.agent.position).copy()
     cost = task.sim_cost(torch.rand(3, 2, 2) * 2 - 1)
-    assert cost.shape == (3,) and torch.all((cost >= 0) & (cost <= 1))
+    assert cost.shape == (3,) and torch.all((cost >= 0) & (cost <= 1 + 0.5 * 2 ** 0.5))  # 1 - coverage + shaping
     assert np.allclose(task.env.agent.position, agent)  # the real env is untouched by the rollouts
     task.step([1.0, 0.0])
     assert task.env.agent.position[0] > agent[0]
