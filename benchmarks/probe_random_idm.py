@@ -12,10 +12,10 @@ import torch
 from omegaconf import OmegaConf
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from zoo import checkpoint  # noqa: E402
-from zoo.config import build_lam  # noqa: E402
-from zoo.metrics import evaluate  # noqa: E402
-from zoo.train import FeatureData  # noqa: E402
+from zoo import checkpoint
+from zoo.config import build_lam
+from zoo.metrics import evaluate
+from zoo.train import FeatureData
 
 
 def probe(lam, data, n) -> tuple[float, float]:

@@ -1,8 +1,8 @@
 """The latent action model: encoder -> processor -> adapter -> IDM -> FDM -> decoder (DESIGN.md section 1)."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import torch
 from torch import nn

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 import components  # noqa: F401
-from registry import FDMS, IDMS, PROCESSORS, BOTTLENECKS, SLOTS
+from registry import BOTTLENECKS, FDMS, IDMS, PROCESSORS, SLOTS
 from zoo.config import CONF_DIR, build_lam, groups
 
 PAIRS = list(itertools.product(IDMS.names(), FDMS.names()))
@@ -50,7 +50,7 @@ def test_pair_trains_with_finite_gradients(tiny, idm, fdm):
     assert out.z.shape == (2, T1, d.latent)
     assert out.ds_hat.shape == out.s_hat.shape == (2, T1, d.patches, d.state)
     assert out.f_hat.shape == (2, T1, d.patches, d.feat)
-    loss, terms = lam_loss(out, loss_config(tiny()))
+    loss, _ = lam_loss(out, loss_config(tiny()))
     loss.backward()
     assert torch.isfinite(loss)
     for name, p in lam.named_parameters():
@@ -103,7 +103,7 @@ def test_bottleneck_wraps_any_idm(tiny, bottleneck):
 
 
 def test_rollout_matches_teacher_forcing_on_first_step(tiny):
-    d, lam = _model(tiny)
+    _, lam = _model(tiny)
     f = lam.encode(_frames(lam))
     with torch.no_grad():
         out = lam(f)

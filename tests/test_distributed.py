@@ -63,7 +63,7 @@ def test_sweep_on_a_ray_cluster_logging_to_an_mlflow_server(tmp_path):
         uri = f"http://127.0.0.1:{mlflow_port}"
         out = subprocess.run([sys.executable, "-m", "zoo.cli", "sweep", str(sweep), "--address",
                               f"127.0.0.1:{ray_port}", "--tracking-uri", uri], cwd=tmp_path, env=env,
-                             capture_output=True, text=True, timeout=600)
+                             capture_output=True, text=True, timeout=600, check=False)
         assert out.returncode == 0, out.stderr[-3000:]
         client = mlflow.MlflowClient(uri)
         exp = client.get_experiment_by_name("lam-zoo")
@@ -73,6 +73,6 @@ def test_sweep_on_a_ray_cluster_logging_to_an_mlflow_server(tmp_path):
         assert all(r.info.status == "FINISHED" and "util/U_1" in r.data.metrics for r in children)
     finally:
         if started_ray:
-            subprocess.run([str(BIN / "ray"), "stop", "--force"], env=env, capture_output=True, timeout=120)
+            subprocess.run([str(BIN / "ray"), "stop", "--force"], env=env, capture_output=True, timeout=120, check=False)
         os.killpg(server.pid, 15)
         server.wait(timeout=30)

@@ -38,8 +38,9 @@ def test_deepconv_and_stt_match_paper():
 
 @pytest.mark.parametrize("fdm", [n for n in FDMS.names()])
 def test_every_fdm_variant_on_the_shared_backbone_is_18m(fdm):
-    from zoo.config import build_lam, load_config
     import torch
+
+    from zoo.config import build_lam, load_config
 
     cfg = load_config(["scale=paper", f"fdm={fdm}"])
     with torch.device("meta"):

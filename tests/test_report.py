@@ -62,7 +62,7 @@ def test_report_has_every_section_and_valid_pngs(sweep_store, tmp_path, capsys):
     assert zoo(["report", "mismatch_demo", "--tracking-uri", uri, "--out", str(out)]) == 0
     page = out.read_text()
     for anchor in ("table", "mismatch", "curves", "utilization", "spectra", "attention"):
-        section = re.search(f'<section id="{anchor}">(.*?)</section>', page, re.S)
+        section = re.search(f'<section id="{anchor}">(.*?)</section>', page, re.DOTALL)
         assert section, anchor
         assert 'class="missing"' not in section.group(1), anchor
     images = re.findall(r'src="data:image/png;base64,([^"]+)"', page)

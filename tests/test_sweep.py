@@ -122,8 +122,8 @@ def test_resume_after_the_driver_is_killed(tmp_path):
     body["base"]["overrides"] = ["eval.metrics=[util]", "train.steps=60", "train.val_every=5", "train.ckpt_every=5"]
     path.write_text(yaml.safe_dump(body))
     cmd = [sys.executable, "-m", "zoo.cli", "sweep", str(path), "--tracking-uri", uri]
-    log = open(tmp_path / "driver.log", "w")
-    driver = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=log, stderr=subprocess.STDOUT)
+    with open(tmp_path / "driver.log", "w") as log:  # the child keeps its own copy of the descriptor
+        driver = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=log, stderr=subprocess.STDOUT)
     deadline = time.time() + 240
     try:
         # Read the driver's own progress line, not the store: polling SQLite while the driver creates it races.
@@ -135,12 +135,11 @@ def test_resume_after_the_driver_is_killed(tmp_path):
     finally:
         os.killpg(driver.pid, signal.SIGKILL)  # the driver and everything it started, as a crash would
         driver.wait()
-        log.close()
     _, _, before = _runs(uri)
     finished = {r.info.run_name: r.info.run_id for r in before if r.info.status == "FINISHED"}
     steps_before = {r.info.run_name: len(mlflow.MlflowClient(uri).get_metric_history(r.info.run_id, "train/loss"))
                     for r in before}
-    assert subprocess.run(cmd + ["--resume"], cwd=tmp_path, timeout=300).returncode == 0
+    assert subprocess.run(cmd + ["--resume"], cwd=tmp_path, timeout=300, check=False).returncode == 0
     client, _, after = _runs(uri)
     assert len(after) == 4 and all(r.info.status == "FINISHED" for r in after)
     by_name = {r.info.run_name: r for r in after}

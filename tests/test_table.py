@@ -82,7 +82,7 @@ def test_sweep_by_name_file_or_parent_id_newest_first(fake_sweep, tmp_path):
 
 
 def test_unknown_sweep_lists_known_ones(fake_sweep, capsys):
-    uri, parent, ids = fake_sweep("stored_only", TRIALS, REPORT)
+    uri, _, ids = fake_sweep("stored_only", TRIALS, REPORT)
     with pytest.raises(ConfigError, match=r"unknown sweep 'stored_onyl': did you mean 'stored_only'\? available: "
                                           r".*fdm_conditioning.*stored_only"):
         open_sweep("stored_onyl", uri)

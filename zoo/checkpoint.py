@@ -116,6 +116,6 @@ def init_parts(model, path: str | Path, parts) -> None:
         sub = {k: v for k, v in weights.items() if k.startswith(prefixes)}
         if not sub:
             raise ConfigError(f"train.init_from={path}: the checkpoint has no '{part}' weights")
-        missing, unexpected = model.load_state_dict(sub, strict=False)
+        _, unexpected = model.load_state_dict(sub, strict=False)
         if unexpected:
             raise ConfigError(f"train.init_from={path}: '{part}' weights do not fit ({unexpected[:3]})")

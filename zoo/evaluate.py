@@ -4,6 +4,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from mlflow.exceptions import MlflowException
 from omegaconf import OmegaConf
 
 from registry import ConfigError
@@ -21,7 +22,7 @@ def locate(target: str, tracker: MlflowTracker) -> tuple[Path, str | None]:
         return found, checkpoint.read_state(found).get("run_id")
     try:
         run = tracker.client.get_run(target)
-    except Exception:  # MLflow raises its own exception types for unknown ids
+    except MlflowException:
         raise ConfigError(f"'{target}' is neither a checkpoint path nor a run id in {tracker.uri}") from None
     run_dir = run.data.tags.get("zoo.run_dir")
     if not run_dir:

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+from mlflow.exceptions import MlflowException
 from scipy import stats
 
 from zoo import PROJECT_ROOT
@@ -158,7 +159,7 @@ def _child_figures(client, runs: pd.DataFrame, name: str) -> dict[str, bytes]:
                 continue
             try:
                 path = client.download_artifacts(r.run_id, f"figures/{name}", tmp)
-            except Exception:  # this trial did not log the figure
+            except (MlflowException, OSError):  # this trial did not log the figure
                 continue
             out[r.config] = Path(path).read_bytes()
             Path(path).unlink()

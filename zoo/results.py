@@ -13,6 +13,9 @@ import tempfile
 from pathlib import Path
 
 import pandas as pd
+import yaml
+from mlflow.exceptions import MlflowException
+from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest
 from zoo.sweep.spec import SWEEPS_DIR
@@ -84,7 +87,7 @@ def logged_spec(client, run_id: str) -> dict | None:
     with tempfile.TemporaryDirectory() as tmp:
         try:
             return json.loads(Path(client.download_artifacts(run_id, "sweep.json", tmp)).read_text())
-        except Exception:  # missing or unreadable artifact: fall back to the sweep file
+        except (MlflowException, OSError, ValueError):  # missing or unreadable: fall back to the sweep file
             return None
 
 
@@ -105,7 +108,7 @@ def open_sweep(target: str, tracking_uri: str | None = None) -> SweepRuns:
     if RUN_ID.match(target):
         try:
             parent = client.get_run(target)
-        except Exception:  # MLflow's own exception types for an unknown id
+        except MlflowException:
             raise ConfigError(f"run {target} is not in {uri}; pass --tracking-uri for another store") from None
         if parent.data.tags.get("zoo.role") != "parent":
             raise ConfigError(f"run {target} is not a sweep's parent run (its tag zoo.role is "
@@ -132,5 +135,5 @@ def _spec_name(path: Path) -> str:
 
     try:
         return str(OmegaConf.load(path).get("name", path.stem))
-    except Exception:
+    except (yaml.YAMLError, OmegaConfBaseException, OSError):
         raise ConfigError(f"{path}: not valid YAML; fix it or pass the sweep's name or parent run id") from None

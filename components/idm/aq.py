@@ -60,7 +60,7 @@ class AQIDM(nn.Module):
         self.pos = nn.Parameter(torch.randn(dims.patches, cfg.hidden) * 0.02)  # learned grid x grid position
         self.queries = nn.Parameter(torch.randn(cfg.queries, cfg.hidden) * 0.02)
         self.xattn = Attention(cfg.hidden, cfg.heads, cfg.head_dim)
-        block = lambda: TransformerBlock(cfg.hidden, cfg.heads, cfg.head_dim, cfg.ffn_mult)  # noqa: E731
+        block = lambda: TransformerBlock(cfg.hidden, cfg.heads, cfg.head_dim, cfg.ffn_mult)
         self.query_mixer = nn.ModuleList(block() for _ in range(cfg.query_layers))
         self.temporal_mixer = nn.ModuleList(block() for _ in range(cfg.temporal_layers))
         self.norm = nn.LayerNorm(cfg.hidden)

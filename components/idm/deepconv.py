@@ -52,7 +52,7 @@ class DeepConvIDM(nn.Module):
     def __init__(self, cfg: DeepConvIDMConfig, dims: Dims):
         super().__init__()
         self.grid = dims.grid
-        width = lambda i: min(cfg.channels * 2**i, cfg.max_channels)  # noqa: E731
+        width = lambda i: min(cfg.channels * 2**i, cfg.max_channels)
         halvings = (dims.grid - 1).bit_length()  # stride-2 convs until the grid is 1x1 (ceil(log2 grid))
         layers = [conv3d(dims.state, width(0)), nn.GroupNorm(cfg.groups, width(0)), nn.SiLU()]
         for i in range(halvings + 1):
@@ -67,7 +67,7 @@ class DeepConvIDM(nn.Module):
         )
 
     def forward(self, s_prev: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
-        B, T, P, C = s_prev.shape
+        B, T, _, C = s_prev.shape
         x = (s_next - s_prev).permute(0, 3, 1, 2).reshape(B, C, T, self.grid, self.grid)  # (B,ds,T',h,w), row-major P
         x = self.body(x)[..., 0, 0]  # (B,C',T'): the pyramid ends at 1x1
         return self.head(x.transpose(1, 2))

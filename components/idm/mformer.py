@@ -50,7 +50,7 @@ class MFormerIDM(nn.Module):
         self.out = nn.Linear(cfg.queries * cfg.hidden, dims.latent)  # concatenated queries keep their identities
 
     def forward(self, s_prev: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
-        B, T, P, _ = s_prev.shape
+        B, T, _, _ = s_prev.shape
         second = s_next - s_prev if self.difference else s_next
         frames = self.proj(torch.stack([s_prev, second], dim=2)) + self.pos + self.frame  # (B,T',2,P,C)
         frames = frames.flatten(0, 1)  # transitions are independent: fold T' into the batch

@@ -13,8 +13,8 @@ from ray.tune import Callback
 
 from zoo.config import load_config
 from zoo.sweep.spec import trial_overrides, trials
-from zoo.train import run_key
 from zoo.tracking import flatten, log_png, metric_key, run_tags
+from zoo.train import run_key
 
 
 def find_or_create_parent(client, experiment_id: str, spec, spec_hash: str) -> str:

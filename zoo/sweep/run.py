@@ -8,7 +8,6 @@ import sys
 import time
 from pathlib import Path
 
-
 from registry import ConfigError
 from zoo import PROJECT_ROOT
 from zoo.config import build_lam, load_config
@@ -87,8 +86,8 @@ def trial_fn(config: dict) -> None:
 
 def _pretrain(spec: SweepSpec, parent_id: str, uri: str) -> list[str]:
     """Train the shared stage once per resolved config (cached), return the overrides every trial adds."""
-    from zoo.train import run_key, train
     from zoo.tracking import MlflowTracker
+    from zoo.train import run_key, train
 
     cfg = load_config(base_overrides(spec) + spec.pretrain.overrides)
     run_dir = PRETRAIN_DIR / f"{run_key(cfg)}-{cfg.train.steps}steps"  # the key leaves steps out for --resume
@@ -235,14 +234,13 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
         ray.shutdown()
     print(f"[sweep] {spec.name}: parent run {parent_id} in {uri}")
     from zoo.table import print_table
-
     from zoo.ui import save_view
 
     try:
         print_table(client, parent_id, spec)
         save_view(client, client.get_run(parent_id))
         print(f"[sweep] more: zoo table {spec.name} --format latex | zoo report {spec.name} | zoo ui")
-    except Exception as err:  # the table is a convenience; the runs are what matters
+    except Exception as err:  # noqa: BLE001 (the table is a convenience; the runs are what matters)
         print(f"[sweep] no table ({type(err).__name__}: {err}); the runs are in MLflow", file=sys.stderr)
     if failed:
         print(f"[sweep] {len(failed)} trial(s) failed:", file=sys.stderr)

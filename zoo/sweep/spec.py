@@ -6,9 +6,11 @@ import hashlib
 import itertools
 import json
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
+import yaml
 from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest, typed_config
 from zoo import PROJECT_ROOT
@@ -36,9 +38,9 @@ class Pretrain:
 @dataclasses.dataclass
 class Param:
     type: str = "uniform"  # uniform | loguniform | int | choice
-    low: Optional[float] = None
-    high: Optional[float] = None
-    values: Optional[list[Any]] = None
+    low: float | None = None
+    high: float | None = None
+    values: list[Any] | None = None
 
 
 @dataclasses.dataclass
@@ -58,7 +60,7 @@ class Search:
     mode: str = "min"
     num_samples: int = 8
     space: dict[str, Param] = dataclasses.field(default_factory=dict)
-    scheduler: Optional[Scheduler] = None
+    scheduler: Scheduler | None = None
 
 
 @dataclasses.dataclass
@@ -79,9 +81,9 @@ class SweepSpec:
     name: str = "???"
     description: str = ""
     base: Base = dataclasses.field(default_factory=Base)
-    pretrain: Optional[Pretrain] = None
+    pretrain: Pretrain | None = None
     grid: dict[str, list[Any]] = dataclasses.field(default_factory=dict)
-    search: Optional[Search] = None
+    search: Search | None = None
     resources: Resources = dataclasses.field(default_factory=Resources)
     max_concurrent: int = 2
     report: Report = dataclasses.field(default_factory=Report)
@@ -108,7 +110,7 @@ def load(file: str, overrides: list[str] = ()) -> SweepSpec:
     path = find(file)
     try:
         node = OmegaConf.load(path)
-    except Exception as err:  # YAML syntax errors come in several types
+    except (yaml.YAMLError, OmegaConfBaseException, OSError) as err:
         raise ConfigError(f"{path}: not valid YAML ({str(err).splitlines()[0]})") from None
     if overrides:
         node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
