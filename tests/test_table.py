@@ -104,6 +104,13 @@ def test_missing_metrics_name_what_was_logged(fake_sweep):
         sweep_table(open_sweep("few", uri))
 
 
+def test_ties_are_all_bold(fake_sweep, capsys):
+    uri, _, _ = fake_sweep("ties", {"fdm=add seed=0": {"util/U_8": 4.0}, "fdm=at seed=0": {"util/U_8": 4.0},
+                                    "fdm=concat seed=0": {"util/U_8": 1.0}}, {"metrics": ["util/U@8"]})
+    out = _table(capsys, "ties", "--tracking-uri", uri)
+    assert "| add | **4.000** |" in out and "| at | **4.000** |" in out and "| concat | 1.000 |" in out
+
+
 def test_row_labels_drop_the_seed_and_keep_spaced_values():
     assert row_label("fdm=at seed=1") == "fdm=at"
     assert row_label('eval.metrics=["util", "probe"] seed=0 loss.lambda_v=0.1') == \

@@ -9,6 +9,7 @@ import html
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from registry import ConfigError
@@ -37,13 +38,14 @@ def summarise(runs: pd.DataFrame, metrics: list[str]) -> pd.DataFrame:
     return out.swaplevel(axis=1).sort_index(axis=1, level=0, sort_remaining=False)[present]
 
 
-def best_rows(summary: pd.DataFrame) -> dict[str, str]:
-    """The configuration with the best mean per metric (lower is better unless HIGHER_IS_BETTER)."""
+def best_rows(summary: pd.DataFrame) -> dict[str, set[str]]:
+    """The configurations with the best mean per metric (lower is better unless HIGHER_IS_BETTER); ties all win."""
     best = {}
     for m in dict.fromkeys(summary.columns.get_level_values(0)):
         means = summary[(m, "mean")]
         if means.notna().any():
-            best[m] = means.idxmax() if higher_is_better(m) else means.idxmin()
+            top = means.max() if higher_is_better(m) else means.min()
+            best[m] = set(means.index[np.isclose(means, top, rtol=1e-9, atol=0)])
     return best
 
 
@@ -66,7 +68,7 @@ def format_table(summary: pd.DataFrame, fmt: str = "md", digits: int = 3) -> str
     if fmt == "csv":
         flat = summary.copy()
         flat.columns = [f"{m}_{stat}" for m, stat in flat.columns]
-        flat.insert(0, "best", [" ".join(m for m in metrics if best.get(m) == r) for r in rows])
+        flat.insert(0, "best", [" ".join(m for m in metrics if r in best.get(m, ())) for r in rows])
         flat.index = labels
         return flat.to_csv(index_label=header)
 
@@ -75,7 +77,7 @@ def format_table(summary: pd.DataFrame, fmt: str = "md", digits: int = 3) -> str
         if pd.isna(mean):
             return "–"
         text = f"{mean:.{digits}f}" + ("" if pd.isna(std) else f" ± {std:.{digits}f}")
-        bold = best.get(m) == row
+        bold = row in best.get(m, ())
         if fmt == "latex":
             text = text.replace("±", r"\pm")
             return f"$\\mathbf{{{text}}}$" if bold else f"${text}$"
