@@ -11,7 +11,7 @@ base:
   overrides: ["eval.metrics=[util,rollout]", eval.windows=100, train.steps=100, train.val_every=50,
               train.ckpt_every=50]
 pretrain:
-  overrides: ["eval.metrics=[probe,spectrum]", train.steps=450, train.val_every=150, train.ckpt_every=150]
+  overrides: ["eval.metrics=[probe,spectrum,attention]", train.steps=450, train.val_every=150, train.ckpt_every=150]
   freeze: [adapter, idm, decoder]   # "train only the FDMs" (App. B.8)
 grid:
   fdm: [add, concat, xattn, adaln, at]

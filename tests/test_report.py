@@ -87,3 +87,19 @@ def test_sections_say_what_is_missing(fake_sweep, tmp_path):
     page = out.read_text()
     assert page.count('class="missing"') == 5 and "Add spectrum to eval.metrics" in page
     assert "Not enough data to test the paper's claim" not in page  # no pairs at all: the missing note says why
+
+
+def test_shared_pretrain_figures_stand_in_for_the_trials(fake_sweep, tmp_path):
+    import mlflow
+
+    from zoo.tracking import log_png
+
+    uri, parent, _ = fake_sweep("frozen_idm", {"fdm=add seed=0": {"util/U_1": 1.0}, "fdm=at seed=0": {"util/U_1": 2.0}})
+    client = mlflow.MlflowClient(uri)
+    pretrain = client.create_run(client.get_run(parent).info.experiment_id, run_name="pretrain",
+                                 tags={"mlflow.parentRunId": parent, "zoo.role": "pretrain"}).info.run_id
+    log_png(client, pretrain, "spectrum.png", spectrum_figure({"lam": np.random.default_rng(0).normal(size=(30, 6))}))
+    out = tmp_path / "frozen.html"
+    assert zoo(["report", "frozen_idm", "--tracking-uri", uri, "--out", str(out)]) == 0
+    spectra = re.search('<section id="spectra">(.*?)</section>', out.read_text(), re.DOTALL).group(1)
+    assert "pretrain stage (shared by every trial)" in spectra and 'class="missing"' not in spectra

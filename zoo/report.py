@@ -89,11 +89,12 @@ def _colours(configs) -> dict[str, object]:
     return {c: cmap(i % 10) for i, c in enumerate(dict.fromkeys(configs))}
 
 
-def scatter_figure(runs: pd.DataFrame, metrics: list[str], table: pd.DataFrame) -> bytes:
-    fig = new_figure(3.6 * len(metrics), 3.2)
+def scatter_figure(runs: pd.DataFrame, metrics: list[str], table: pd.DataFrame, per_row: int = 4) -> bytes:
+    cols, rows = min(per_row, len(metrics)), -(-len(metrics) // per_row)
+    fig = new_figure(3.3 * cols, 3.0 * rows)
     colours = _colours(runs["config"])
     for i, metric in enumerate(metrics):
-        ax = fig.add_subplot(1, len(metrics), i + 1)
+        ax = fig.add_subplot(rows, cols, i + 1)
         for config, group in runs.groupby("config", sort=False):
             ax.scatter(group[REC], group[metric], color=colours[config], label=config, s=22)
         row = table[table["metric"] == metric].iloc[0]
@@ -150,19 +151,26 @@ def _histories(client, runs: pd.DataFrame) -> dict[str, dict[str, list[tuple[int
             for r in runs["run_id"]}
 
 
-def _child_figures(client, runs: pd.DataFrame, name: str) -> dict[str, bytes]:
-    """One logged figure (figures/<name>) per configuration: its first seed that has it."""
+def _child_figures(client, sweep: SweepRuns, name: str) -> dict[str, bytes]:
+    """One logged figure (figures/<name>) per configuration, from its first seed that has it; when no trial logged
+    it, the sweep's pretrain stage's (its IDM is shared by every trial)."""
+    pretrain = client.search_runs([sweep.parent.info.experiment_id],
+                                  f"tags.`mlflow.parentRunId` = '{sweep.parent_id}' and tags.`zoo.role` = 'pretrain'")
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for _, r in runs.iterrows():
-            if r.config in out:
-                continue
-            try:
-                path = client.download_artifacts(r.run_id, f"figures/{name}", tmp)
-            except (MlflowException, OSError):  # this trial did not log the figure
-                continue
-            out[r.config] = Path(path).read_bytes()
-            Path(path).unlink()
+        for stage in (zip(sweep.runs["config"], sweep.runs["run_id"]),
+                      (("pretrain stage (shared by every trial)", r.info.run_id) for r in pretrain)):
+            for config, run_id in stage:
+                if config in out:
+                    continue
+                try:
+                    path = client.download_artifacts(run_id, f"figures/{name}", tmp)
+                except (MlflowException, OSError):  # this run did not log the figure
+                    continue
+                out[config] = Path(path).read_bytes()
+                Path(path).unlink()
+            if out:
+                return out
     return out
 
 
@@ -208,8 +216,8 @@ def build(sweep: SweepRuns, client) -> str:
     table = mismatch(runs)
     curves = _histories(client, runs)
     util = utilization_figure(runs)
-    spectra = _child_figures(client, runs, "spectrum.png")
-    attention = _child_figures(client, runs, "attention.png")
+    spectra = _child_figures(client, sweep, "spectrum.png")
+    attention = _child_figures(client, sweep, "attention.png")
     has_curves = any(points for h in curves.values() for points in h.values())
     finished = (runs["status"] == "FINISHED").sum()
     started = time.strftime("%Y-%m-%d %H:%M", time.localtime(parent.info.start_time / 1000))
