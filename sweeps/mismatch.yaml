@@ -7,7 +7,8 @@ base:
   data: shapes_nuisance
   overrides: ["eval.metrics=[probe,util,rollout]"]
 grid:
-  preset: [plain_lam_no_stt, baseline, mformer, baseline_aq, baseline_at, act_lam]
+  # plain_lam (with the STT) is Fig. 1's best reconstructor; plain_lam_no_stt is the same model as baseline.
+  preset: [plain_lam, baseline, mformer, baseline_aq, baseline_at, act_lam]
   seed: [0, 1]
 report:
   table: reconstruction-action mismatch (paper Fig. 1)
