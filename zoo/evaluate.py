@@ -30,18 +30,14 @@ def locate(target: str, tracker: MlflowTracker) -> tuple[Path, str | None]:
     return checkpoint.resolve(run_dir), target
 
 
-def main(target: str, metrics: list[str] | None, tracking_uri: str | None) -> int:
-    from zoo.train import FeatureData, final_metrics, pick_device
+def load_trained(target: str, tracker: MlflowTracker, verb: str):
+    """A trained LAM on its device, logging into its own run (or a new `<verb> <checkpoint>` run when it has none).
+    Returns (lam, cfg, checkpoint state, checkpoint path, run id or None, device)."""
+    from zoo.train import pick_device
 
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    tracker = MlflowTracker(tracking_uri)
     path, run_id = locate(target, tracker)
-    cfg = OmegaConf.create(checkpoint.read_state(path)["config"])
-    if metrics:
-        unknown = sorted(set(metrics) - set(FAMILIES))
-        if unknown:
-            raise ConfigError(f"--metrics: unknown {', '.join(unknown)} (choose from {', '.join(FAMILIES)})")
-        cfg.eval.metrics = list(metrics)
+    state = checkpoint.read_state(path)
+    cfg = OmegaConf.create(state["config"])
     device = pick_device(cfg.device)
     lam = build_lam(cfg)
     checkpoint.load(path, lam)
@@ -49,7 +45,22 @@ def main(target: str, metrics: list[str] | None, tracking_uri: str | None) -> in
     if run_id:
         tracker.attach(run_id)
     else:
-        tracker.start(cfg, f"eval {path.parent.name}/{path.name}")
+        tracker.start(cfg, f"{verb} {path.parent.name}/{path.name}")
+    return lam, cfg, state, path, run_id, device
+
+
+def main(target: str, metrics: list[str] | None, tracking_uri: str | None) -> int:
+    from zoo.train import FeatureData, final_metrics
+
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    if metrics:
+        unknown = sorted(set(metrics) - set(FAMILIES))
+        if unknown:
+            raise ConfigError(f"--metrics: unknown {', '.join(unknown)} (choose from {', '.join(FAMILIES)})")
+    tracker = MlflowTracker(tracking_uri)
+    lam, cfg, _, path, run_id, device = load_trained(target, tracker, "eval")
+    if metrics:
+        cfg.eval.metrics = list(metrics)
     values = final_metrics(lam, FeatureData(cfg, lam), cfg, device, tracker)
     if not run_id:
         tracker.finish("FINISHED")

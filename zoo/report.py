@@ -210,10 +210,10 @@ td:first-child,th:first-child,td:last-child{text-align:left}img{max-width:100%}f
 .missing{color:#a60}.verdict{font-size:1.1em}code{background:#f4f4f4;padding:0 .2em}"""
 
 
-def build(sweep: SweepRuns, client) -> str:
+def build(sweep: SweepRuns, client, table: pd.DataFrame) -> str:
+    """The page; `table` is `mismatch(sweep.runs)`."""
     runs = sweep.runs
     parent = sweep.parent
-    table = mismatch(runs)
     curves = _histories(client, runs)
     util = utilization_figure(runs)
     spectra = _child_figures(client, sweep, "spectrum.png")
@@ -251,12 +251,12 @@ def main(target: str, out: str | None, tracking_uri: str | None) -> int:
 
     sweep = open_sweep(target, tracking_uri)
     client = mlflow.MlflowClient(sweep.uri)
-    page = build(sweep, client)
+    table = mismatch(sweep.runs)
+    page = build(sweep, client, table)
     path = Path(out) if out else PROJECT_ROOT / "reports" / f"{sweep.name}.html"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(page)
     client.log_text(sweep.parent_id, page, f"report/{sweep.name}{FORMATS['html']}")
-    table = mismatch(sweep.runs)
     print(f"report of sweep {sweep.name} ({len(sweep.runs)} trials): {path}")
     print(conclusion(table))
     if len(table):

@@ -193,25 +193,12 @@ def planning_metrics(lam: LAM, cfg: DictConfig, device, tracker=None, tasks: lis
 
 def main(target: str, tasks: list[str] | None, episodes: int | None, tracking_uri: str | None) -> int:
     """`zoo plan RUN_ID_OR_CHECKPOINT --task ... --episodes N`: plan with a trained run, log into that run."""
-    from zoo import checkpoint
-    from zoo.config import build_lam
-    from zoo.evaluate import locate
+    from zoo.evaluate import load_trained
     from zoo.tracking import MlflowTracker
-    from zoo.train import pick_device
 
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     tracker = MlflowTracker(tracking_uri)
-    path, run_id = locate(target, tracker)
-    state = checkpoint.read_state(path)
-    cfg = OmegaConf.create(state["config"])
-    device = pick_device(cfg.device)
-    lam = build_lam(cfg)
-    checkpoint.load(path, lam)
-    lam.to(device)
-    if run_id:
-        tracker.attach(run_id)
-    else:
-        tracker.start(cfg, f"plan {path.parent.name}/{path.name}")
+    lam, cfg, state, path, run_id, device = load_trained(target, tracker, "plan")
     values = planning_metrics(lam, cfg, device, tracker, tasks=tasks, episodes=episodes, step=state.get("step"))
     if not run_id:
         tracker.finish("FINISHED")
