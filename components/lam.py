@@ -1,6 +1,7 @@
 """The latent action model: encoder -> processor -> adapter -> IDM -> FDM -> decoder (DESIGN.md section 1)."""
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -17,7 +18,7 @@ class LAMOutput:
     """What the losses need from one teacher-forced pass. T' = T - 1 transitions."""
 
     f_next: torch.Tensor  # (B,T',P,D) true next features
-    f_hat: torch.Tensor  # (B,T',P,D) reconstructed next features
+    f_hat: torch.Tensor | None  # (B,T',P,D) reconstructed next features (None: not decoded)
     s: torch.Tensor  # (B,T,P,ds) states
     ds_hat: torch.Tensor  # (B,T',P,ds) predicted residuals
     s_hat: torch.Tensor  # (B,T',P,ds) predicted next states
@@ -32,7 +33,8 @@ class LAM(nn.Module):
 
     def __init__(self, nodes: Mapping[str, object], dims: Dims):
         super().__init__()
-        self.dims = dims
+        self.dims, self.nodes = dims, dict(nodes)
+        self.frozen: set[str] = set()
         self.encoder = SLOTS["encoder"].build(nodes["encoder"], dims, "encoder")
         self.processor = SLOTS["processor"].build(nodes["processor"], dims, "processor")
         self.adapter = SLOTS["adapter"].build(nodes["adapter"], dims, "adapter")
@@ -76,18 +78,32 @@ class LAM(nn.Module):
             history.append(history[-1] + ds_hat)
         return torch.stack(history[1:], 1)
 
-    def forward(self, f: torch.Tensor, consistency: bool = True, symmetry: bool = True) -> LAMOutput:
+    def forward(self, f: torch.Tensor, consistency: bool = True, symmetry: bool = True,
+                reconstruct: bool = True) -> LAMOutput:
         """Teacher forcing on features f (B,T,P,D): every transition uses the true s_t.
-        `consistency` / `symmetry` False skip the extra IDM passes whose loss weight is 0."""
+        `consistency` / `symmetry` / `reconstruct` False skip the extra IDM passes and the decoder whose loss
+        weight is 0."""
         s = self.states(f)
         s_prev, s_next = s[:, :-1], s[:, 1:]
         z, aux = self.infer(s_prev, s_next)
         ds_hat = self.fdm(s_prev, z)
         s_hat = s_prev + ds_hat
-        f_hat = self.decoder(s_hat, f[:, 0])
+        f_hat = self.decoder(s_hat, f[:, 0]) if reconstruct else None
         z_pred = self._infer_frozen(s_prev, s_hat) if consistency else None
         z_bwd = self.infer(s_next, s_prev)[0] if symmetry else None
         return LAMOutput(f[:, 1:], f_hat, s, ds_hat, s_hat, z, z_pred, z_bwd, aux)
+
+    def with_fresh_idm(self, seed: int = 0) -> LAM:
+        """The same model with a re-initialised IDM and bottleneck (every other part shared): the probe's chance."""
+        clone = copy.copy(self)
+        clone._modules = dict(self._modules)  # a shallow copy would otherwise share (and overwrite) the parts
+        device = next(self.parameters()).device
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            clone.idm = SLOTS["idm"].build(self.nodes["idm"], self.dims, "idm").to(device)
+            clone.bottleneck = SLOTS["bottleneck"].build(self.nodes["bottleneck"], self.dims, "bottleneck").to(device)
+        clone.train(self.training)
+        return clone
 
     def part_params(self, trainable_only: bool = False) -> dict[str, int]:
         """Parameter count per trainable part (the bottleneck counts with the IDM)."""
@@ -99,7 +115,16 @@ class LAM(nn.Module):
         return parts
 
     def freeze(self, parts) -> None:
+        """Fix parts' weights, and keep them in eval mode: a frozen IDM's dropout or batch statistics must not
+        change its latents while the other parts train."""
         for name in parts:
+            self.frozen.update({name, "bottleneck"} if name == "idm" else {name})
+        for name in self.frozen:
             getattr(self, name).requires_grad_(False)
-            if name == "idm":
-                self.bottleneck.requires_grad_(False)
+        self.train(self.training)
+
+    def train(self, mode: bool = True) -> LAM:
+        super().train(mode)
+        for name in self.frozen:
+            getattr(self, name).eval()
+        return self

@@ -9,28 +9,45 @@ import torch.nn.functional as F
 from components.lam import LAMOutput
 
 
+REC_FORMS = ("l2", "frame_l2", "mse")
+
+
 @dataclasses.dataclass
 class LossConfig:
     form: str = "paper"  # paper | dila
+    rec: str = "l2"  # L_rec: l2 (||f - f_hat||_2 per patch token) | frame_l2 (per frame, P x D) | mse
     lambda_r: float = 2.0
     lambda_g: float = 0.05
     lambda_a: float = 0.05
     lambda_s: float = 0.001
     lambda_v: float = 0.01
     sigma: float = 1.0  # variance hinge target std
+    grid_stopgrad: bool = False  # L_grid's target Δs held fixed: the FDM chases the states, the adapter is not
+                                 # pulled to shrink Δs (docs/learning.md)
     motion_threshold: float = 0.01  # dila: the symmetry term only on transitions that move
 
     def __post_init__(self):
         if self.form not in ("paper", "dila"):
             raise ValueError(f"loss.form='{self.form}' is unknown: use paper or dila")
+        if self.rec not in REC_FORMS:
+            raise ValueError(f"loss.rec='{self.rec}' is unknown: use {', '.join(REC_FORMS)}")
         for key in ("lambda_r", "lambda_g", "lambda_a", "lambda_s", "lambda_v"):
             if getattr(self, key) < 0:
                 raise ValueError(f"loss.{key}={getattr(self, key)} is negative: loss weights must be >= 0")
 
 
-def reconstruction(f_hat: torch.Tensor, f: torch.Tensor) -> torch.Tensor:
-    """L_rec: per-token L2 distance between reconstructed and true features."""
-    return (f_hat - f).norm(dim=-1).mean()
+def reconstruction(f_hat: torch.Tensor, f: torch.Tensor, form: str = "l2") -> torch.Tensor:
+    """L_rec on (B,T',P,D): the L2 distance per patch token (l2) or per frame (frame_l2), or the MSE.
+
+    Per token, the norm's gradient has the same size on every patch however small its error, and its minimiser
+    under uncertainty is a median: "no change" on the many static patches, so a weakly informative z earns nothing.
+    Per frame (the patches' errors in one norm) the gradient's direction is the MSE's, which rewards any partial
+    information (docs/learning.md)."""
+    if form == "l2":
+        return (f_hat - f).norm(dim=-1).mean()
+    if form == "frame_l2":
+        return (f_hat - f).flatten(-2).norm(dim=-1).mean()
+    return F.mse_loss(f_hat, f)
 
 
 def grid(ds_hat: torch.Tensor, ds: torch.Tensor, form: str = "paper") -> torch.Tensor:
@@ -68,8 +85,8 @@ def lam_loss(out: LAMOutput, cfg: LossConfig) -> tuple[torch.Tensor, dict[str, t
     ds = out.s[:, 1:] - out.s[:, :-1]
     zero = out.z.new_zeros(())
     terms = {
-        "rec_loss": reconstruction(out.f_hat, out.f_next),
-        "grid_loss": grid(out.ds_hat, ds, cfg.form),
+        "rec_loss": zero if out.f_hat is None else reconstruction(out.f_hat, out.f_next, cfg.rec),
+        "grid_loss": grid(out.ds_hat, ds.detach() if cfg.grid_stopgrad else ds, cfg.form),
         "action_loss": zero if out.z_pred is None else action_consistency(out.z_pred, out.z, cfg.form),
         "sym_loss": zero if out.z_bwd is None else symmetry(out.z, out.z_bwd, ds, cfg),
         "var_loss": variance(out.z, cfg),

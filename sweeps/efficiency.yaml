@@ -7,7 +7,13 @@ base:
   data: shapes
   overrides: ["eval.metrics=[eff]", train.steps=10]
 grid:
-  preset: [plain_lam, plain_lam_no_stt, mformer, aq_idm_only, at_fdm_only, act_lam]
+  preset:   # Tab. 15's AQ-IDM only / AT-FDM only are ACT-LAM with one of its modules: Tab. B.1's baseline_aq / _at
+    - plain_lam
+    - plain_lam_no_stt
+    - mformer
+    - {name: aq_idm_only, preset: baseline_aq}
+    - {name: at_fdm_only, preset: baseline_at}
+    - act_lam
 max_concurrent: 1
 report:
   table: efficiency (paper Tab. 15)

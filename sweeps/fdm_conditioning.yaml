@@ -1,6 +1,7 @@
 # Paper App. B.8 (utilization table, Tab. B.10): pretrain act_lam, freeze its encoder, adapter, IDM (and decoder),
 # then train the five FDMs x seeds on the same frozen states and latents and report
-# U(h) = (E_constant - E_action) / E_constant * 100 at h = 1, 4, 8, 15.
+# U(h) = (E_constant - E_action) / E_constant * 100 at h = 1, 4, 8, 15. U is a state-space error, so each FDM is
+# trained on the state-space objective (our reading: the paper does not name the FDMs' loss in this protocol).
 # The default (built-in world, cpu scale) finishes on 2 CPU cores in about 15 minutes: `make run`.
 name: fdm_conditioning
 description: Action utilization of five FDM conditioning mechanisms on a frozen act_lam encoder, adapter and IDM.
@@ -8,10 +9,12 @@ base:
   preset: act_lam
   scale: cpu
   data: shapes
-  overrides: ["eval.metrics=[util,rollout]", eval.windows=100, train.steps=100, train.val_every=50,
-              train.ckpt_every=50]
-pretrain:
-  overrides: ["eval.metrics=[probe,spectrum,attention]", train.steps=450, train.val_every=150, train.ckpt_every=150]
+  # the trials: each FDM learns the frozen states' next step (L_grid alone, loss/state.yaml)
+  overrides: ["eval.metrics=[util,rollout]", eval.windows=100, loss=state, train.steps=200, train.val_every=100,
+              train.ckpt_every=100]
+pretrain:   # act_lam trained once with the paper's losses
+  overrides: ["eval.metrics=[probe,spectrum,attention]", eval.windows=1000, loss=paper, train.steps=450,
+              train.val_every=150, train.ckpt_every=150]
   freeze: [adapter, idm, decoder]   # "train only the FDMs" (App. B.8)
 grid:
   fdm: [add, concat, xattn, adaln, at]

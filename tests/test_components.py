@@ -5,7 +5,7 @@ import pytest
 import torch
 
 import components  # noqa: F401
-from registry import BOTTLENECKS, FDMS, IDMS, PROCESSORS, SLOTS
+from registry import ADAPTERS, BOTTLENECKS, DECODERS, FDMS, IDMS, PROCESSORS, SLOTS
 from zoo.config import CONF_DIR, build_lam, groups
 
 PAIRS = list(itertools.product(IDMS.names(), FDMS.names()))
@@ -16,6 +16,14 @@ def _model(tiny, *overrides):
     cfg = tiny(*overrides)
     lam = build_lam(cfg)
     return lam.dims, lam
+
+
+def _random_head(lam):
+    """Backbone FDMs start at ds_hat = 0 (zero-initialised head); the wiring tests need a head that passes signal."""
+    out = getattr(lam.fdm, "out", None)
+    if out is not None:
+        torch.nn.init.normal_(out.weight, std=0.1)
+    return lam
 
 
 def _frames(lam, batch=2):
@@ -63,6 +71,7 @@ def test_pair_trains_with_finite_gradients(tiny, idm, fdm):
 @pytest.mark.parametrize("fdm", FDMS.names())
 def test_fdm_uses_the_action(tiny, fdm):
     d, lam = _model(tiny, f"fdm={fdm}")
+    _random_head(lam)
     s = torch.randn(2, d.frames - 1, d.patches, d.state)
     z = torch.randn(2, d.frames - 1, d.latent)
     with torch.no_grad():
@@ -72,6 +81,7 @@ def test_fdm_uses_the_action(tiny, fdm):
 @pytest.mark.parametrize("fdm", FDMS.names())
 def test_fdm_is_causal(tiny, fdm):
     d, lam = _model(tiny, f"fdm={fdm}")
+    _random_head(lam)
     T1, t = d.frames - 1, 1
     s, z = torch.randn(2, T1, d.patches, d.state), torch.randn(2, T1, d.latent)
     s2, z2 = s.clone(), z.clone()
@@ -81,6 +91,16 @@ def test_fdm_is_causal(tiny, fdm):
         a, b = lam.fdm(s, z), lam.fdm(s2, z2)
     torch.testing.assert_close(a[:, : t + 1], b[:, : t + 1])
     assert not torch.allclose(a[:, t + 1:], b[:, t + 1:])
+
+
+@pytest.mark.parametrize("fdm", [n for n in FDMS.names() if hasattr(FDMS.get(n).cls, "make_block")])
+def test_backbone_fdm_starts_at_the_copy_baseline(tiny, fdm):
+    d, lam = _model(tiny, f"fdm={fdm}")
+    s, z = torch.randn(2, d.frames - 1, d.patches, d.state), torch.randn(2, d.frames - 1, d.latent)
+    with torch.no_grad():
+        assert torch.count_nonzero(lam.fdm(s, z)) == 0
+        _, paper_init = _model(tiny, f"fdm={fdm}", "fdm.zero_out=false")
+        assert torch.count_nonzero(paper_init.fdm(s, z)) > 0
 
 
 @pytest.mark.parametrize("processor", PROCESSORS.names())
@@ -93,6 +113,27 @@ def test_processor_keeps_shape_and_is_causal(tiny, processor):
         a, b = lam.processor(f), lam.processor(f2)
     assert a.shape == f.shape
     torch.testing.assert_close(a[:, :2], b[:, :2])
+
+
+@pytest.mark.parametrize("slot,name", [("adapter", n) for n in ADAPTERS.names()] +
+                         [("decoder", n) for n in DECODERS.names()])
+def test_adapter_and_decoder_keep_the_contract(tiny, slot, name):
+    # states as wide as the features, so the identity adapter and decoder compose too
+    d, lam = _model(tiny, f"{slot}={name}", "dims.state=${dims.feat}")
+    f = lam.encode(_frames(lam))
+    out = lam(f)
+    assert out.s.shape == (2, d.frames, d.patches, d.state)
+    assert out.f_hat.shape == (2, d.frames - 1, d.patches, d.feat)
+    out.f_hat.pow(2).mean().backward()
+    assert all(p.grad is not None for p in lam.idm.parameters()), f"{slot}={name} cuts the gradient to the IDM"
+
+
+def test_identity_parts_need_states_as_wide_as_features(tiny):
+    from registry import ConfigError
+
+    for slot in ("adapter", "decoder"):
+        with pytest.raises(ConfigError, match=f"{slot}=identity .*set dims.state="):
+            build_lam(tiny(f"{slot}=identity"))
 
 
 @pytest.mark.parametrize("bottleneck", BOTTLENECKS.names())

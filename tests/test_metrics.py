@@ -102,8 +102,8 @@ def test_linear_probe_recovers_a_linear_map():
     assert actions.min() == pytest.approx(-1) and actions.max() == pytest.approx(1)
     groups = np.repeat(np.arange(60), 5)  # 60 windows of 5 transitions
     out = linear_probe(z, actions, groups=groups)
-    assert set(out) == {"probe/mse", "probe/mse_std"}
-    assert out["probe/mse"] < 1e-10
+    assert set(out) == {"probe/mse", "probe/mse_std", "probe/r2", "probe/r2_std"}
+    assert out["probe/mse"] < 1e-10 and out["probe/r2"] == pytest.approx(1.0)
     sgd = linear_probe(z, actions, seeds=(0, 1), groups=groups, method="sgd", epochs=60)
     assert sgd["probe/mse"] < 1e-3
 
@@ -112,6 +112,53 @@ def test_linear_probe_on_unrelated_latents_is_poor():
     gen = np.random.default_rng(1)
     out = linear_probe(gen.normal(size=(400, 4)), gen.uniform(-1, 1, size=(400, 2)))
     assert 0.25 < out["probe/mse"] < 0.45  # the variance of U(-1, 1) is 1/3
+    assert -0.1 < out["probe/r2"] < 0.02  # chance: no better than the test mean
+
+
+def test_probe_r2_is_one_minus_mse_over_target_variance():
+    gen = np.random.default_rng(2)
+    z = gen.normal(size=(600, 3))
+    actions = np.clip(0.5 * z[:, :2] + 0.3 * gen.normal(size=(600, 2)), -1, 1)
+    out = linear_probe(z, actions, seeds=(0,), groups=np.repeat(np.arange(120), 5))
+    train, test = split_by_group(np.repeat(np.arange(120), 5), 0.2, seed=0)
+    assert out["probe/r2"] == pytest.approx(1 - out["probe/mse"] / actions[test].var(0).mean())
+    assert 0.5 < out["probe/r2"] < 0.9
+
+
+def test_probe_split_by_episode_removes_the_overlap_leak():
+    """Overlapping windows of one episode share transitions: split by window, a probe that memorises them scores
+    on the test side; split by episode, it cannot."""
+    gen = np.random.default_rng(4)
+    episodes, length, frames = 20, 12, 6
+    code = gen.normal(size=(episodes, length, 256))  # a transition's id, unrelated to its action
+    action = gen.uniform(-1, 1, size=(episodes, length, 1))
+    z, y, window, episode = [], [], [], []
+    for e in range(episodes):
+        for start in range(length - frames + 1):  # stride-1 windows
+            z.append(code[e, start:start + frames - 1])
+            y.append(action[e, start:start + frames - 1])
+            window.append(np.full(frames - 1, len(window)))
+            episode.append(np.full(frames - 1, e))
+    z, y = np.concatenate(z), np.concatenate(y)
+    by_window = linear_probe(z, y, groups=np.concatenate(window))
+    by_episode = linear_probe(z, y, groups=np.concatenate(episode))
+    assert by_window["probe/r2"] > 0.3  # leaked: the test windows' transitions were seen in training
+    assert by_episode["probe/r2"] < 0.0
+
+
+def test_delta_f_inputs_hold_a_linear_motion_signal():
+    from zoo.metrics.probe import delta_f_inputs
+
+    gen = torch.Generator().manual_seed(0)
+    n, T, P, D = 40, 5, 4, 24
+    feats = torch.randn(n, 1, P, D, generator=gen).expand(n, T, P, D).clone()
+    velocity = torch.rand(n, T - 1, 1, generator=gen) * 2 - 1
+    direction = torch.randn(P, D, generator=gen)
+    feats[:, 1:] += torch.cumsum(velocity[..., None] * direction, dim=1)  # Δf_t = v_t * direction
+    x = delta_f_inputs(feats, per_patch=3)
+    assert x.shape == (n * (T - 1), P * 3)
+    out = linear_probe(x, velocity.reshape(-1, 1).numpy(), groups=np.repeat(np.arange(n), T - 1), ridge="cv")
+    assert out["probe/r2"] > 0.99
 
 
 def test_probe_split_keeps_windows_whole():
@@ -297,7 +344,8 @@ def test_evaluate_reports_every_key_and_figure(tiny):
     steps = lam.dims.frames - 1
     values, figures, notes = evaluate(lam, feats_train, feats, actions, labels, FAMILIES, "cpu",
                                       horizons=(1, steps, 15), chunk=5, eff_kwargs={"warmup": 1, "steps": 1})
-    expected = {"probe/mse", "probe/mse_std", "tf/mse", "tf/mse_std", "spectrum/rankme",
+    expected = {"probe/mse", "probe/mse_std", "probe/r2", "probe/r2_std", "probe/r2_random_idm", "probe/r2_delta_f",
+                "tf/mse", "tf/mse_std", "spectrum/rankme", "spectrum/rankme_random_idm",
                 "eff/params_trainable", "eff/params_frozen", "eff/gflops_per_frame", "eff/gflops_per_frame_encoder",
                 "eff/gflops_per_frame_lam", "eff/peak_mem_mb", "eff/frames_per_s"}
     for h in (1, steps):

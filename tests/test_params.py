@@ -1,6 +1,7 @@
 """Trainable parameter counts at the paper scale against the paper (App. C Tab. 15, Tab. 3), within 10%."""
 import pytest
 
+from components.fdm.backbone import FDMBackbone
 from registry import FDMS
 from zoo.listing import preset_params
 
@@ -9,8 +10,8 @@ PAPER_TOTALS = {  # millions
     "plain_lam": 118.4,
     "plain_lam_no_stt": 67.3,
     "mformer": 39.9,
-    "aq_idm_only": 44.7,
-    "at_fdm_only": 78.7,
+    "baseline_aq": 44.7,  # Tab. 15's AQ-IDM only
+    "baseline_at": 78.7,  # Tab. 15's AT-FDM only
 }
 
 
@@ -36,7 +37,7 @@ def test_deepconv_and_stt_match_paper():
     assert _close(parts["idm"], 36) and _close(parts["processor"], 51)
 
 
-@pytest.mark.parametrize("fdm", [n for n in FDMS.names()])
+@pytest.mark.parametrize("fdm", [n for n in FDMS.names() if issubclass(FDMS.get(n).cls, FDMBackbone)])
 def test_every_fdm_variant_on_the_shared_backbone_is_18m(fdm):
     import torch
 
@@ -46,3 +47,20 @@ def test_every_fdm_variant_on_the_shared_backbone_is_18m(fdm):
     with torch.device("meta"):
         n = sum(p.numel() for p in build_lam(cfg).fdm.parameters())
     assert _close(n, 18), f"{fdm}: {n / 1e6:.1f}M"
+
+
+def test_no_two_presets_compose_to_the_same_config():
+    """Each preset is a different paper row, so it must be a different model or recipe (DESIGN.md section 2)."""
+    import json
+
+    from omegaconf import OmegaConf
+
+    from zoo.config import load_config, preset_names
+
+    seen = {}
+    for preset in preset_names():
+        config = OmegaConf.to_container(load_config([f"preset={preset}", "scale=paper"]))
+        config.pop("preset")
+        key = json.dumps(config, sort_keys=True)
+        assert key not in seen, f"presets {seen.get(key)} and {preset} compose to the same config"
+        seen[key] = preset

@@ -105,7 +105,7 @@ def test_finetune_trains_only_the_adapter_and_fdm_and_lowers_the_loss(tiny):
     fdm_before = {k: v.clone() for k, v in lam.fdm.state_dict().items()}
     ft = FinetuneConfig(steps=1, lr=1e-3, batch_size=6)
     first = finetune(lam, adapter, feats, actions, ft, LossConfig(), seed=0)
-    ft.steps = 60
+    ft.steps = 150
     last = finetune(lam, adapter, feats, actions, ft, LossConfig(), seed=0)
     total = lambda d: 2.0 * d["rec_loss"] + 0.05 * d["grid_loss"]  # LossConfig's lambda_r, lambda_g
     assert total(last) < 0.9 * total(first)
@@ -116,7 +116,7 @@ def test_finetune_trains_only_the_adapter_and_fdm_and_lowers_the_loss(tiny):
 
 
 def test_world_model_rolls_out_past_the_training_window_and_costs_each_sample(tiny):
-    cfg, lam = _tiny_lam(tiny)
+    cfg, lam = _tiny_lam(tiny, "+fdm.zero_out=false")  # an untrained zero-init head would ignore the actions
     wm = LatentWorldModel(lam, ActionAdapter(2, lam.dims.latent, 16), "feature", context=3)
     task = make_task("shapes-reach", cfg.data, 1000)
     frames = np.stack([task.reset(0), task.step([1.0, 0.0])])

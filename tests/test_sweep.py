@@ -109,6 +109,16 @@ def test_gpu_request_on_a_cpu_machine_is_rejected_before_any_trial(tmp_path):
     assert children == []
 
 
+def test_named_grid_values_label_the_trial_and_expand_to_their_overrides(tmp_path):
+    from zoo.sweep.spec import trials
+
+    path = _sweep(tmp_path, "t_named", grid={"rung": [{"name": "small", "fdm": "add", "loss.lambda_v": 0.0},
+                                                      {"fdm": "at"}], "seed": [0]})
+    named, plain = trials(load(str(path)))
+    assert named.name == "rung=small seed=0" and named.overrides == ["fdm=add", "loss.lambda_v=0.0", "seed=0"]
+    assert plain.name == "fdm=at seed=0"
+
+
 def test_paper_sweeps_validate():
     for path in sorted((PROJECT_ROOT / "sweeps").glob("*.yaml")):
         load(str(path))

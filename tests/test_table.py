@@ -111,6 +111,15 @@ def test_ties_are_all_bold(fake_sweep, capsys):
     assert "| add | **4.000** |" in out and "| at | **4.000** |" in out and "| concat | 1.000 |" in out
 
 
+def test_probe_columns_come_with_their_references(fake_sweep, capsys):
+    probe = {"probe/mse": 0.1, "probe/r2": 0.9, "probe/r2_random_idm": 0.3, "probe/r2_delta_f": 0.8}
+    uri, _, _ = fake_sweep("refs", {"fdm=add seed=0": probe, "fdm=at seed=0": {**probe, "probe/r2": 0.7}},
+                           {"metrics": ["probe/mse"]})
+    out = _table(capsys, "refs", "--tracking-uri", uri)
+    assert ("| fdm | probe/mse ↓ | probe/r2 ↑ | probe/r2_random_idm (ref) | probe/r2_delta_f (ref) |" in out)
+    assert "| add | **0.100** | **0.900** | 0.300 | 0.800 |" in out  # references are never bold
+
+
 def test_row_labels_drop_the_seed_and_keep_spaced_values():
     assert row_label("fdm=at seed=1") == "fdm=at"
     assert row_label('eval.metrics=["util", "probe"] seed=0 loss.lambda_v=0.1') == \

@@ -119,6 +119,6 @@ def test_zoo_eval_unknown_target_is_one_line(tmp_path):
 def test_probe_on_push_t_held_out_windows(tiny, tmp_path):
     pytest.importorskip("gym_pusht")
     cfg = tiny("train.steps=2", f"train.run_dir={tmp_path / 'run'}", "eval.metrics=[probe]", "eval.probe_data=pusht",
-               "data.episodes=6")
+               "data.episodes=8")
     result = train(cfg, progress=False)
     assert {"probe/mse", "probe/pusht/mse", "probe/pusht/mse_std"} <= set(result.metrics)

@@ -27,7 +27,7 @@ REC = "val/rec_loss"
 CURVES = ("val/rec_loss", "val/grid_loss", "val/action_loss")
 # Action-quality metrics, as logged (zoo.tracking.metric_key): probes, utilization, rollout beyond one step (a
 # one-step rollout is the reconstruction itself), planning.
-ACTION_METRIC = re.compile(r"^(probe/(\w+/)?mse|util/U_\d+|rollout/mse_([2-9]|\d\d+)"
+ACTION_METRIC = re.compile(r"^(probe/(\w+/)?(mse|r2)|util/U_\d+|rollout/mse_([2-9]|\d\d+)"
                            r"|planning/(success|aggregate|coverage)\S*)$")
 ALIGNED, INVERTED, MIN_TRIALS = 0.5, -0.5, 4
 

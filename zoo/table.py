@@ -19,10 +19,32 @@ from zoo.tracking import metric_key
 HIGHER_IS_BETTER = ("util/U_", "spectrum/rankme", "eff/frames_per_s", "planning/success", "planning/coverage",
                     "planning/aggregate")
 FORMATS = {"md": ".md", "latex": ".tex", "csv": ".csv", "html": ".html"}
+# A model's number and the references that give it meaning: chance (a re-initialised IDM) and what the features
+# hold (a linear readout of raw Δf). Reference columns follow their metric and are never bold.
+REFERENCES = {"probe/r2": ("probe/r2_random_idm", "probe/r2_delta_f"),
+              "spectrum/rankme": ("spectrum/rankme_random_idm",)}
+REFERENCE_SUFFIXES = ("_random_idm", "_delta_f")
 
 
 def higher_is_better(metric: str) -> bool:
-    return metric_key(metric).startswith(HIGHER_IS_BETTER)
+    key = metric_key(metric)
+    return key.startswith(HIGHER_IS_BETTER) or key.rsplit("/", 1)[-1].startswith("r2")
+
+
+def is_reference(metric: str) -> bool:
+    return metric.endswith(REFERENCE_SUFFIXES)
+
+
+def with_references(metrics: list[str], logged) -> list[str]:
+    """`metrics` with each one's logged reference columns after it (probe/mse brings probe/r2 and its own)."""
+    out = []
+    for m in metrics:
+        prefix = m[: -len("mse")] if m.startswith("probe/") and m.endswith("/mse") else None
+        refs = REFERENCES.get(m, ())
+        if prefix is not None:  # probe/mse, probe/<data>/mse
+            refs = (f"{prefix}r2", *(r.replace("probe/", prefix, 1) for r in REFERENCES["probe/r2"]))
+        out += [m, *(r for r in refs if r not in metrics and metric_key(r) in logged)]
+    return list(dict.fromkeys(out))
 
 
 def summarise(runs: pd.DataFrame, metrics: list[str]) -> pd.DataFrame:
@@ -42,6 +64,8 @@ def best_rows(summary: pd.DataFrame) -> dict[str, set[str]]:
     """The configurations with the best mean per metric (lower is better unless HIGHER_IS_BETTER); ties all win."""
     best = {}
     for m in dict.fromkeys(summary.columns.get_level_values(0)):
+        if is_reference(m):
+            continue
         means = summary[(m, "mean")]
         if means.notna().any():
             top = means.max() if higher_is_better(m) else means.min()
@@ -85,7 +109,7 @@ def format_table(summary: pd.DataFrame, fmt: str = "md", digits: int = 3) -> str
             return f"<b>{text}</b>" if bold else text
         return f"**{text}**" if bold else text
 
-    arrows = [f"{m} {'↑' if higher_is_better(m) else '↓'}" for m in metrics]
+    arrows = [f"{m} (ref)" if is_reference(m) else f"{m} {'↑' if higher_is_better(m) else '↓'}" for m in metrics]
     body = [[label, *(cell(r, m) for m in metrics)] for r, label in zip(rows, labels)]
     if fmt == "latex":
         def tex(s):
@@ -119,7 +143,7 @@ def title(sweep: SweepRuns) -> str:
 def sweep_table(sweep: SweepRuns, fmt: str = "md", metrics: list[str] | None = None) -> str:
     if sweep.runs.empty:
         raise ConfigError(f"sweep '{sweep.name}' (parent run {sweep.parent_id}) has no trial runs yet")
-    return format_table(summarise(sweep.runs, table_metrics(sweep, metrics)), fmt)
+    return format_table(summarise(sweep.runs, with_references(table_metrics(sweep, metrics), sweep.runs)), fmt)
 
 
 def print_table(client, parent_id: str, spec, fmt: str = "md") -> str:

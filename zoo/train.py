@@ -152,7 +152,7 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
             idx = np.sort(rng.choice(data.size("train"), size=min(t.batch_size, data.size("train")), replace=False))
             with autocast:
                 out = forward(data.batch("train", idx).to(device), consistency=loss_cfg.lambda_a > 0,
-                              symmetry=loss_cfg.lambda_s > 0)
+                              symmetry=loss_cfg.lambda_s > 0, reconstruct=loss_cfg.lambda_r > 0)
                 loss, terms = lam_loss(out, loss_cfg)
             loss_value = float(loss.detach())
             if not math.isfinite(loss_value):
@@ -209,6 +209,7 @@ def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.de
         feats_test=data.batch("test", np.arange(n_test)),
         actions_test=None if test.actions is None else torch.as_tensor(test.actions[:n_test]),
         labels_test=None if test.action_labels is None else torch.as_tensor(test.action_labels[:n_test]),
+        episodes_test=test.episode[:n_test],
         metrics=list(cfg.eval.metrics),
         device=device,
     )
@@ -242,7 +243,7 @@ def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, 
     n = min(data.size("test"), cfg.eval.windows)
     values, _, _ = evaluate(lam, data.batch("train", np.arange(min(data.size("train"), n))),
                             data.batch("test", np.arange(n)), torch.as_tensor(test.actions[:n]), None,
-                            metrics=["probe"], device=device)
+                            metrics=["probe"], device=device, episodes_test=test.episode[:n])
     values = {k.replace("probe/", f"probe/{name}/"): v for k, v in values.items()}
     if tracker is not None:
         tracker.metrics(values, int(cfg.train.steps))

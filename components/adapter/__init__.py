@@ -1,2 +1,2 @@
 """adapter components; importing this package registers them."""
-from components.adapter import mlp  # noqa: F401
+from components.adapter import identity, mlp  # noqa: F401

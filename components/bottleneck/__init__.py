@@ -1,2 +1,2 @@
 """bottleneck components; importing this package registers them."""
-from components.bottleneck import kl, none, vq  # noqa: F401
+from components.bottleneck import kl, none, norm, vq  # noqa: F401

@@ -1,2 +1,2 @@
 """decoder components; importing this package registers them."""
-from components.decoder import initial_frame_fusion  # noqa: F401
+from components.decoder import identity, initial_frame_fusion  # noqa: F401

@@ -1,2 +1,2 @@
 """fdm components; importing this package registers them."""
-from components.fdm import adaln, add, at, concat, xattn  # noqa: F401
+from components.fdm import adaln, add, at, concat, conv, xattn  # noqa: F401

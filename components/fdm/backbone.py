@@ -33,6 +33,8 @@ class BackboneConfig:
     head_dim: int = 48
     ffn_mult: float = 4.0
     max_frames: int = 64  # length of the learned temporal position table
+    zero_out: bool = True  # zero-init the output projection: ds_hat starts at 0, the copy baseline *(interpretation:
+                           # the paper is silent; docs/learning.md)*
 
 
 def per_frame(fn, x: torch.Tensor, **kw) -> torch.Tensor:
@@ -88,6 +90,9 @@ class FDMBackbone(nn.Module):
         self.blocks = nn.ModuleList(self.make_block(cfg, dims) for _ in range(cfg.depth))
         self.norm = nn.LayerNorm(d)
         self.out = nn.Linear(d, dims.state)
+        if cfg.zero_out:  # a random head predicts residuals ~10x the true Δs, which takes ~100 steps to unlearn
+            nn.init.zeros_(self.out.weight)
+            nn.init.zeros_(self.out.bias)
 
     def make_block(self, cfg: BackboneConfig, dims: Dims) -> Block:
         return Block(cfg)

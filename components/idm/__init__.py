@@ -1,2 +1,2 @@
 """idm components; importing this package registers them."""
-from components.idm import aq, deepconv, mformer  # noqa: F401
+from components.idm import aq, deepconv, mformer, mlp  # noqa: F401

@@ -7,7 +7,7 @@ import torch
 from torch import nn
 
 from components.layers import Attention, FeedForward, TransformerBlock
-from registry import IDMS, Dims
+from registry import IDMS, ConfigError, Dims
 
 
 @dataclasses.dataclass
@@ -29,6 +29,7 @@ class AQIDMConfig:
     temporal_layers: int = 2  # temporal mixer: attention over time per query
     radius: int = 1  # temporal context radius: step t attends to t-radius..t+radius
     ffn_mult: float = 4.0  # mixer FFN expansion
+    input_norm: str = "layer"  # Δs before the transition encoder: layer (per patch) | batch (per channel) | none
 
 
 class ConvBlock(nn.Module):
@@ -45,6 +46,16 @@ class ConvBlock(nn.Module):
         return x + self.mlp(self.norm(y))
 
 
+class PatchBatchNorm(nn.BatchNorm1d):
+    """Per-channel standardisation of (..., C) tokens over every token of the batch, without affine."""
+
+    def __init__(self, dim: int):
+        super().__init__(dim, affine=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return super().forward(x.reshape(-1, x.shape[-1])).view_as(x)
+
+
 @IDMS.register("aq", config=AQIDMConfig)
 class AQIDM(nn.Module):
     """ACT-LAM's Action Query IDM: learned queries cross-attend to transition patches, gated into one z per step."""
@@ -54,7 +65,11 @@ class AQIDM(nn.Module):
         self.grid, self.radius = dims.grid, cfg.radius
         # Normalise each patch's transition first: a small motion must not be drowned by the static patches'
         # constant tokens (without it, attention-only readout learned nothing in a supervised check at cpu scale).
-        self.inp = nn.Sequential(nn.LayerNorm(dims.state), nn.Linear(dims.state, cfg.hidden))
+        norms = {"layer": lambda: nn.LayerNorm(dims.state), "batch": lambda: PatchBatchNorm(dims.state),
+                 "none": nn.Identity}
+        if cfg.input_norm not in norms:
+            raise ConfigError(f"idm.input_norm='{cfg.input_norm}': use {', '.join(norms)}")
+        self.inp = nn.Sequential(norms[cfg.input_norm](), nn.Linear(dims.state, cfg.hidden))
         blocks = (ConvBlock(cfg.hidden, cfg.kernel, cfg.conv_mult) for _ in range(cfg.conv_blocks))
         self.encoder = nn.Sequential(*blocks)  # the transition encoder
         self.pos = nn.Parameter(torch.randn(dims.patches, cfg.hidden) * 0.02)  # learned grid x grid position

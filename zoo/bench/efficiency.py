@@ -30,6 +30,9 @@ PAPER = {
     "act_lam": (54.6, 68.2, 3.7, 124.7),
 }
 ROWS = tuple(PAPER)
+# Tab. 15's "AQ-IDM only" / "AT-FDM only" are ACT-LAM with one of its two modules: the same models as Tab. B.1's
+# Baseline w/ AQ-IDM / w/ AT-FDM, so they are those presets under the paper's row names.
+PRESET_OF = {"aq_idm_only": "baseline_aq", "at_fdm_only": "baseline_at"}
 
 
 @dataclass
@@ -73,7 +76,7 @@ def measure(scale: str = "paper", device: str = "cpu", presets=ROWS, rounds: int
         raise ConfigError(f"bench efficiency: unknown row(s) {', '.join(unknown)}; rows: {', '.join(ROWS)}")
     rows, steps = [], []
     for preset in presets:
-        cfg = load_config([f"preset={preset}", f"scale={scale}", f"dims.frames={frames}"])
+        cfg = load_config([f"preset={PRESET_OF.get(preset, preset)}", f"scale={scale}", f"dims.frames={frames}"])
         torch.manual_seed(0)
         step = TrainStep(build_lam(cfg), device=device, autocast=bf16, compile=compile)
         t0 = time.perf_counter()

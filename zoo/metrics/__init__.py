@@ -3,10 +3,11 @@
 Every metric function takes tensors or arrays (never the global config) and returns {MLflow metric key: float};
 every figure function returns PNG bytes.
 
-    probe.py        linear_probe                      probe/mse, probe/mse_std
+    probe.py        linear_probe                      probe/mse, probe/mse_std, probe/r2, probe/r2_std, and the
+                                                      references probe/r2_random_idm, probe/r2_delta_f
     utilization.py  utilization                       util/U@h, util/E_action@h, util/E_constant@h
     rollout.py      rollout_mse                       rollout/mse@k, rollout/mse@k_std, tf/mse, tf/mse_std
-    spectrum.py     rankme, spectrum_figure           spectrum/rankme, figure spectrum.png
+    spectrum.py     rankme, spectrum_figure           spectrum/rankme, spectrum/rankme_random_idm, spectrum.png
     efficiency.py   efficiency                        eff/params_trainable, eff/params_frozen, eff/gflops_per_frame
                                                       (+ _encoder, _lam), eff/peak_mem_mb, eff/frames_per_s
     figures.py      attention_heatmap, umap_figure    figures attention.png, umap.png
@@ -23,7 +24,7 @@ from registry import closest
 from zoo.metrics.common import DEFAULT_HORIZONS, chunks, model_device, valid_horizons
 from zoo.metrics.efficiency import efficiency
 from zoo.metrics.figures import attention_heatmap, umap_figure
-from zoo.metrics.probe import linear_probe
+from zoo.metrics.probe import delta_f_inputs, linear_probe
 from zoo.metrics.rollout import (
     feature_errors,
     rollout_from_errors,
@@ -64,6 +65,26 @@ def infer_latents(lam, feats: torch.Tensor, chunk: int = 32) -> torch.Tensor:
                       for part in chunks(len(feats), chunk)])
 
 
+def _probe(lam, feats, z, actions, episodes, notes: list[str], seeds, method: str, epochs: int,
+           chunk: int) -> dict[str, float]:
+    """probe/* for the model's latents z (N,T',dz), with its references: a re-initialised IDM and raw Δf."""
+    n, steps = z.shape[:2]
+    actions = torch.as_tensor(np.asarray(actions, dtype=np.float64)).reshape(n * steps, -1)
+    peak = float(actions.abs().max()) if actions.numel() else 0.0
+    if peak > 1 + 1e-6:
+        notes.append(f"probe/mse: actions reach |a| = {peak:.3g}, outside [-1, 1]: scale them "
+                     "(zoo.metrics.probe.scale_to_unit) for the paper's protocol")
+    episodes = np.arange(n) if episodes is None else np.asarray(episodes).reshape(-1)
+    groups = np.repeat(episodes, steps)
+    probe = lambda x, **kw: linear_probe(x, actions, seeds, groups=groups, method=method, epochs=epochs, **kw)
+    values = probe(z.flatten(0, 1))
+    z_random = infer_latents(lam.with_fresh_idm(), feats, chunk)
+    values["probe/r2_random_idm"] = probe(z_random.flatten(0, 1))["probe/r2"]
+    values["probe/r2_delta_f"] = linear_probe(delta_f_inputs(feats), actions, seeds, groups=groups,
+                                              ridge="cv")["probe/r2"]
+    return values
+
+
 def _skipped(keys: str, horizons: Sequence[int], steps: int) -> list[str]:
     _, skip = valid_horizons(horizons, steps)
     if not skip:
@@ -72,7 +93,7 @@ def _skipped(keys: str, horizons: Sequence[int], steps: int) -> list[str]:
 
 
 def evaluate(lam, feats_train, feats_test, actions_test, labels_test, metrics: Sequence[str] = FAMILIES,
-             device=None, *, horizons: Sequence[int] = DEFAULT_HORIZONS, probe_seeds: Sequence[int] = (0, 1, 2, 3),
+             device=None, *, episodes_test=None, horizons: Sequence[int] = DEFAULT_HORIZONS, probe_seeds: Sequence[int] = (0, 1, 2, 3),
              probe_method: str = "closed_form", probe_epochs: int = 5000, chunk: int = 32, spectrum_step: int = -1,
              frames_test=None, eff_kwargs: dict | None = None, umap_max_points: int = 5000, label_names=None,
              name: str = "lam") -> tuple[dict[str, float], dict[str, bytes], list[str]]:
@@ -86,6 +107,8 @@ def evaluate(lam, feats_train, feats_test, actions_test, labels_test, metrics: S
                    processed in chunks of `chunk` windows on `device`.
     actions_test   (N,T-1,A) true actions scaled to [-1, 1], or None (then no probe, with a note).
     labels_test    (N,T-1) int true discrete actions for the UMAP colours, or None (then no UMAP, with a note).
+    episodes_test  (N,) the episode of each test window: the probe's 80/20 split keeps episodes whole (default:
+                   each window its own episode, right only for windows that share no frames).
     metrics        families, any of FAMILIES: probe, util, rollout, spectrum, eff, attention, umap, ssim.
     frames_test    optional (N,T,3,H,W) uint8 frames of the test windows: the SSIM targets for a pixel decoder,
                    the background of the attention figure, and the clip size for "eff".
@@ -149,15 +172,9 @@ def evaluate(lam, feats_train, feats_test, actions_test, labels_test, metrics: S
             if actions_test is None:
                 notes.append("probe/mse: not reported: no ground-truth actions for the test windows")
             else:
-                actions = torch.as_tensor(np.asarray(actions_test, dtype=np.float64)).reshape(n * steps, -1)
-                peak = float(actions.abs().max()) if actions.numel() else 0.0
-                if peak > 1 + 1e-6:
-                    notes.append(f"probe/mse: actions reach |a| = {peak:.3g}, outside [-1, 1]: scale them "
-                                 "(zoo.metrics.probe.scale_to_unit) for the paper's protocol")
-                groups = np.repeat(np.arange(n), steps)
                 try:
-                    values.update(linear_probe(z_test.flatten(0, 1), actions, probe_seeds, groups=groups,
-                                               method=probe_method, epochs=probe_epochs))
+                    values.update(_probe(lam, feats_test, z_test, actions_test, episodes_test, notes, probe_seeds,
+                                         probe_method, probe_epochs, chunk))
                 except ValueError as err:
                     notes.append(f"probe/mse: not reported: {err}")
 
@@ -173,6 +190,8 @@ def evaluate(lam, feats_train, feats_test, actions_test, labels_test, metrics: S
         if "spectrum" in want:
             z_one = z_test[:, spectrum_step]  # one latent per window, as the paper's 1000 x dz matrix
             values.update(spectrum_metrics(z_one))
+            z_random = infer_latents(lam.with_fresh_idm(), feats_test, chunk)[:, spectrum_step]
+            values["spectrum/rankme_random_idm"] = spectrum_metrics(z_random)["spectrum/rankme"]
             figures["spectrum.png"] = spectrum_figure({name: z_one})
             if n - 1 < z_one.shape[-1]:
                 notes.append(f"spectrum/rankme: only {n} windows for dz={z_one.shape[-1]}: the rank is at most "

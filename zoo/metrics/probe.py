@@ -1,14 +1,19 @@
-"""Linear probe z -> true action (paper App. B.1; DESIGN.md section 4 `probe/mse`).
+"""Linear probe z -> true action (paper App. B.1; DESIGN.md section 4 `probe/*`).
 
-Protocol: the LAM is frozen; its latents on a held-out set with ground-truth actions are split 80/20 *by window*
-(every transition of a window lands on the same side, so the probe cannot memorise a window's neighbouring steps),
-z is standardised with the training split's statistics, a linear map with bias is fitted, and the test MSE is
+Protocol: the LAM is frozen; its latents on a held-out set with ground-truth actions are split 80/20 *by episode*
+(overlapping stride-1 windows of one episode share transitions, so they must all land on the same side), z is
+standardised with the training split's statistics, a linear map with bias is fitted, and the test MSE and R² are
 reported as mean and std over the probe seeds. Actions must already be scaled to [-1, 1] (see `scale_to_unit`).
+
+R² = 1 - MSE / Var, Var the variance of the test targets (mean over action dims): 0 is a constant predictor, 1 a
+perfect one. `evaluate` reports it beside two references that give it meaning: the same model with a re-initialised
+IDM (chance for this architecture) and the raw feature difference Δf (what the features hold; `delta_f_inputs`).
 
 Two solvers:
 - "closed_form" (default, fast): ridge least squares in float64 with a tiny ridge on the weights (not the bias).
 - "sgd": the paper's optimiser, plain SGD lr 0.01, batch 32, `epochs` passes (5000 in the paper), MSE loss,
   weights initialised to zero so the result depends only on the seed's split and batch order.
+Wide inputs (Δf) get `ridge="cv"`: the ridge picked on a held-out fifth of the training episodes.
 """
 from __future__ import annotations
 
@@ -18,6 +23,8 @@ import numpy as np
 import torch
 
 from zoo.metrics.common import to_numpy
+
+RIDGE_GRID = (1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
 
 
 def scale_to_unit(actions, low=None, high=None) -> np.ndarray:
@@ -34,7 +41,7 @@ def split_by_group(groups: np.ndarray, test_frac: float, seed: int) -> tuple[np.
     """Boolean train and test masks over samples: a random `test_frac` of the distinct groups go to test."""
     unique = np.unique(groups)
     if len(unique) < 2:
-        raise ValueError(f"the probe needs at least 2 windows to split, got {len(unique)}")
+        raise ValueError(f"the probe needs at least 2 episodes (or windows) to split, got {len(unique)}")
     n_test = min(len(unique) - 1, max(1, round(test_frac * len(unique))))
     test_groups = np.random.default_rng(seed).permutation(unique)[:n_test]
     test = np.isin(groups, test_groups)
@@ -47,6 +54,20 @@ def fit_closed_form(x: np.ndarray, y: np.ndarray, ridge: float = 1e-6) -> np.nda
     reg = ridge * len(x) * np.eye(xb.shape[1])
     reg[-1, -1] = 0.0  # never shrink the bias
     return np.linalg.solve(xb.T @ xb + reg, xb.T @ y)
+
+
+def _predict(x: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    return np.concatenate([x, np.ones((len(x), 1))], axis=1) @ weights
+
+
+def pick_ridge(x: np.ndarray, y: np.ndarray, groups: np.ndarray, seed: int) -> float:
+    """The ridge of RIDGE_GRID with the lowest MSE on a held-out fifth of the training groups."""
+    if len(np.unique(groups)) < 2:  # one training episode: hold out windows instead
+        groups = np.arange(len(groups))
+    inner_train, inner_val = split_by_group(groups, 0.2, seed + 7919)
+    errors = [((_predict(x[inner_val], fit_closed_form(x[inner_train], y[inner_train], r)) - y[inner_val]) ** 2)
+              .mean() for r in RIDGE_GRID]
+    return RIDGE_GRID[int(np.argmin(errors))]
 
 
 def fit_sgd(x: np.ndarray, y: np.ndarray, seed: int, epochs: int = 5000, lr: float = 0.01,
@@ -69,31 +90,39 @@ def fit_sgd(x: np.ndarray, y: np.ndarray, seed: int, epochs: int = 5000, lr: flo
     return torch.cat([w.detach(), b.detach()[None]], 0).double().numpy()
 
 
-def probe_mse(z: np.ndarray, actions: np.ndarray, train: np.ndarray, test: np.ndarray, method: str = "closed_form",
-              seed: int = 0, ridge: float = 1e-6, epochs: int = 5000, lr: float = 0.01, batch_size: int = 32) -> float:
-    """Test MSE of one probe fitted on the `train` mask (z standardised with train statistics)."""
+def probe_scores(z: np.ndarray, actions: np.ndarray, train: np.ndarray, test: np.ndarray,
+                 method: str = "closed_form", seed: int = 0, ridge: float | str = 1e-6, epochs: int = 5000,
+                 lr: float = 0.01, batch_size: int = 32, groups: np.ndarray | None = None) -> tuple[float, float]:
+    """(test MSE, test R²) of one probe fitted on the `train` mask (z standardised with train statistics).
+
+    With `ridge="cv"` (wide inputs) the inputs are scaled by one overall std instead of per dimension: a Δf
+    dimension that barely moves in the training episodes would otherwise be blown up on the test ones."""
     mean = z[train].mean(0)
-    std = z[train].std(0)
+    std = z[train].std(0) if ridge != "cv" else np.full(z.shape[1], z[train].std())
     std = np.where(std > 1e-8, std, 1.0)  # a constant latent dimension carries nothing; leave it at zero
     x = (z - mean) / std
     if method == "closed_form":
-        weights = fit_closed_form(x[train], actions[train], ridge)
+        if ridge == "cv":
+            ridge = pick_ridge(x[train], actions[train], groups[train], seed)
+        weights = fit_closed_form(x[train], actions[train], float(ridge))
     elif method == "sgd":
         weights = fit_sgd(x[train], actions[train], seed, epochs, lr, batch_size)
     else:
         raise ValueError(f"probe method '{method}' is unknown: use closed_form or sgd")
-    pred = np.concatenate([x[test], np.ones((int(test.sum()), 1))], axis=1) @ weights
-    return float(((pred - actions[test]) ** 2).mean())
+    target = actions[test]
+    mse = float(((_predict(x[test], weights) - target) ** 2).mean())
+    var = float(target.var(0).mean())
+    return mse, (1.0 - mse / var if var > 0 else float("nan"))
 
 
 def linear_probe(z, actions, seeds: Sequence[int] = (0, 1, 2, 3), test_frac: float = 0.2, groups=None,
-                 method: str = "closed_form", ridge: float = 1e-6, epochs: int = 5000, lr: float = 0.01,
+                 method: str = "closed_form", ridge: float | str = 1e-6, epochs: int = 5000, lr: float = 0.01,
                  batch_size: int = 32) -> dict[str, float]:
-    """Linear probe z (N,dz) -> actions (N,A) in [-1, 1]: {"probe/mse": mean, "probe/mse_std": std} over seeds.
+    """Linear probe z (N,dz) -> actions (N,A) in [-1, 1]: probe/mse, probe/mse_std, probe/r2, probe/r2_std.
 
-    `groups` (N,) gives each sample's window; the 80/20 split is drawn over windows (default: every sample is its
-    own window). Each seed draws its own split (and batch order for "sgd"). The std is the population std over the
-    seeds (numpy's default, ddof=0).
+    `groups` (N,) gives each sample's episode (or window); the 80/20 split is drawn over groups (default: every
+    sample is its own group). Each seed draws its own split (and batch order for "sgd"). The stds are population
+    stds over the seeds (numpy's default, ddof=0).
     """
     z = to_numpy(z).astype(np.float64).reshape(len(z), -1)
     actions = to_numpy(actions).astype(np.float64)
@@ -106,5 +135,30 @@ def linear_probe(z, actions, seeds: Sequence[int] = (0, 1, 2, 3), test_frac: flo
     scores = []
     for seed in seeds:
         train, test = split_by_group(groups, test_frac, seed)
-        scores.append(probe_mse(z, actions, train, test, method, seed, ridge, epochs, lr, batch_size))
-    return {"probe/mse": float(np.mean(scores)), "probe/mse_std": float(np.std(scores))}
+        scores.append(probe_scores(z, actions, train, test, method, seed, ridge, epochs, lr, batch_size, groups))
+    mse, r2 = np.array(scores).T
+    return {"probe/mse": float(mse.mean()), "probe/mse_std": float(mse.std()),
+            "probe/r2": float(r2.mean()), "probe/r2_std": float(r2.std())}
+
+
+def delta_f_inputs(feats: torch.Tensor, per_patch: int = 16, chunk: int = 64) -> np.ndarray:
+    """The raw feature difference Δf_t = f_{t+1} - f_t of windows (N,T,P,D) as probe inputs (N*(T-1), P*k).
+
+    Each patch's D dims are reduced to their top k = min(D, per_patch) principal directions (one basis shared by
+    all patches, from these windows' Δf, no labels), so the probe stays a linear readout of Δf at any scale.
+    Chunked over windows, so the paper scale (256 x 768 per frame) never holds a second copy of the features.
+    """
+    D = feats.shape[-1]
+    k = min(per_patch, D)
+    deltas = lambda part: (feats[part, 1:].float() - feats[part, :-1].float()).reshape(-1, D).double()
+    parts = [slice(i, min(i + chunk, len(feats))) for i in range(0, len(feats), chunk)]
+    total, count, second = torch.zeros(D, dtype=torch.float64), 0, torch.zeros(D, D, dtype=torch.float64)
+    for part in parts:
+        d = deltas(part)
+        total, count, second = total + d.sum(0), count + len(d), second + d.T @ d
+    mean = total / max(count, 1)
+    _, vectors = torch.linalg.eigh(second / max(count, 1) - torch.outer(mean, mean))
+    basis = vectors[:, -k:].flip(-1)  # (D,k), largest variance first
+    steps, patches = feats.shape[1] - 1, feats.shape[2]
+    return torch.cat([(deltas(part) @ basis).reshape(-1, steps, patches * k).flatten(0, 1)
+                      for part in parts]).numpy()

@@ -43,7 +43,7 @@ def finetune(lam: LAM, adapter: ActionAdapter, feats: torch.Tensor, actions: tor
             s = lam.states(f)
         ds_hat = lam.fdm(s[:, :-1], adapter(a))
         f_hat = lam.decoder(s[:, :-1] + ds_hat, f[:, 0])
-        rec, grd = reconstruction(f_hat, f[:, 1:]), grid(ds_hat, s[:, 1:] - s[:, :-1], loss_cfg.form)
+        rec, grd = reconstruction(f_hat, f[:, 1:], loss_cfg.rec), grid(ds_hat, s[:, 1:] - s[:, :-1], loss_cfg.form)
         loss = loss_cfg.lambda_r * rec + loss_cfg.lambda_g * grd
         opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -129,17 +129,26 @@ def _value(v: Any) -> str:
 
 
 def trials(spec: SweepSpec) -> list[Trial]:
-    """The grid's cartesian product (one trial when there is no grid); search trials are sampled by Optuna."""
+    """The grid's cartesian product (one trial when there is no grid); search trials are sampled by Optuna.
+
+    An axis value may be a mapping of several overrides, e.g. {preset: act_lam, loss.lambda_v: 0}; its optional
+    `name` key labels it in the trial name (`rung=minimal seed=0`) instead of the overrides it stands for."""
     keys = list(spec.grid)
     out = []
     for values in itertools.product(*(spec.grid[k] for k in keys)):
         params: dict[str, Any] = {}
+        labels: list[str] = []
         for key, value in zip(keys, values):
-            # A mapping is one axis value made of several overrides, e.g. {preset: act_lam, loss.lambda_v: 0}.
-            params.update(value if isinstance(value, dict) else {key: value})
+            if isinstance(value, dict):
+                value = dict(value)
+                label = value.pop("name", None)
+                labels += [f"{key}={label}"] if label is not None else [f"{k}={_value(v)}" for k, v in value.items()]
+                params.update(value)
+            else:
+                labels.append(f"{key}={_value(value)}")
+                params[key] = value
         overrides = [f"{k}={_value(v)}" for k, v in params.items()]
-        name = " ".join(overrides) or spec.name
-        out.append(Trial(name, overrides, params))
+        out.append(Trial(" ".join(labels) or spec.name, overrides, params))
     return out
 
 

@@ -1,8 +1,10 @@
 # @package loss
 # DiLA's code: MSE terms, squared symmetry on moving transitions, exp(-10 std) diversity, weights 0.03.
 form: dila
+rec: l2
 lambda_r: 1.0
 lambda_g: 0.03
 lambda_a: 0.03
 lambda_s: 0.03
 lambda_v: 0.03
+grid_stopgrad: false

@@ -1,9 +1,11 @@
 # @package loss
 # Paper Eq. 10-11 with App. A.2 weights.
 form: paper
+rec: l2           # L_rec (Eq. 10): l2 per patch token | frame_l2 per frame | mse
 lambda_r: 2.0
 lambda_g: 0.05
 lambda_a: 0.05
 lambda_s: 0.001
 lambda_v: 0.01
 sigma: 1.0
+grid_stopgrad: false

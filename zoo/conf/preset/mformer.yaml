@@ -4,4 +4,5 @@ defaults:
   - override /processor: none
   - override /idm: mformer
   - override /fdm: dila
+  - override /loss: dila   # the PlainLAM rows are DiLA minus its content pathway, trained the DiLA way
 preset: mformer

@@ -1,8 +1,11 @@
 # @package _global_
 # A real run on 2 CPU cores in minutes.
+defaults:
+  - override /bottleneck: norm   # standardised z: without it AQ-IDM's latent collapses in this budget (docs/learning.md)
 scale: cpu
 dims: {feat: 128, state: 32, latent: 32, grid: 8, frames: 16}   # 16 frames: rollouts to h=15
 train: {steps: 600, batch_size: 8, lr: 1.0e-3, val_every: 200, ckpt_every: 200}
-data: {image_size: 64, episodes: 300, length: 32, windows: {train: 4000, val: 500, test: 500}}
+data: {image_size: 64, episodes: 400, length: 32, split: [0.7, 0.1, 0.2], windows: {train: 4000, val: 500, test: 1000}}
 eval:
+  windows: 1000   # test windows for the probe, utilization and rollouts, from 80 held-out episodes
   planning: {episodes: 10, adapter: {epochs: 20}, finetune: {steps: 150}, mppi: {samples: 32}}   # ~5 min a model

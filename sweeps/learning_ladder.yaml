@@ -1,0 +1,42 @@
+# The learning ladder (docs/learning.md): start from a LAM that must learn, add the paper's parts back one at a time,
+# see which breaks learning, and check the fix. Every rung is probed on held-out episodes with its references
+# (probe/r2_random_idm: the same model with a re-initialised IDM; probe/r2_delta_f: a linear readout of raw Δf).
+#   zoo sweep learning_ladder            # 15 rungs x 2 seeds, ~80 min on 2 cores
+name: learning_ladder
+description: From DESIGN.md section 3's minimal LAM to act_lam, one factor per rung, on the clean shapes world.
+base:
+  preset: act_lam
+  scale: cpu
+  data: shapes
+  overrides: ["eval.metrics=[probe,spectrum]", train.steps=500, train.val_every=250, train.ckpt_every=250]
+grid:
+  rung:
+    # the minimal LAM: raw features as states, per-patch MLP IDM, conv FDM, MSE on Δf, no other term
+    - &minimal {name: minimal, adapter: identity, idm: mlp, fdm: conv, decoder: identity, bottleneck: none,
+                dims.state: 128, loss.rec: mse, loss.lambda_r: 1.0, loss.lambda_g: 0.0, loss.lambda_a: 0.0,
+                loss.lambda_s: 0.0, loss.lambda_v: 0.0}
+    # one paper part at a time
+    - {<<: *minimal, name: +aq_idm, idm: aq}
+    - {<<: *minimal, name: +at_fdm, fdm: at}
+    - {<<: *minimal, name: +fusion_decoder, decoder: initial_frame_fusion}
+    - {<<: *minimal, name: +mlp_adapter, adapter: mlp}
+    - &state32 {<<: *minimal, name: +adapter_decoder_32, adapter: mlp, decoder: initial_frame_fusion, dims.state: 32}
+    # the loss, one term at a time
+    - {<<: *minimal, name: +rec_token_l2, loss.rec: l2}
+    - {<<: *minimal, name: +rec_frame_l2, loss.rec: frame_l2}
+    - {<<: *minimal, name: +paper_losses, loss.rec: l2, loss.lambda_r: 2.0, loss.lambda_g: 0.05, loss.lambda_a: 0.05,
+       loss.lambda_s: 0.001, loss.lambda_v: 0.01}
+    # the combination that breaks, and its fix
+    - &state32aq {<<: *state32, name: +adapter_decoder_32+aq_idm, idm: aq}
+    - {<<: *state32aq, name: +adapter_decoder_32+aq_idm+norm_z, bottleneck: norm}
+    # the paper's model: as the paper specifies it, and with the fix (the cpu default)
+    - {name: act_lam_paper_form, bottleneck: none}
+    - {name: act_lam_paper_form+frame_l2, bottleneck: none, loss.rec: frame_l2}
+    - {name: act_lam, bottleneck: norm}
+    - {name: act_lam+frame_l2, bottleneck: norm, loss.rec: frame_l2}
+  seed: [0, 1]
+resources: {cpu: 1, gpu: auto}
+max_concurrent: 2
+report:
+  table: learning ladder (docs/learning.md)
+  metrics: [probe/r2, probe/r2_random_idm, probe/r2_delta_f, spectrum/rankme, val/rec_loss]

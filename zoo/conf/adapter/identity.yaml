@@ -1,0 +1,3 @@
+# @package adapter
+# No adapter: s = f (needs dims.state == dims.feat). The learning ladder's first rung (docs/learning.md).
+name: identity

@@ -1,0 +1,13 @@
+# @package loss
+# The FDM-only objective of the utilization protocol (paper App. B.8, sweeps/fdm_conditioning.yaml): with the
+# adapter and IDM frozen, each FDM learns Eq. 2's next state, L_grid alone; U(h) is measured on those states.
+# The decoder is skipped in training (val/rec_loss is still logged through the frozen decoder).
+form: paper
+rec: l2
+lambda_r: 0.0
+lambda_g: 1.0
+lambda_a: 0.0
+lambda_s: 0.0
+lambda_v: 0.0
+sigma: 1.0
+grid_stopgrad: false
