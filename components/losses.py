@@ -8,7 +8,6 @@ import torch.nn.functional as F
 
 from components.lam import LAMOutput
 
-
 REC_FORMS = ("l2", "frame_l2", "mse")
 
 
@@ -21,6 +20,7 @@ class LossConfig:
     lambda_a: float = 0.05
     lambda_s: float = 0.001
     lambda_v: float = 0.01
+    lambda_c: float = 0.0  # VICReg's covariance term on z (not in the paper; docs/learning.md)
     sigma: float = 1.0  # variance hinge target std
     grid_stopgrad: bool = False  # L_grid's target Δs held fixed: the FDM chases the states, the adapter is not
                                  # pulled to shrink Δs (docs/learning.md)
@@ -31,7 +31,7 @@ class LossConfig:
             raise ValueError(f"loss.form='{self.form}' is unknown: use paper or dila")
         if self.rec not in REC_FORMS:
             raise ValueError(f"loss.rec='{self.rec}' is unknown: use {', '.join(REC_FORMS)}")
-        for key in ("lambda_r", "lambda_g", "lambda_a", "lambda_s", "lambda_v"):
+        for key in ("lambda_r", "lambda_g", "lambda_a", "lambda_s", "lambda_v", "lambda_c"):
             if getattr(self, key) < 0:
                 raise ValueError(f"loss.{key}={getattr(self, key)} is negative: loss weights must be >= 0")
 
@@ -80,6 +80,16 @@ def variance(z: torch.Tensor, cfg: LossConfig) -> torch.Tensor:
     return torch.exp(-10 * std).mean()
 
 
+def covariance(z: torch.Tensor) -> torch.Tensor:
+    """VICReg's covariance term: squared off-diagonal covariances of z across the batch, over dz. The variance hinge
+    can be met by a few directions; this spreads z over its dimensions instead of letting them repeat one another."""
+    flat = z.flatten(0, -2)
+    flat = flat - flat.mean(0)
+    cov = flat.T @ flat / max(len(flat) - 1, 1)
+    off = cov - torch.diag(torch.diagonal(cov))
+    return off.pow(2).sum() / z.shape[-1]
+
+
 def lam_loss(out: LAMOutput, cfg: LossConfig) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The weighted total and each term (unweighted), for logging."""
     ds = out.s[:, 1:] - out.s[:, :-1]
@@ -90,7 +100,9 @@ def lam_loss(out: LAMOutput, cfg: LossConfig) -> tuple[torch.Tensor, dict[str, t
         "action_loss": zero if out.z_pred is None else action_consistency(out.z_pred, out.z, cfg.form),
         "sym_loss": zero if out.z_bwd is None else symmetry(out.z, out.z_bwd, ds, cfg),
         "var_loss": variance(out.z, cfg),
+        "cov_loss": covariance(out.z) if cfg.lambda_c > 0 else zero,
     }
     total = (cfg.lambda_r * terms["rec_loss"] + cfg.lambda_g * terms["grid_loss"] + cfg.lambda_a * terms["action_loss"]
-             + cfg.lambda_s * terms["sym_loss"] + cfg.lambda_v * terms["var_loss"] + out.aux)
+             + cfg.lambda_s * terms["sym_loss"] + cfg.lambda_v * terms["var_loss"] + cfg.lambda_c * terms["cov_loss"]
+             + out.aux)
     return total, terms

@@ -8,7 +8,7 @@ base:
   preset: act_lam
   scale: cpu
   data: shapes
-  overrides: ["eval.metrics=[probe,spectrum]", train.steps=500, train.val_every=250, train.ckpt_every=250]
+  overrides: ["eval.metrics=[probe,util,spectrum]", train.steps=500, train.val_every=250, train.ckpt_every=250]
 grid:
   rung:
     # the minimal LAM: raw features as states, per-patch MLP IDM, conv FDM, MSE on Δf, no other term
@@ -39,4 +39,4 @@ resources: {cpu: 1, gpu: auto}
 max_concurrent: 2
 report:
   table: learning ladder (docs/learning.md)
-  metrics: [probe/r2, probe/r2_random_idm, probe/r2_delta_f, spectrum/rankme, val/rec_loss]
+  metrics: [probe/r2, probe/r2_random_idm, probe/r2_delta_f, util/U_1, util/U_8, spectrum/rankme, val/rec_loss]

@@ -168,3 +168,12 @@ def test_aq_attention_maps_are_distributions_over_patches(tiny):
         attn = lam.idm.attention(s[:, :-1], s[:, 1:])
     assert attn.shape[:2] == (2, d.frames - 1) and attn.shape[-1] == d.patches
     torch.testing.assert_close(attn.sum(-1), torch.ones(attn.shape[:-1]))
+
+
+def test_covariance_term_is_zero_for_independent_dims_and_grows_with_repeated_ones():
+    from components.losses import covariance
+
+    torch.manual_seed(0)
+    independent = torch.randn(64, 16, 8)
+    repeated = independent[..., :1].expand(-1, -1, 8)
+    assert covariance(independent) < 0.05 < 0.5 < covariance(repeated)

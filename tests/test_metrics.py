@@ -120,7 +120,7 @@ def test_probe_r2_is_one_minus_mse_over_target_variance():
     z = gen.normal(size=(600, 3))
     actions = np.clip(0.5 * z[:, :2] + 0.3 * gen.normal(size=(600, 2)), -1, 1)
     out = linear_probe(z, actions, seeds=(0,), groups=np.repeat(np.arange(120), 5))
-    train, test = split_by_group(np.repeat(np.arange(120), 5), 0.2, seed=0)
+    _, test = split_by_group(np.repeat(np.arange(120), 5), 0.2, seed=0)
     assert out["probe/r2"] == pytest.approx(1 - out["probe/mse"] / actions[test].var(0).mean())
     assert 0.5 < out["probe/r2"] < 0.9
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import torch
 import torch.nn.functional as F
@@ -27,7 +28,7 @@ class ConvFDM(nn.Module):
         self.grid = dims.grid
         self.pos = nn.Parameter(torch.randn(dims.state, dims.grid, dims.grid) * 0.02)
         widths = [dims.state + dims.latent] + [cfg.hidden] * (cfg.layers - 1) + [dims.state]
-        self.convs = nn.ModuleList(nn.Conv2d(a, b, 3, padding=1) for a, b in zip(widths, widths[1:]))
+        self.convs = nn.ModuleList(nn.Conv2d(a, b, 3, padding=1) for a, b in itertools.pairwise(widths))
 
     def forward(self, s: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         B, T, P, C = s.shape

@@ -13,6 +13,7 @@ from ray.tune import Callback
 
 from zoo.config import load_config
 from zoo.sweep.spec import trial_overrides, trials
+from zoo.table import higher_is_better
 from zoo.tracking import flatten, log_png, metric_key, run_tags
 from zoo.train import run_key
 
@@ -121,7 +122,7 @@ class MlflowSweepCallback(Callback):
         if metric is None or metric not in result:
             return
         value = float(result[metric])
-        maximise = (self.spec.search.mode == "max") if self.spec.search else metric.startswith(("util/U", "spectrum"))
+        maximise = (self.spec.search.mode == "max") if self.spec.search else higher_is_better(metric)
         if self.best is None or (value > self.best[0] if maximise else value < self.best[0]):
             self.best = (value, self.name_of(trial.config))
 

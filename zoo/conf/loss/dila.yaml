@@ -7,4 +7,5 @@ lambda_g: 0.03
 lambda_a: 0.03
 lambda_s: 0.03
 lambda_v: 0.03
+lambda_c: 0.0      # VICReg covariance on z (not in the paper; docs/learning.md)
 grid_stopgrad: false

@@ -7,5 +7,6 @@ lambda_g: 0.05
 lambda_a: 0.05
 lambda_s: 0.001
 lambda_v: 0.01
+lambda_c: 0.0      # VICReg covariance on z (not in the paper; docs/learning.md)
 sigma: 1.0
 grid_stopgrad: false

@@ -9,5 +9,6 @@ lambda_g: 1.0
 lambda_a: 0.0
 lambda_s: 0.0
 lambda_v: 0.0
+lambda_c: 0.0      # VICReg covariance on z (not in the paper; docs/learning.md)
 sigma: 1.0
 grid_stopgrad: false
