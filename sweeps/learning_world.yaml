@@ -1,8 +1,8 @@
 # The learning ladder's second half (docs/learning.md): the cpu default act_lam (standardised z) on the built-in
-# world with its nuisances, one at a time, then all of them with three candidate fixes.
-#   zoo sweep learning_world            # 11 rungs x 1 seed, ~30 min on 2 cores
+# world: the two nuisances that break it alone (docs/learning.md), then all of them with two candidate fixes.
+#   zoo sweep learning_world            # 6 rungs x 1 seed, ~20 min on 2 cores
 name: learning_world
-description: act_lam (cpu scale) on the shapes world, nuisance knobs one at a time, probed on held-out episodes.
+description: act_lam (cpu scale) on the shapes world, nuisance knobs, probed on held-out episodes.
 base:
   preset: act_lam
   scale: cpu
@@ -10,17 +10,12 @@ base:
   overrides: ["eval.metrics=[probe,spectrum]", train.steps=500, train.val_every=250, train.ckpt_every=250]
 grid:
   world:
-    - {name: clean, data.variant: clean}
-    - {name: clean+cov, data.variant: clean, loss.lambda_c: 0.1}
-    - &none {name: distractors, data.knobs.distractors: 3, data.knobs.texture: 0.0, data.knobs.color_drift: 0.0,
+    - {name: clean+cov, data: shapes, loss.lambda_c: 0.1}   # clean without it: learning_ladder's act_lam rung
+    - &none {name: color_drift, data.knobs.distractors: 0, data.knobs.texture: 0.0, data.knobs.color_drift: 0.5,
              data.knobs.flicker: 0.0, data.knobs.jitter: 0.0}
-    - {<<: *none, name: texture, data.knobs.distractors: 0, data.knobs.texture: 0.5}
-    - {<<: *none, name: color_drift, data.knobs.distractors: 0, data.knobs.color_drift: 0.5}
-    - {<<: *none, name: flicker, data.knobs.distractors: 0, data.knobs.flicker: 0.15}
-    - {<<: *none, name: jitter, data.knobs.distractors: 0, data.knobs.jitter: 0.02}
+    - {<<: *none, name: flicker, data.knobs.color_drift: 0.0, data.knobs.flicker: 0.15}
     - {name: nuisance}
     - {name: nuisance+rec_frame_l2, loss.rec: frame_l2}
-    - {name: nuisance+idm_batch_norm, idm.input_norm: batch}
     - {name: nuisance+cov, loss.lambda_c: 0.1}
   seed: [0]
 resources: {cpu: 1, gpu: auto}
