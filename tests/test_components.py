@@ -176,4 +176,4 @@ def test_covariance_term_is_zero_for_independent_dims_and_grows_with_repeated_on
     torch.manual_seed(0)
     independent = torch.randn(64, 16, 8)
     repeated = independent[..., :1].expand(-1, -1, 8)
-    assert covariance(independent) < 0.05 < 0.5 < covariance(repeated)
+    assert covariance(independent) < 0.05 and covariance(repeated) > 0.5

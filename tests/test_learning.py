@@ -1,7 +1,7 @@
 """A regression test for learning (docs/learning.md): a trained act_lam's latent must carry the action.
 
 The tiny scale with enough data to learn from: 64 px frames on an 8x8 patch grid, 120 episodes, a fixed seed and
-step count. The study measured probe R² 0.68 (seed 0) and 0.70 (seed 1) against a random IDM's -0.03 and -0.05
+step count. The study measured probe R² 0.68 (seed 0) and 0.76 (seed 1) against a random IDM's -0.03 and -0.09
 (gaps 0.71 and 0.85). With L_act's gradient let into the IDM (the collapse of issue 4) the same run reached 0.46
 against -0.03 (gap 0.48): standardised z cannot collapse to a constant, but the latent loses a third of what it
 carries. The margin asserted (0.55) lies between the two.
