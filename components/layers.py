@@ -86,3 +86,14 @@ class ResidualMLP(nn.Module):
         for block in self.blocks:
             h = h + block(h)
         return self.outp(self.norm(h))
+
+
+class TokenBatchNorm(nn.BatchNorm1d):
+    """Per-channel standardisation of (..., C) tokens over every token of the batch, without affine (running
+    statistics at eval)."""
+
+    def __init__(self, dim: int, momentum: float = 0.1):
+        super().__init__(dim, affine=False, momentum=momentum)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return super().forward(x.reshape(-1, x.shape[-1])).view_as(x)

@@ -6,6 +6,7 @@ import dataclasses
 import torch
 from torch import nn
 
+from components.layers import TokenBatchNorm
 from registry import BOTTLENECKS, Dims
 
 
@@ -24,7 +25,7 @@ class NormBottleneck(nn.Module):
 
     def __init__(self, cfg: NormBottleneckConfig, dims: Dims):
         super().__init__()
-        self.norm = nn.BatchNorm1d(dims.latent, affine=False, momentum=cfg.momentum)
+        self.norm = TokenBatchNorm(dims.latent, cfg.momentum)
 
     def forward(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.norm(z.reshape(-1, z.shape[-1])).view_as(z), z.new_zeros(())
+        return self.norm(z), z.new_zeros(())

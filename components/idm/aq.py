@@ -6,7 +6,7 @@ import dataclasses
 import torch
 from torch import nn
 
-from components.layers import Attention, FeedForward, TransformerBlock
+from components.layers import Attention, FeedForward, TokenBatchNorm, TransformerBlock
 from registry import IDMS, ConfigError, Dims
 
 
@@ -46,16 +46,6 @@ class ConvBlock(nn.Module):
         return x + self.mlp(self.norm(y))
 
 
-class PatchBatchNorm(nn.BatchNorm1d):
-    """Per-channel standardisation of (..., C) tokens over every token of the batch, without affine."""
-
-    def __init__(self, dim: int):
-        super().__init__(dim, affine=False)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return super().forward(x.reshape(-1, x.shape[-1])).view_as(x)
-
-
 @IDMS.register("aq", config=AQIDMConfig)
 class AQIDM(nn.Module):
     """ACT-LAM's Action Query IDM: learned queries cross-attend to transition patches, gated into one z per step."""
@@ -65,7 +55,7 @@ class AQIDM(nn.Module):
         self.grid, self.radius = dims.grid, cfg.radius
         # Normalise each patch's transition first: a small motion must not be drowned by the static patches'
         # constant tokens (without it, attention-only readout learned nothing in a supervised check at cpu scale).
-        norms = {"layer": lambda: nn.LayerNorm(dims.state), "batch": lambda: PatchBatchNorm(dims.state),
+        norms = {"layer": lambda: nn.LayerNorm(dims.state), "batch": lambda: TokenBatchNorm(dims.state),
                  "none": nn.Identity}
         if cfg.input_norm not in norms:
             raise ConfigError(f"idm.input_norm='{cfg.input_norm}': use {', '.join(norms)}")

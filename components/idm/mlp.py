@@ -6,6 +6,7 @@ import dataclasses
 import torch
 from torch import nn
 
+from components.layers import TokenBatchNorm
 from registry import IDMS, Dims
 
 
@@ -26,7 +27,7 @@ class MLPIDM(nn.Module):
         super().__init__()
         # Per-channel standardisation from batch statistics (running ones at eval): Δs is ~0 on static patches and
         # far smaller than s, so without it the motion is a rounding error of the input.
-        self.norm = nn.BatchNorm1d(2 * dims.state, affine=False)
+        self.norm = TokenBatchNorm(2 * dims.state)
         self.patch = nn.Linear(2 * dims.state, cfg.patch_dim)
         layers, width = [], dims.patches * cfg.patch_dim
         for _ in range(cfg.depth):
@@ -36,5 +37,5 @@ class MLPIDM(nn.Module):
 
     def forward(self, s_prev: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
         x = torch.cat([s_prev, s_next - s_prev], dim=-1)  # (B,T',P,2ds)
-        x = self.norm(x.flatten(0, 2)).view_as(x)
+        x = self.norm(x)
         return self.mlp(self.patch(x).flatten(2))
