@@ -5,15 +5,26 @@ VENV ?= .venv
 TORCH_SPEC ?= torch==2.13.0
 BIN := $(VENV)/bin
 
-.PHONY: setup run test test-fast
+.PHONY: setup run test test-fast lock
 setup: $(VENV)/.installed
 
-$(VENV)/.installed: pyproject.toml
+# Every extra and the test tools, at the versions requirements.lock pins (the set CI tests).
+$(VENV)/.installed: pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q $(TORCH_SPEC)
-	$(BIN)/pip install -q -e ".[test]"
+	$(BIN)/pip install -q -c requirements.lock -e ".[test]"
 	touch $@
+
+# Re-resolve requirements.lock from pyproject.toml (newest versions allowed; torch pinned to the tested 2.13.0).
+lock:
+	test -x $(BIN)/pip || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q uv
+	printf 'torch==2.13.0\n' > $(VENV)/torch-pin.txt
+	$(BIN)/uv pip compile pyproject.toml --extra test --python-version 3.11 --python-platform x86_64-unknown-linux-gnu \
+		-c $(VENV)/torch-pin.txt --find-links /opt/wheels --annotation-style line --no-header -o requirements.lock
+	sed -i -e 's/^torch==2.13.0+cpu /torch==2.13.0     /' -e '1i # The versions CI tests, as `make setup` constraints; `make lock` regenerates it from pyproject.toml.' \
+		requirements.lock   # torch: any build of 2.13.0 (CPU or CUDA)
 
 run: setup
 	$(BIN)/zoo sweep fdm_conditioning

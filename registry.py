@@ -4,12 +4,18 @@
     class AQIDM(nn.Module): ...
 
     IDMS.build(node, dims, path="model.idm")  # node = {"name": "aq", **overrides}
+
+Metric families (zoo/metrics) register the same way, with the metric keys they log:
+
+    @METRICS.register("probe", config=ProbeConfig, keys=("probe/*",))
+    def probe(inputs: EvalInputs, cfg: ProbeConfig) -> FamilyResult: ...
 """
 from __future__ import annotations
 
 import dataclasses
 import difflib
 import fnmatch
+import importlib
 from collections.abc import Callable
 from typing import Any
 
@@ -42,6 +48,16 @@ class Entry:
     cls: Callable
     config: type
     doc: str
+    keys: tuple[str, ...] = ()  # metric families: the keys they log, as wildcards (e.g. "util/U@*")
+
+
+def require(module: str, extra: str, purpose: str):
+    """Import an optional dependency, or fail in one line naming the extra that installs it."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as err:
+        raise ConfigError(f"{purpose} needs {module.split('.')[0]}, which does not import ({err}): "
+                          f"pip install 'lam-zoo[{extra}]'") from None
 
 
 def closest(name: str, choices) -> str:
@@ -73,12 +89,12 @@ class Registry:
         self.slot = slot
         self._entries: dict[str, Entry] = {}
 
-    def register(self, name: str, config: type):
+    def register(self, name: str, config: type, keys: tuple[str, ...] = ()):
         def wrap(cls):
             if name in self._entries:
                 raise KeyError(f"{self.slot} '{name}' is already registered by {self._entries[name].cls.__qualname__}")
             doc = (cls.__doc__ or "").strip().splitlines()
-            self._entries[name] = Entry(name, cls, config, doc[0] if doc else "")
+            self._entries[name] = Entry(name, cls, config, doc[0] if doc else "", tuple(keys))
             return cls
 
         return wrap
@@ -115,6 +131,8 @@ IDMS = Registry("idm")
 BOTTLENECKS = Registry("bottleneck")
 FDMS = Registry("fdm")
 DECODERS = Registry("decoder")
+
+METRICS = Registry("metric family")  # zoo/metrics and zoo/planning register theirs
 
 SLOTS: dict[str, Registry] = {
     r.slot: r for r in (ENCODERS, PROCESSORS, ADAPTERS, IDMS, BOTTLENECKS, FDMS, DECODERS)

@@ -9,13 +9,15 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from zoo.metrics import FAMILIES, evaluate
+from registry import ConfigError
+from zoo.metrics import evaluate, load_families
+from zoo.metrics.attention import attention_heatmap
 from zoo.metrics.efficiency import efficiency, flop_counter
-from zoo.metrics.figures import attention_heatmap, umap_embedding
 from zoo.metrics.probe import linear_probe, scale_to_unit, split_by_group
 from zoo.metrics.rollout import feature_errors, rollout_from_errors, rollout_mse
 from zoo.metrics.spectrum import normalised_log_spectrum, rankme, spectrum_figure
 from zoo.metrics.ssim import ssim, video_ssim
+from zoo.metrics.umap import umap_embedding
 from zoo.metrics.utilization import utilization, utilization_from_errors
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -307,7 +309,7 @@ def test_attention_heatmap_is_png():
 
 def test_umap_missing_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "umap", None)  # makes `import umap` raise ImportError
-    with pytest.raises(ImportError, match="umap-learn"):
+    with pytest.raises(ConfigError, match=r"umap-learn.*pip install 'lam-zoo\[umap\]'"):
         umap_embedding(np.random.default_rng(0).normal(size=(20, 4)))
 
 
@@ -342,8 +344,10 @@ def test_evaluate_reports_every_key_and_figure(tiny):
     feats_train, _, _ = _data(lam, 8, seed=1)
     feats, actions, labels = _data(lam)
     steps = lam.dims.frames - 1
-    values, figures, notes = evaluate(lam, feats_train, feats, actions, labels, FAMILIES, "cpu",
-                                      horizons=(1, steps, 15), chunk=5, eff_kwargs={"warmup": 1, "steps": 1})
+    horizons = {"horizons": [1, steps, 15]}
+    families = [f for f in load_families() if f != "planning"]  # planning needs a run config and environments
+    values, figures, notes = evaluate(lam, feats_train, feats, actions, labels, families, "cpu", chunk=5,
+                                      configs={"util": horizons, "rollout": horizons, "eff": {"warmup": 1, "steps": 1}})
     expected = {"probe/mse", "probe/mse_std", "probe/r2", "probe/r2_std", "probe/r2_random_idm", "probe/r2_delta_f",
                 "tf/mse", "tf/mse_std", "spectrum/rankme", "spectrum/rankme_random_idm",
                 "eff/params_trainable", "eff/params_frozen", "eff/gflops_per_frame", "eff/gflops_per_frame_encoder",
@@ -355,7 +359,7 @@ def test_evaluate_reports_every_key_and_figure(tiny):
     assert all(isinstance(v, float) and math.isfinite(v) for v in values.values())
     has_umap = importlib.util.find_spec("umap") is not None
     assert set(figures) == {"spectrum.png", "attention.png"} | ({"umap.png"} if has_umap else set())
-    assert has_umap or any(n.startswith("umap.png: not drawn") and "umap-learn" in n for n in notes)
+    assert has_umap or any(n.startswith("umap.png: not drawn") and "lam-zoo[umap]" in n for n in notes)
     assert all(png.startswith(PNG) for png in figures.values())
     assert any(n.startswith("util/{U,E_action,E_constant}@15") for n in notes)
     assert any(n.startswith("rollout/mse@15") for n in notes)
@@ -387,3 +391,25 @@ def test_evaluate_notes_what_it_cannot_report(tiny):
         assert expected in text
     with pytest.raises(ValueError, match="did you mean 'probe'"):
         evaluate(lam, None, feats, None, None, ["prob"])
+
+
+@pytest.mark.parametrize("family", load_families())
+def test_each_family_runs_and_logs_only_the_keys_it_declares(family, tiny):
+    """Iterates over the registry: a new family is covered here without new test code."""
+    import fnmatch
+
+    from registry import METRICS
+    from zoo.config import build_lam
+
+    cfg = tiny("eval.eff.warmup=0", "eval.eff.steps=1")
+    torch.manual_seed(0)
+    lam = build_lam(cfg)
+    feats_train, _, _ = _data(lam, 8, seed=1)
+    feats, actions, labels = _data(lam)
+    values, figures, notes = evaluate(lam, feats_train, feats, actions, labels, [family], "cpu", chunk=5,
+                                      configs={family: cfg.eval.get(family)}, run_config=cfg)
+    entry = METRICS.get(family)
+    assert entry.doc and (values or figures or notes)
+    for key in values:
+        assert any(fnmatch.fnmatch(key, pattern) for pattern in entry.keys), f"{family} logs undeclared {key}"
+    assert all(png.startswith(PNG) for png in figures.values())

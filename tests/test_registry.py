@@ -73,3 +73,24 @@ def test_list_json_shape():
     act = data["presets"]["act_lam"]
     assert act["params"] == sum(act["parts"].values()) > 0
     assert set(act["parts"]) == {"processor", "adapter", "idm", "fdm", "decoder"}
+
+
+def _imports(path):
+    import ast
+
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+def test_training_and_planning_do_not_import_each_other():
+    from pathlib import Path
+
+    zoo_dir = Path(__file__).resolve().parent.parent / "zoo"
+    assert not any(m.startswith("zoo.planning") for m in _imports(zoo_dir / "train.py"))
+    for path in (zoo_dir / "planning").glob("*.py"):
+        assert "zoo.train" not in _imports(path), path.name

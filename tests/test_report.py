@@ -9,7 +9,8 @@ from PIL import Image
 from scipy import stats
 
 from zoo.cli import main as zoo
-from zoo.metrics import attention_heatmap, spectrum_figure
+from zoo.metrics.attention import attention_heatmap
+from zoo.metrics.spectrum import spectrum_figure
 from zoo.report import conclusion, mismatch
 from zoo.results import open_sweep
 

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from registry import ConfigError
-from zoo import PROJECT_ROOT
+from zoo import SHIPPED_SWEEPS
 from zoo.sweep.run import run
 from zoo.sweep.spec import load
 
@@ -120,7 +120,7 @@ def test_named_grid_values_label_the_trial_and_expand_to_their_overrides(tmp_pat
 
 
 def test_paper_sweeps_validate():
-    for path in sorted((PROJECT_ROOT / "sweeps").glob("*.yaml")):
+    for path in sorted(SHIPPED_SWEEPS.glob("*.yaml")):
         load(str(path))
 
 

@@ -1,5 +1,29 @@
 """LAM Zoo: run and compare ablations of latent action models."""
+import os
 from pathlib import Path
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
-CONF_DIR = Path(__file__).resolve().parent / "conf"
+PACKAGE_DIR = Path(__file__).resolve().parent
+CONF_DIR = PACKAGE_DIR / "conf"
+SHIPPED_SWEEPS = PACKAGE_DIR / "sweeps"  # the paper's sweeps, installed with the package
+
+
+def state_root() -> Path:
+    """Where the MLflow store, caches and reports go: $ZOO_HOME, else the project folder around the working directory
+    (the nearest one up with a pyproject.toml or .git), else the working directory. Never inside site-packages."""
+    home = os.environ.get("ZOO_HOME")
+    if home:
+        root = Path(home).expanduser().resolve()
+    else:
+        cwd = Path.cwd().resolve()
+        root = next((d for d in (cwd, *cwd.parents) if (d / "pyproject.toml").is_file() or (d / ".git").exists()), cwd)
+    if {"site-packages", "dist-packages"} & set(root.parts):
+        from registry import ConfigError
+
+        raise ConfigError(f"the state folder {root} is inside an installed package: run zoo from your project "
+                          "folder, or set ZOO_HOME to where runs and caches should go")
+    return root
+
+
+def cache_dir(*parts: str) -> Path:
+    """A folder under <state root>/.cache, e.g. cache_dir('features')."""
+    return state_root().joinpath(".cache", *parts)

@@ -9,12 +9,13 @@ from zoo.checkpoint import CheckpointError
 from zoo.data.errors import DataError
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
     parser = argparse.ArgumentParser(prog="zoo", description="Run and compare latent action model ablations.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     ls = sub.add_parser("list", help="registered components and presets with parameter counts")
-    ls.add_argument("slot", nargs="?", help="one slot: encoder, processor, adapter, idm, bottleneck, fdm, decoder")
+    ls.add_argument("slot", nargs="?", help="one slot: encoder, processor, adapter, idm, bottleneck, fdm, decoder, "
+                    "or metrics (the metric families)")
     ls.add_argument("--scale", default="paper", help="scale for the parameter counts (tiny, cpu, paper)")
     ls.add_argument("--pattern", default="*", help="wildcard on component names, e.g. '*a*'")
     ls.add_argument("--json", action="store_true", help="one JSON object")
@@ -23,6 +24,7 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("overrides", nargs="*", help="hydra-style key=value overrides")
     train.add_argument("--resume", action="store_true", help="continue from the run directory's last checkpoint")
     train.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+    train.add_argument("--cfg", choices=["job"], help="print the composed config and exit (Hydra's --cfg job)")
 
     ev = sub.add_parser("eval", help="the paper's metrics on a trained model: zoo eval RUN_ID_OR_CHECKPOINT")
     ev.add_argument("target", help="an MLflow run id, a run directory or a checkpoint directory")
@@ -62,7 +64,18 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("data", help="make or inspect datasets (zoo data make|info ...)", add_help=False)
     sub.add_parser("bench", help="measure and write BENCHMARKS.md (zoo bench efficiency|sweep ...)", add_help=False)
-    return parser
+    return parser, sub.choices
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    """Flags and overrides in any order (`zoo sweep NAME --dry-run base.scale=tiny`): argparse cannot intermix
+    positionals and flags across subcommands, so the subcommand's own parser reads its arguments."""
+    parser, commands = _parser()
+    if argv and argv[0] in commands:
+        args = commands[argv[0]].parse_intermixed_args(argv[1:])
+        args.command = argv[0]
+        return args
+    return parser.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         from zoo.bench import main as bench_main
 
         return bench_main(argv[1:])
-    args = _parser().parse_args(argv)
+    args = parse(argv)
     try:
         if args.command == "list":
             from zoo.listing import main as list_main
@@ -84,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "train":
             from zoo.train import main as train_main
 
-            return train_main(args.overrides, resume=args.resume, tracking_uri=args.tracking_uri)
+            return train_main(args.overrides, resume=args.resume, tracking_uri=args.tracking_uri, print_cfg=args.cfg)
         if args.command == "eval":
             from zoo.evaluate import main as eval_main
 

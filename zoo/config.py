@@ -2,9 +2,9 @@
 from __future__ import annotations
 
 from hydra import compose, initialize_config_dir
-from hydra.errors import HydraException
+from hydra.errors import ConfigCompositionException, HydraException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf.errors import ConfigAttributeError, ConfigKeyError, OmegaConfBaseException
 
 from components.lam import LAM
 from components.losses import LossConfig
@@ -27,24 +27,61 @@ def _normalise(override: str) -> str:
     return override
 
 
+def _sweep_hint(override) -> ConfigError:
+    """`fdm=at,add` or `seed=range(3)` is Hydra's multirun syntax: in zoo a sweep file's grid runs it."""
+    sweep = override.value()
+    values = list(getattr(sweep, "list", None) or [])
+    if not values and hasattr(sweep, "start"):  # range(start, stop, step)
+        values = list(range(int(sweep.start), int(sweep.stop), int(sweep.step or 1)))
+    key = override.key_or_group
+    grid = f"grid: {{{key}: [{', '.join(map(str, values))}]}}" if values else f"grid: {{{key}: [...]}}"
+    return ConfigError(f"'{override.input_line}' is a sweep: zoo train runs one config; put `{grid}` in a sweep "
+                       "file and run `zoo sweep FILE` (zoo/sweeps/*.yaml are examples)")
+
+
+def _parse(overrides: list[str]) -> None:
+    """Hydra's override grammar, checked before composing: syntax errors and multirun values get one line."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import OverrideParseException
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+    except OverrideParseException as err:
+        reason = err.message.splitlines()[0] if err.message else "syntax error"
+        raise ConfigError(f"override '{err.override}' is not key=value ({reason}), e.g. train.lr=0.001") from None
+    for override in parsed:
+        if override.is_sweep_override():
+            raise _sweep_hint(override)
+
+
+def _unknown_key(key: str) -> ConfigError:
+    """An override of a key the config does not have, with the closest key beside it."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+        base = compose("config")
+    parent, _, leaf = key.rpartition(".")
+    node = OmegaConf.select(base, parent) if parent else base
+    keys = list(node.keys()) if isinstance(node, DictConfig) else []
+    return ConfigError(f"unknown config key '{key}': {closest(leaf, keys)}")
+
+
 def _explain(err: Exception, overrides: list[str]) -> ConfigError:
-    """Hydra's multi-line errors -> one line naming the key and a close match."""
-    text = str(err).strip().splitlines()[0]
-    for override in overrides:
-        key = override.lstrip("+~").split("=", 1)[0]
-        value = override.split("=", 1)[1] if "=" in override else ""
-        if "." not in key and (CONF_DIR / key).is_dir() and value not in groups(key):
-            return ConfigError(f"unknown {key} '{value}': {closest(value, groups(key))}")
-        if key and key in text:
-            parent = key.rsplit(".", 1)[0] if "." in key else ""
-            return ConfigError(f"unknown config key '{key}' ({text}); check the spelling or see `zoo list`"
-                               if not parent else f"{key}: {text}")
-    return ConfigError(text)
+    """Hydra's and OmegaConf's exceptions -> one line, by their type and attributes."""
+    if isinstance(err, MissingConfigException) and err.missing_cfg_file and "/" in err.missing_cfg_file:
+        group, _, option = err.missing_cfg_file.rpartition("/")
+        return ConfigError(f"unknown {group} '{option}': {closest(option, err.options or groups(group))}")
+    cause = err.__cause__ if isinstance(err, ConfigCompositionException) else err
+    if isinstance(cause, (ConfigAttributeError, ConfigKeyError)) and cause.full_key:
+        return _unknown_key(str(cause.full_key))
+    if isinstance(cause, OmegaConfBaseException) and getattr(cause, "full_key", None):
+        return ConfigError(f"{cause.full_key}: {str(cause.msg).splitlines()[0]}")
+    text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    return ConfigError(f"overrides {' '.join(overrides)}: {text}")
 
 
 def load_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = "config") -> DictConfig:
     """The resolved config for hydra-style overrides like ['preset=baseline', 'scale=tiny', 'idm=aq']."""
     overrides = [_normalise(o) for o in overrides]
+    _parse(overrides)
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
             cfg = compose(config_name, overrides=overrides)
@@ -61,6 +98,10 @@ def validate(cfg: DictConfig) -> None:
     loss_config(cfg)
     for slot in MODEL_SLOTS:
         SLOTS[slot].config(component_node(cfg, slot), slot)
+    from zoo.metrics import family_config
+
+    for name in cfg.eval.metrics:  # an unknown family gets did-you-mean; each family's config is typed
+        family_config(str(name), cfg.eval.get(str(name)))
 
 
 def dims(cfg: DictConfig) -> Dims:

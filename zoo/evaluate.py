@@ -10,7 +10,6 @@ from omegaconf import OmegaConf
 from registry import ConfigError
 from zoo import checkpoint
 from zoo.config import build_lam
-from zoo.metrics import FAMILIES
 from zoo.tracking import MlflowTracker
 
 
@@ -50,18 +49,18 @@ def load_trained(target: str, tracker: MlflowTracker, verb: str):
 
 
 def main(target: str, metrics: list[str] | None, tracking_uri: str | None) -> int:
-    from zoo.train import FeatureData, final_metrics
+    from zoo.data.feature_data import FeatureData
+    from zoo.metrics import family_config
+    from zoo.train import final_metrics
 
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    if metrics:
-        unknown = sorted(set(metrics) - set(FAMILIES))
-        if unknown:
-            raise ConfigError(f"--metrics: unknown {', '.join(unknown)} (choose from {', '.join(FAMILIES)})")
+    for name in metrics or ():
+        family_config(name)  # an unknown family: did-you-mean, before the model loads
     tracker = MlflowTracker(tracking_uri)
     lam, cfg, _, path, run_id, device = load_trained(target, tracker, "eval")
     if metrics:
         cfg.eval.metrics = list(metrics)
-    values = final_metrics(lam, FeatureData(cfg, lam), cfg, device, tracker)
+    values = final_metrics(lam, FeatureData(cfg, lam.encoder), cfg, device, tracker)
     if not run_id:
         tracker.finish("FINISHED")
     print(f"evaluated {path} -> run {tracker.run_id}")

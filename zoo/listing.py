@@ -6,7 +6,7 @@ import json
 import torch
 
 from components.lam import PARTS
-from registry import list_components
+from registry import METRICS, SLOTS, ConfigError, closest, list_components
 from zoo.config import build_lam, load_config, preset_names
 
 
@@ -19,10 +19,22 @@ def preset_params(preset: str, scale: str) -> dict:
     return {"params": sum(parts.values()), "parts": parts}
 
 
+def metric_families(pattern: str = "*") -> dict:
+    from zoo.metrics import load_families
+
+    load_families()
+    return {n: {"doc": METRICS.get(n).doc, "keys": list(METRICS.get(n).keys)} for n in METRICS.names(pattern)}
+
+
 def listing(slot: str | None = None, scale: str = "paper", pattern: str = "*") -> dict:
-    components = {s: {n: {"doc": doc} for n, doc in names.items()} for s, names in list_components(pattern, slot).items()}
+    """`slot` is a component slot, `metrics` (the metric families) or None (everything)."""
+    if slot is not None and slot != "metrics" and slot not in SLOTS:
+        raise ConfigError(f"unknown slot '{slot}': {closest(slot, [*SLOTS, 'metrics'])}")
+    components = {} if slot == "metrics" else {
+        s: {n: {"doc": doc} for n, doc in names.items()} for s, names in list_components(pattern, slot).items()}
+    metrics = metric_families(pattern) if slot in (None, "metrics") else {}
     presets = {} if slot else {p: preset_params(p, scale) for p in preset_names()}
-    return {"components": components, "presets": presets}
+    return {"components": components, "metrics": metrics, "presets": presets}
 
 
 def render(data: dict, scale: str) -> str:
@@ -30,6 +42,9 @@ def render(data: dict, scale: str) -> str:
     for slot, names in data["components"].items():
         lines.append(f"{slot}:")
         lines += [f"  {name:<22} {entry['doc']}" for name, entry in names.items()]
+    if data["metrics"]:
+        lines.append("metrics (families for eval.metrics, each configured by eval.<family>):")
+        lines += [f"  {name:<22} {entry['doc']}" for name, entry in data["metrics"].items()]
     if data["presets"]:
         lines.append(f"\npresets (trainable params at scale={scale}):")
         lines.append(f"  {'preset':<18} {'total':>9} " + " ".join(f"{p:>10}" for p in PARTS))

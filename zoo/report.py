@@ -18,7 +18,7 @@ import pandas as pd
 from mlflow.exceptions import MlflowException
 from scipy import stats
 
-from zoo import PROJECT_ROOT
+from zoo import state_root
 from zoo.metrics.common import figure_png, new_figure
 from zoo.results import SweepRuns, open_sweep
 from zoo.table import FORMATS, higher_is_better, sweep_table, title
@@ -253,7 +253,7 @@ def main(target: str, out: str | None, tracking_uri: str | None) -> int:
     client = mlflow.MlflowClient(sweep.uri)
     table = mismatch(sweep.runs)
     page = build(sweep, client, table)
-    path = Path(out) if out else PROJECT_ROOT / "reports" / f"{sweep.name}.html"
+    path = Path(out) if out else state_root() / "reports" / f"{sweep.name}.html"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(page)
     client.log_text(sweep.parent_id, page, f"report/{sweep.name}{FORMATS['html']}")

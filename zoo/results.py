@@ -18,7 +18,7 @@ from mlflow.exceptions import MlflowException
 from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest
-from zoo.sweep.spec import SWEEPS_DIR
+from zoo.sweep.spec import sweep_names
 from zoo.tracking import resolve_uri
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # no tqdm bars per downloaded file
@@ -72,7 +72,7 @@ def child_runs(client, parent_id: str, row_keys: list[str] | None = None) -> pd.
 
 
 def known_sweeps(client) -> list[str]:
-    files = {p.stem for p in SWEEPS_DIR.glob("*.yaml")}
+    files = set(sweep_names())
     stored = {r.data.tags["zoo.sweep"] for r in sweep_parents(client, None)}
     return sorted(files | stored)
 

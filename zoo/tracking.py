@@ -10,7 +10,7 @@ from pathlib import Path
 from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
-from zoo import PROJECT_ROOT
+from zoo import PACKAGE_DIR, state_root
 
 EXPERIMENT = "lam-zoo"
 
@@ -21,7 +21,7 @@ def metric_key(name: str) -> str:
 
 
 def default_uri() -> str:
-    return f"sqlite:///{PROJECT_ROOT / 'mlruns' / 'mlflow.db'}"
+    return f"sqlite:///{state_root() / 'mlruns' / 'mlflow.db'}"
 
 
 def resolve_uri(uri: str | None) -> str:
@@ -86,7 +86,7 @@ def flatten(cfg: DictConfig) -> dict[str, str]:
 
 def git_commit() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=PROJECT_ROOT, capture_output=True, text=True, check=False,
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=PACKAGE_DIR, capture_output=True, text=True, check=False,
                               timeout=5).stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"

@@ -21,8 +21,9 @@ from tqdm import tqdm
 from components.lam import LAM, PARTS
 from components.losses import lam_loss
 from registry import ConfigError
-from zoo import PROJECT_ROOT, checkpoint
+from zoo import cache_dir, checkpoint
 from zoo.config import build_lam, load_config, loss_config
+from zoo.data.feature_data import FeatureData
 
 log = logging.getLogger("zoo.train")
 VAL_KEYS = ("rec_loss", "grid_loss", "action_loss")
@@ -64,26 +65,6 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-class FeatureData:
-    """Windows of cached encoder features: a batch is one fancy-index into the memory-mapped cache."""
-
-    def __init__(self, cfg: DictConfig, lam: LAM):
-        from zoo.data import features, load_splits
-
-        self.splits = load_splits(cfg.data, frames=cfg.dims.frames, seed=cfg.seed, root=PROJECT_ROOT)
-        self.feats = features(self.splits, lam.encoder, PROJECT_ROOT / ".cache" / "features")
-        # torch wraps the same pages (copy-on-write, so writable, and never written): one gather per batch, and
-        # torch's fp16 -> fp32 conversion, which is several times faster than numpy's
-        self.table = torch.from_numpy(np.load(self.feats.filename, mmap_mode="c"))
-
-    def batch(self, split: str, idx) -> torch.Tensor:
-        rows = torch.from_numpy(getattr(self.splits, split).frame_index[idx])
-        return self.table.index_select(0, rows.flatten()).view(*rows.shape, *self.table.shape[1:]).float()
-
-    def size(self, split: str) -> int:
-        return len(getattr(self.splits, split))
-
-
 def _prepare(cfg: DictConfig, device: torch.device) -> tuple[LAM, torch.optim.Optimizer]:
     lam = build_lam(cfg)
     if cfg.train.init_from:
@@ -123,10 +104,10 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
     if t.threads:
         torch.set_num_threads(int(t.threads))
     device = pick_device(cfg.device)
-    run_dir = Path(t.run_dir) if t.run_dir else PROJECT_ROOT / ".cache" / "runs" / run_key(cfg)
+    run_dir = Path(t.run_dir) if t.run_dir else cache_dir("runs", run_key(cfg))
     seed_everything(cfg.seed)
     lam, opt = _prepare(cfg, device)
-    data = FeatureData(cfg, lam)
+    data = FeatureData(cfg, lam.encoder)
     loss_cfg = loss_config(cfg)
 
     step, run_id = 0, None
@@ -195,15 +176,26 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
 
 
 def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device, tracker) -> dict[str, float]:
-    """The paper's metrics on held-out windows (DESIGN.md section 4), logged at the last step."""
+    """The metric families `eval.metrics` names (DESIGN.md section 4) on held-out windows, each logged at the last
+    step as soon as it is done (planning takes minutes; what came before it is kept if it fails)."""
     if not cfg.eval.metrics:
         return {}
     from zoo.metrics import evaluate
 
+    step = int(cfg.train.steps)
     n_test = min(data.size("test"), cfg.eval.windows)
     n_train = min(data.size("train"), cfg.eval.windows)
     test, train_idx = data.splits.test, np.arange(n_train)
-    values, figures, notes = evaluate(
+
+    def log_family(name, result):
+        for note in result.notes:
+            log.info("eval: %s", note)
+        if tracker is not None:
+            tracker.metrics(result.values, step)
+            for fig, png in result.figures.items():
+                tracker.figure(fig, png)
+
+    values, _, notes = evaluate(
         lam,
         feats_train=data.batch("train", train_idx),
         feats_test=data.batch("test", np.arange(n_test)),
@@ -212,22 +204,20 @@ def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.de
         episodes_test=test.episode[:n_test],
         metrics=list(cfg.eval.metrics),
         device=device,
+        configs=eval_configs(cfg),
+        run_config=cfg,
+        on_family=log_family,
     )
-    if tracker is not None:
-        tracker.metrics(values, int(cfg.train.steps))
-        for name, png in figures.items():
-            tracker.figure(name, png)
-        if notes:
-            tracker.text("eval_notes.txt", "\n".join(notes))
+    if tracker is not None and notes:
+        tracker.text("eval_notes.txt", "\n".join(notes))
     if cfg.eval.get("probe_data") and "probe" in cfg.eval.metrics:
         values.update(probe_elsewhere(lam, cfg, str(cfg.eval.probe_data), device, tracker))
-    if "planning" in cfg.eval.metrics:  # adapter, finetuning and MPPI episodes (zoo/planning), logged as planning/*
-        from zoo.planning.run import planning_metrics
-
-        values.update(planning_metrics(lam, cfg, device, tracker))
-    for note in notes:
-        log.info("eval: %s", note)
     return values
+
+
+def eval_configs(cfg: DictConfig) -> dict:
+    """Each metric family's config node, `eval.<family>` (absent: the family's defaults)."""
+    return {name: cfg.eval.get(name) for name in cfg.eval.metrics}
 
 
 def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, tracker) -> dict[str, float]:
@@ -236,25 +226,29 @@ def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, 
 
     other = load_config([f"data={name}", f"scale={cfg.scale}"]).data
     other.image_size = cfg.data.image_size  # the frozen encoder fixes the resolution
-    data = FeatureData(OmegaConf.merge(cfg, {"data": other}), lam)
+    data = FeatureData(OmegaConf.merge(cfg, {"data": other}), lam.encoder)
     test = data.splits.test
     if test.actions is None:
         raise ConfigError(f"eval.probe_data={name}: that dataset has no actions to probe")
     n = min(data.size("test"), cfg.eval.windows)
     values, _, _ = evaluate(lam, data.batch("train", np.arange(min(data.size("train"), n))),
                             data.batch("test", np.arange(n)), torch.as_tensor(test.actions[:n]), None,
-                            metrics=["probe"], device=device, episodes_test=test.episode[:n])
+                            metrics=["probe"], device=device, episodes_test=test.episode[:n],
+                            configs={"probe": cfg.eval.get("probe")})
     values = {k.replace("probe/", f"probe/{name}/"): v for k, v in values.items()}
     if tracker is not None:
         tracker.metrics(values, int(cfg.train.steps))
     return values
 
 
-def main(overrides: list[str], resume: bool = False, tracking_uri: str | None = None) -> int:
+def main(overrides: list[str], resume: bool = False, tracking_uri: str | None = None, print_cfg: str | None = None) -> int:
     from zoo.tracking import MlflowTracker
 
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     cfg = load_config(overrides)
+    if print_cfg == "job":
+        print(OmegaConf.to_yaml(cfg), end="")
+        return 0
     tracker = MlflowTracker(tracking_uri or cfg.tracking.uri, cfg.tracking.experiment)
     try:
         result = train(cfg, tracker, resume=resume)

@@ -10,7 +10,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from registry import ENCODERS, ConfigError, Dims
+from registry import ENCODERS, ConfigError, Dims, require
 
 MEAN = (0.485, 0.456, 0.406)  # ImageNet statistics DINOv2 was trained with
 STD = (0.229, 0.224, 0.225)
@@ -28,7 +28,7 @@ class DINOv2Encoder(nn.Module):
 
     def __init__(self, cfg: DINOv2Config, dims: Dims):
         super().__init__()
-        from transformers import Dinov2Model
+        Dinov2Model = require("transformers", "dinov2", "the dinov2 encoder").Dinov2Model
 
         self.cfg, self.dims = cfg, dims
         local = Path(cfg.model).expanduser()

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from registry import ConfigError
-from zoo import PROJECT_ROOT
+from zoo import state_root
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -27,7 +27,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--overhead-steps", type=int, default=50, help="steps per trial for the overhead (default 50)")
     sw.add_argument("--repeats", type=int, default=3, help="cache epochs of each kind (default 3)")
     for p in (eff, sw):
-        p.add_argument("--out", type=Path, default=PROJECT_ROOT / "BENCHMARKS.md", help="the Markdown file to update")
+        p.add_argument("--out", type=Path, default=None, help="the Markdown file to update (default: BENCHMARKS.md in the project folder)")
         p.add_argument("--no-write", action="store_true", help="print only")
     return parser
 
@@ -66,6 +66,7 @@ def main(argv: list[str]) -> int:
         return 2
     print(body)
     if not args.no_write:
-        write_section(args.out, section, body)
-        print(f"\nwritten to {args.out}")
+        out = args.out or state_root() / "BENCHMARKS.md"
+        write_section(out, section, body)
+        print(f"\nwritten to {out}")
     return 0

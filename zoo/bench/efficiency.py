@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import torch
 
-from registry import ConfigError
+from registry import ConfigError, require
 from zoo.bench.report import commit, machine, markdown_table
 from zoo.metrics.efficiency import TrainStep, flop_counter
 
@@ -54,7 +54,8 @@ def dinov2_base_gflops(image_size: int = 224) -> float:
     """GFLOPs per frame of a DINOv2-B forward (the paper's frozen encoder), counted on the meta device: exact for
     the architecture, no weights needed. NaN without `transformers`."""
     try:
-        from transformers import Dinov2Config, Dinov2Model
+        transformers = require("transformers", "dinov2", "the DINOv2 benchmark")
+        Dinov2Config, Dinov2Model = transformers.Dinov2Config, transformers.Dinov2Model
     except ImportError:
         return float("nan")
     with torch.device("meta"):

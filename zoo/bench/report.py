@@ -9,7 +9,7 @@ from pathlib import Path
 
 import torch
 
-from zoo import PROJECT_ROOT
+from zoo import PACKAGE_DIR
 
 HEADER = ("# Benchmarks\n\nWritten by `zoo bench efficiency` and `zoo bench sweep`; each section says the machine and "
           "the commit it was measured at. Speed numbers are ratios measured side by side in one run.\n")
@@ -18,7 +18,7 @@ HEADER = ("# Benchmarks\n\nWritten by `zoo bench efficiency` and `zoo bench swee
 def commit() -> str:
     """The checked-out commit, with `+dirty` when tracked files differ from it."""
     def git(*args):
-        return subprocess.run(["git", *args], cwd=PROJECT_ROOT, capture_output=True, text=True,
+        return subprocess.run(["git", *args], cwd=PACKAGE_DIR, capture_output=True, text=True,
                               check=False).stdout.strip()
 
     sha = git("rev-parse", "--short=10", "HEAD") or "unknown"

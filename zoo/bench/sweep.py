@@ -78,14 +78,14 @@ def direct_times(steps: int, root: Path, log=print) -> list[float]:
 def cache_epochs(repeats: int = 3, threads: int = 1, scale: str = "cpu") -> dict[str, float]:
     """Best-of-`repeats` seconds of one epoch over the scale's training windows, three ways, interleaved."""
     from zoo.config import build_lam, load_config
-    from zoo.train import FeatureData
+    from zoo.data.feature_data import FeatureData
 
     previous = torch.get_num_threads()
     torch.set_num_threads(threads)  # as in a trial
     try:
         cfg = load_config([f"scale={scale}"])
         lam = build_lam(cfg)
-        data = FeatureData(cfg, lam)
+        data = FeatureData(cfg, lam.encoder)
         windows = data.splits.train
         batch = int(cfg.train.batch_size)
         order = np.random.default_rng(0).permutation(len(windows))

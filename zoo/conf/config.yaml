@@ -37,9 +37,18 @@ train:
   freeze: []           # parts kept fixed, e.g. [adapter, idm] (the encoder is always frozen)
 
 eval:
-  metrics: [probe, util, rollout, spectrum, eff, attention, umap, ssim]
+  metrics: [probe, util, rollout, spectrum, eff, attention, umap, ssim]   # metric families: `zoo list metrics`
   windows: 200         # held-out test windows used by the metrics
   probe_data: null     # also probe on another data group's held-out windows, e.g. pusht -> probe/pusht/mse
+  # each family's own config (zoo/metrics/<family>.py)
+  probe: {seeds: [0, 1, 2, 3], method: closed_form, epochs: 5000}   # method: closed_form | sgd (the paper's)
+  util: {horizons: [1, 4, 8, 15]}
+  rollout: {horizons: [1, 4, 8, 15]}
+  ssim: {horizons: [1, 4, 8, 15]}
+  spectrum: {step: -1}   # which transition of each window gives its latent
+  eff: {warmup: 2, steps: 5, batch_size: 1}
+  attention: {mode: both}
+  umap: {max_points: 5000}
   planning:            # the `planning` family and `zoo plan` (zoo/planning): paper App. B.9 numbers; scales shrink them
     tasks: [shapes-reach, shapes-push]   # also: pusht
     episodes: 100

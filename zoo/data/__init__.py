@@ -1,7 +1,7 @@
 """Data: the built-in shapes world, Push-T, readers for the user's own data, windows/splits and the feature cache.
 
-    splits = load_splits(cfg.data, frames=cfg.dims.frames, seed=cfg.seed, root=PROJECT_ROOT)
-    feats = features(splits, encoder, PROJECT_ROOT / ".cache" / "features")   # (num_frames, P, D) memmap
+    splits = load_splits(cfg.data, frames=cfg.dims.frames, seed=cfg.seed, root=state_root())
+    feats = features(splits, encoder, cache_dir("features"))   # (num_frames, P, D) memmap
     batch = feats[splits.train.frame_index[idx]]                               # (n, T, P, D)
 
 See README.md in this folder for the on-disk format and the config keys.

@@ -14,6 +14,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from registry import require
 from zoo.data.errors import DataError
 from zoo.data.world import direction_labels
 
@@ -47,10 +48,7 @@ def make_env(image_size: int):
     """The raw PushTEnv (no TimeLimit wrapper: our episodes have their own length)."""
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # headless: no display needed
     os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-    try:
-        from gym_pusht.envs.pusht import PushTEnv
-    except ImportError as err:
-        raise DataError(f"gym-pusht is not importable ({err}); install it with `pip install gym-pusht`") from None
+    PushTEnv = require("gym_pusht.envs.pusht", "pusht", "the Push-T data and tasks").PushTEnv
     return PushTEnv(obs_type="pixels_agent_pos", render_mode="rgb_array",
                     observation_width=image_size, observation_height=image_size)
 

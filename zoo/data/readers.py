@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from registry import require
 from zoo.data.errors import DataError, log
 
 VIDEO_EXT = (".mp4", ".webm", ".mkv", ".mov", ".avi", ".m4v")
@@ -120,7 +121,7 @@ class Reader:
 def decode_video(path: Path, size: int | None, crop: str, every: int = 1,
                  window: tuple[float, float] | None = None) -> tuple[np.ndarray, float | None]:
     """All frames (or those with time in [from, to)) as uint8 (L,3,S,S), and the stream's fps."""
-    import av
+    av = require("av", "data", f"{path}: decoding video")
 
     frames = []
     try:
@@ -301,10 +302,7 @@ class EpisodeFiles(Reader):
                     return {k: z[k] for k in z.files}
             except (OSError, ValueError, EOFError) as err:
                 raise DataError(f"{f}: corrupt or unreadable npz ({type(err).__name__}: {err}); re-save it") from None
-        try:
-            import h5py
-        except ImportError:
-            raise DataError(f"{f}: reading HDF5 needs h5py; pip install h5py (or save episodes as .npz)") from None
+        h5py = require("h5py", "data", f"{f}: reading HDF5 (or save episodes as .npz)")
         out: dict[str, np.ndarray] = {}
         try:
             with h5py.File(f, "r") as h:

@@ -182,7 +182,7 @@ class StoreWriter:
             "episode_index": {"file": INDEX, "sha256": index_sha},
             "actions": self.actions, "default_action": self.default_action,
             "content_hash": content_hash(fields, index_sha, self.actions),
-            "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         }
         (self.tmp / MANIFEST).write_text(json.dumps(manifest, indent=1, default=_json_default) + "\n")
         if self.out.exists() and self.overwrite:

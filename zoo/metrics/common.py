@@ -1,6 +1,7 @@
 """Helpers shared by the metric modules: chunked iteration, device placement, figures as PNG bytes."""
 from __future__ import annotations
 
+import dataclasses
 import io
 from collections.abc import Iterator, Sequence
 
@@ -54,3 +55,21 @@ def figure_png(fig, dpi: int = 100) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
+
+
+@dataclasses.dataclass
+class HorizonsConfig:
+    """The rollout horizons h of a family's `@h` keys; those beyond the windows' T-1 are skipped with a note."""
+
+    horizons: list[int] = dataclasses.field(default_factory=lambda: list(DEFAULT_HORIZONS))
+
+    def __post_init__(self):
+        if not self.horizons or min(self.horizons) < 1:
+            raise ValueError(f"horizons={self.horizons}: list horizons >= 1, e.g. [1, 4, 8, 15]")
+
+
+def skipped_note(keys: str, horizons: Sequence[int], steps: int) -> list[str]:
+    _, skip = valid_horizons(horizons, steps)
+    if not skip:
+        return []
+    return [f"{keys}@{', '.join(map(str, skip))}: not reported: the windows have only {steps} transitions"]

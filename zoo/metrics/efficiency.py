@@ -29,13 +29,16 @@ What is measured, on a deep copy of the LAM (the caller's model and its gradient
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
 
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from registry import METRICS
 from zoo.metrics.common import model_device
+from zoo.metrics.family import EvalInputs, FamilyResult
 
 aten = torch.ops.aten
 
@@ -246,3 +249,32 @@ def efficiency(lam, frames=None, device=None, *, clip_len: int | None = None, im
         "eff/peak_mem_mb": step.peak_bytes() / 2**20,
         "eff/frames_per_s": n / elapsed,
     }
+
+
+@dataclasses.dataclass
+class EffConfig:
+    warmup: int = 2  # untimed steps
+    steps: int = 5  # timed steps
+    batch_size: int = 1  # the paper's
+
+    def __post_init__(self):
+        if self.steps < 1 or self.warmup < 0 or self.batch_size < 1:
+            raise ValueError("eval.eff: steps and batch_size must be >= 1, warmup >= 0")
+
+
+@METRICS.register("eff", config=EffConfig, keys=("eff/*",))
+def efficiency_family(inputs: EvalInputs, cfg: EffConfig) -> FamilyResult:
+    """Parameters, GFLOPs per frame, peak memory and frames/s of one training step on a copy of the model."""
+    lam = inputs.lam
+    frames = None
+    if inputs.frames_test is not None:  # the clip size of the test frames
+        frames = (cfg.batch_size, lam.dims.frames, *inputs.frames_test.shape[2:])
+    try:
+        values = efficiency(lam, frames, inputs.device, batch_size=cfg.batch_size, warmup=cfg.warmup, steps=cfg.steps)
+    except ValueError as err:
+        return FamilyResult(notes=[f"eff/*: not reported: {err}"])
+    notes = []
+    if inputs.device.type != "cuda":
+        notes.append("eff/peak_mem_mb: on CPU, tensors alive before the step plus the peak of live CPU allocations "
+                     "during one step (PyTorch profiler), not process RSS")
+    return FamilyResult(values, notes=notes)

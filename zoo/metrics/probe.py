@@ -17,12 +17,15 @@ Wide inputs (Δf) get `ridge="cv"`: the ridge picked on a held-out fifth of the 
 """
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
 import torch
 
+from registry import METRICS
 from zoo.metrics.common import to_numpy
+from zoo.metrics.family import EvalInputs, FamilyResult, infer_latents
 
 RIDGE_GRID = (1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
 
@@ -162,3 +165,44 @@ def delta_f_inputs(feats: torch.Tensor, per_patch: int = 16, chunk: int = 64) ->
     steps, patches = feats.shape[1] - 1, feats.shape[2]
     return torch.cat([(deltas(part) @ basis).reshape(-1, steps, patches * k).flatten(0, 1)
                       for part in parts]).numpy()
+
+
+@dataclasses.dataclass
+class ProbeConfig:
+    seeds: list[int] = dataclasses.field(default_factory=lambda: [0, 1, 2, 3])
+    method: str = "closed_form"  # closed_form | sgd (the paper's optimiser)
+    epochs: int = 5000  # sgd only
+
+    def __post_init__(self):
+        if self.method not in ("closed_form", "sgd"):
+            raise ValueError(f"eval.probe.method='{self.method}': use closed_form or sgd")
+        if not self.seeds:
+            raise ValueError("eval.probe.seeds is empty: list at least one seed")
+
+
+@METRICS.register("probe", config=ProbeConfig, keys=("probe/*",))
+def probe_family(inputs: EvalInputs, cfg: ProbeConfig) -> FamilyResult:
+    """Linear probe z -> true action (MSE, R²), beside a re-initialised IDM's R² and raw Δf's."""
+    if inputs.actions_test is None:
+        return FamilyResult(notes=["probe/mse: not reported: no ground-truth actions for the test windows"])
+    z = inputs.latents()
+    n, steps = z.shape[:2]
+    actions = torch.as_tensor(np.asarray(inputs.actions_test, dtype=np.float64)).reshape(n * steps, -1)
+    notes = []
+    peak = float(actions.abs().max()) if actions.numel() else 0.0
+    if peak > 1 + 1e-6:
+        notes.append(f"probe/mse: actions reach |a| = {peak:.3g}, outside [-1, 1]: scale them "
+                     "(zoo.metrics.probe.scale_to_unit) for the paper's protocol")
+    episodes = np.arange(n) if inputs.episodes_test is None else np.asarray(inputs.episodes_test).reshape(-1)
+    groups = np.repeat(episodes, steps)
+    probe = lambda x, **kw: linear_probe(x, actions, cfg.seeds, groups=groups, method=cfg.method, epochs=cfg.epochs,
+                                         **kw)
+    try:
+        values = probe(z.flatten(0, 1))
+        z_random = infer_latents(inputs.lam.with_fresh_idm(), inputs.feats_test, inputs.chunk)
+        values["probe/r2_random_idm"] = probe(z_random.flatten(0, 1))["probe/r2"]
+        values["probe/r2_delta_f"] = linear_probe(delta_f_inputs(inputs.feats_test), actions, cfg.seeds,
+                                                  groups=groups, ridge="cv")["probe/r2"]
+    except ValueError as err:
+        return FamilyResult(notes=notes + [f"probe/mse: not reported: {err}"])
+    return FamilyResult(values, notes=notes)

@@ -16,7 +16,17 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from zoo.metrics.common import DEFAULT_HORIZONS, chunks, model_device, to_numpy, valid_horizons
+from registry import METRICS
+from zoo.metrics.common import (
+    DEFAULT_HORIZONS,
+    HorizonsConfig,
+    chunks,
+    model_device,
+    skipped_note,
+    to_numpy,
+    valid_horizons,
+)
+from zoo.metrics.family import EvalInputs, FamilyResult
 
 
 @torch.no_grad()
@@ -67,3 +77,15 @@ def rollout_mse(lam, f: torch.Tensor, s: torch.Tensor | None = None, z: torch.Te
         roll.append(feature_errors(lam, fc, lam.rollout(sc[:, 0], zc)).cpu())
         tf.append(teacher_forcing_errors(lam, fc).cpu())
     return {**rollout_from_errors(torch.cat(roll), horizons), **teacher_forcing_from_errors(torch.cat(tf))}
+
+
+@METRICS.register("rollout", config=HorizonsConfig, keys=("rollout/mse@*", "tf/mse", "tf/mse_std"))
+def rollout_family(inputs: EvalInputs, cfg: HorizonsConfig) -> FamilyResult:
+    """Feature MSE of h-step autoregressive rollouts and of teacher forcing."""
+    lam = inputs.lam
+    roll, tf = [], []
+    for _, f, s, z in inputs.windows():
+        roll.append(feature_errors(lam, f, lam.rollout(s[:, 0], z)).cpu())
+        tf.append(teacher_forcing_errors(lam, f).cpu())
+    values = {**rollout_from_errors(torch.cat(roll), cfg.horizons), **teacher_forcing_from_errors(torch.cat(tf))}
+    return FamilyResult(values, notes=skipped_note("rollout/mse", cfg.horizons, inputs.steps))

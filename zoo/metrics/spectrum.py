@@ -8,12 +8,15 @@ centred across samples; its singular values sigma_1 >= ... >= sigma_r give
 """
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 
 import numpy as np
 import torch
 
+from registry import METRICS
 from zoo.metrics.common import figure_png, new_figure
+from zoo.metrics.family import EvalInputs, FamilyResult, infer_latents
 
 EPS = 1e-7
 
@@ -59,3 +62,22 @@ def spectrum_figure(latents: Mapping[str, object], title: str = "Latent action s
     if latents:
         ax.legend(fontsize=8)
     return figure_png(fig)
+
+
+@dataclasses.dataclass
+class SpectrumConfig:
+    step: int = -1  # which transition of each window gives its one latent (default the last)
+
+
+@METRICS.register("spectrum", config=SpectrumConfig, keys=("spectrum/rankme", "spectrum/rankme_random_idm"))
+def spectrum_family(inputs: EvalInputs, cfg: SpectrumConfig) -> FamilyResult:
+    """RankMe of one latent per window and its singular value spectrum, beside a re-initialised IDM's RankMe."""
+    z_one = inputs.latents()[:, cfg.step]  # the paper's 1000 x dz matrix
+    values = spectrum_metrics(z_one)
+    z_random = infer_latents(inputs.lam.with_fresh_idm(), inputs.feats_test, inputs.chunk)[:, cfg.step]
+    values["spectrum/rankme_random_idm"] = spectrum_metrics(z_random)["spectrum/rankme"]
+    notes = []
+    if len(z_one) - 1 < z_one.shape[-1]:
+        notes.append(f"spectrum/rankme: only {len(z_one)} windows for dz={z_one.shape[-1]}: the rank is at most "
+                     f"{len(z_one) - 1}")
+    return FamilyResult(values, {"spectrum.png": spectrum_figure({inputs.name: z_one})}, notes)

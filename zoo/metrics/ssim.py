@@ -19,7 +19,9 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from zoo.metrics.common import DEFAULT_HORIZONS, valid_horizons
+from registry import METRICS
+from zoo.metrics.common import DEFAULT_HORIZONS, HorizonsConfig, skipped_note, valid_horizons
+from zoo.metrics.family import EvalInputs, FamilyResult
 
 WINDOW, SIGMA, K1, K2 = 11, 1.5, 0.01, 0.03
 
@@ -100,3 +102,23 @@ def video_ssim_from_scores(per_frame, horizons: Sequence[int] = DEFAULT_HORIZONS
 def video_ssim(pred, true, horizons: Sequence[int] = DEFAULT_HORIZONS, data_range: float | None = None) -> dict:
     """`video/ssim@k` for predicted frames (N,T',C,H,W) against the true ones; k > T' is skipped."""
     return video_ssim_from_scores(video_ssim_per_frame(pred, true, data_range), horizons)
+
+
+@METRICS.register("ssim", config=HorizonsConfig, keys=("video/ssim@*",))
+def ssim_family(inputs: EvalInputs, cfg: HorizonsConfig) -> FamilyResult:
+    """SSIM of decoded rollout frames against the true frames (pixel decoders only)."""
+    lam = inputs.lam
+    to_pixels = getattr(lam.decoder, "to_pixels", None)
+    if not callable(to_pixels):
+        return FamilyResult(notes=[(f"video/ssim: not reported: the decoder ({type(lam.decoder).__name__}) decodes "
+                                   "to encoder features, not pixels; SSIM needs a pixel decoder (a "
+                                   "decoder.to_pixels method)")])
+    if inputs.frames_test is None:
+        return FamilyResult(notes=[("video/ssim: not reported: no true frames (frames_test) to compare the decoded "
+                                   "frames with")])
+    scores = []
+    for part, f, s, z in inputs.windows():
+        pixels = to_pixels(lam.decoder(lam.rollout(s[:, 0], z), f[:, 0]))
+        scores.append(video_ssim_per_frame(pixels, inputs.frames_test[part][:, 1:].to(inputs.device)))
+    return FamilyResult(video_ssim_from_scores(np.concatenate(scores), cfg.horizons),
+                        notes=skipped_note("video/ssim", cfg.horizons, inputs.steps))

@@ -19,7 +19,17 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from zoo.metrics.common import DEFAULT_HORIZONS, chunks, model_device, to_numpy, valid_horizons
+from registry import METRICS
+from zoo.metrics.common import (
+    DEFAULT_HORIZONS,
+    HorizonsConfig,
+    chunks,
+    model_device,
+    skipped_note,
+    to_numpy,
+    valid_horizons,
+)
+from zoo.metrics.family import EvalInputs, FamilyResult, infer_latents
 
 
 @torch.no_grad()
@@ -73,3 +83,19 @@ def utilization(lam, s: torch.Tensor, z: torch.Tensor, z_mean: torch.Tensor,
     """
     err_action, err_constant = utilization_errors(lam, s, z, z_mean, chunk)
     return utilization_from_errors(err_action, err_constant, horizons)
+
+
+@METRICS.register("util", config=HorizonsConfig, keys=("util/U@*", "util/E_action@*", "util/E_constant@*"))
+def utilization_family(inputs: EvalInputs, cfg: HorizonsConfig) -> FamilyResult:
+    """Action utilization U(h): how much the inferred latents beat the mean latent in an h-step rollout."""
+    if inputs.feats_train is None or len(inputs.feats_train) == 0:
+        return FamilyResult(notes=[("util/*: not reported: no training windows for the mean latent of the constant "
+                                   "baseline")])
+    lam = inputs.lam
+    z_mean = infer_latents(lam, inputs.feats_train, inputs.chunk).flatten(0, -2).mean(0).to(inputs.device)
+    act, const = [], []
+    for _, _, s, z in inputs.windows():
+        act.append(state_errors(lam, s, z).cpu())
+        const.append(state_errors(lam, s, z_mean.expand_as(z)).cpu())
+    values = utilization_from_errors(torch.cat(act), torch.cat(const), cfg.horizons)
+    return FamilyResult(values, notes=skipped_note("util/{U,E_action,E_constant}", cfg.horizons, inputs.steps))

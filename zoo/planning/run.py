@@ -22,9 +22,11 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from components.lam import LAM
-from registry import ConfigError, typed_config
-from zoo import PROJECT_ROOT
+from registry import METRICS, ConfigError, typed_config
+from zoo import cache_dir
 from zoo.config import load_config, loss_config
+from zoo.data.feature_data import FeatureData
+from zoo.metrics.family import EvalInputs, FamilyResult
 from zoo.planning.adapter import ActionAdapter, AdapterConfig, fit_adapter
 from zoo.planning.finetune import FinetuneConfig, finetune
 from zoo.planning.model import LatentWorldModel
@@ -69,15 +71,13 @@ def plan_config(cfg: DictConfig, **overrides) -> PlanConfig:
 
 def _data(cfg: DictConfig, source: str, lam: LAM):
     """Feature windows of the environment's dataset at the model's resolution (pusht: the delta action space)."""
-    from zoo.train import FeatureData  # zoo.train imports this module lazily; import it lazily too
-
     if cfg.data.get("source") == source and (source != "pusht" or cfg.data.get("action") == "delta"):
-        return FeatureData(cfg, lam)
+        return FeatureData(cfg, lam.encoder)
     other = load_config([f"data={source}", f"scale={cfg.scale}"]).data
     other.image_size = cfg.data.image_size  # the frozen encoder fixes the resolution
     if source == "pusht":
         other.action = "delta"
-    return FeatureData(OmegaConf.merge(cfg, {"data": other}), lam)
+    return FeatureData(OmegaConf.merge(cfg, {"data": other}), lam.encoder)
 
 
 def adapt(lam: LAM, cfg: DictConfig, pc: PlanConfig, source: str, device) -> tuple[LatentWorldModel, dict]:
@@ -145,7 +145,7 @@ def simulator_episodes(task, pc: PlanConfig, episodes: int) -> list[dict]:
     """The same MPPI on the true simulator (true-state costs); model-independent, so cached on disk."""
     key = json.dumps({"v": SIM_CACHE_VERSION, "task": task.key(), "episodes": episodes, "steps": pc.steps,
                       "mppi": dataclasses.asdict(pc.mppi)}, sort_keys=True, default=str)
-    path = PROJECT_ROOT / ".cache" / "planning" / f"sim-{task.name}-{hashlib.sha256(key.encode()).hexdigest()[:12]}.json"
+    path = cache_dir("planning") / f"sim-{task.name}-{hashlib.sha256(key.encode()).hexdigest()[:12]}.json"
     if path.exists():
         return json.loads(path.read_text())["results"]
     results = [play(task, e, MPPI(pc.mppi, task.action_dim, seed=e), lambda f, d, a: task.sim_cost(a), pc.steps)
@@ -157,10 +157,8 @@ def simulator_episodes(task, pc: PlanConfig, episodes: int) -> list[dict]:
     return results
 
 
-def planning_metrics(lam: LAM, cfg: DictConfig, device, tracker=None, tasks: list[str] | None = None,
-                     episodes: int | None = None, step: int | None = None) -> dict[str, float]:
-    """The whole protocol on a trained LAM; logs planning/* through `tracker` at `step` (default train.steps)."""
-    pc = plan_config(cfg, tasks=tasks, episodes=episodes)
+def planning_metrics(lam: LAM, cfg: DictConfig, device, pc: PlanConfig) -> dict[str, float]:
+    """The whole protocol on a trained LAM whose run config is `cfg`: planning/*."""
     values: dict[str, float] = {}
     successes, sim_successes = [], []
     models: dict[str, LatentWorldModel] = {}
@@ -186,9 +184,16 @@ def planning_metrics(lam: LAM, cfg: DictConfig, device, tracker=None, tasks: lis
     values["planning/success"] = float(np.mean(successes))
     sim_mean = float(np.mean(sim_successes))  # undefined (NaN) when the simulator itself never succeeds
     values["planning/aggregate_norm"] = 100 * float(np.mean(successes)) / sim_mean if sim_mean > 0 else float("nan")
-    if tracker is not None:
-        tracker.metrics(values, int(cfg.train.steps if step is None else step))
     return values
+
+
+@METRICS.register("planning", config=PlanConfig, keys=("planning/*",))
+def planning_family(inputs: EvalInputs, pc: PlanConfig) -> FamilyResult:
+    """Visual planning: MPPI with the model on shapes/Push-T tasks, success normalised by the Simulator's."""
+    if inputs.run_config is None:
+        return FamilyResult(notes=[("planning/*: not reported: planning needs the run's config (its data, loss and "
+                                   "seed); run it through zoo train, zoo eval or zoo plan")])
+    return FamilyResult(planning_metrics(inputs.lam, inputs.run_config, inputs.device, pc))
 
 
 def main(target: str, tasks: list[str] | None, episodes: int | None, tracking_uri: str | None) -> int:
@@ -199,7 +204,8 @@ def main(target: str, tasks: list[str] | None, episodes: int | None, tracking_ur
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     tracker = MlflowTracker(tracking_uri)
     lam, cfg, state, path, run_id, device = load_trained(target, tracker, "plan")
-    values = planning_metrics(lam, cfg, device, tracker, tasks=tasks, episodes=episodes, step=state.get("step"))
+    values = planning_metrics(lam, cfg, device, plan_config(cfg, tasks=tasks, episodes=episodes))
+    tracker.metrics(values, int(state.get("step") or cfg.train.steps))
     if not run_id:
         tracker.finish("FINISHED")
     print(f"planned with {path} -> run {tracker.run_id}")

@@ -18,7 +18,7 @@ import dataclasses
 import numpy as np
 import torch
 
-from registry import ConfigError, closest
+from registry import ConfigError, closest, require
 from zoo.data import world as W
 
 REACH_RANGE, REACH_TOL = 0.4, 0.05
@@ -119,9 +119,9 @@ class PushT:
     action_dim = 2
 
     def __init__(self, image_size: int, seed: int, max_delta: float = 40.0):
-        from gym_pusht.envs.pusht import PushTEnv
-
         from zoo.data.pusht import make_env
+
+        PushTEnv = require("gym_pusht.envs.pusht", "pusht", "the Push-T data and tasks").PushTEnv
 
         self.image_size, self.seed, self.max_delta = image_size, int(seed), max_delta
         self.env = make_env(image_size)

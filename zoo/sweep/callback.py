@@ -107,7 +107,12 @@ class MlflowSweepCallback(Callback):
         self._progress(trials)
 
     def on_trial_complete(self, iteration, trials, trial, **info):
-        self.client.set_terminated(self._child(trial), status="FINISHED")
+        run_id = self._child(trial)
+        last = trial.last_result or {}
+        if not last.get("zoo_done"):  # the scheduler stopped it: its final metrics were never computed
+            self.client.set_tag(run_id, "zoo.stopped_early", f"by the scheduler at step {last.get('zoo_step', '?')}: "
+                                "no final metrics")
+        self.client.set_terminated(run_id, status="FINISHED")
         self._progress(trials)
 
     def on_trial_error(self, iteration, trials, trial, **info):

@@ -9,13 +9,10 @@ import time
 from pathlib import Path
 
 from registry import ConfigError
-from zoo import PROJECT_ROOT
+from zoo import cache_dir, state_root
 from zoo.config import build_lam, load_config
-from zoo.sweep.spec import SweepSpec, Trial, base_overrides, load, spec_hash, trial_overrides, trials
+from zoo.sweep.spec import SweepSpec, Trial, base_overrides, load, spec_hash, trial_overrides, trial_steps, trials
 from zoo.tracking import init_store, resolve_uri
-
-RAY_DIR = PROJECT_ROOT / ".cache" / "ray"
-PRETRAIN_DIR = PROJECT_ROOT / ".cache" / "pretrain"
 
 
 class TuneReporter:
@@ -74,6 +71,7 @@ def trial_fn(config: dict) -> None:
     from zoo.train import train
 
     torch.set_num_threads(max(1, int(config["threads"])))
+    os.environ["ZOO_HOME"] = config["home"]  # the driver's state folder (Tune runs trials in their own folders)
     overrides = trial_overrides(config)
     trial_dir = Path(tune.get_context().get_trial_dir())
     cfg = load_config(overrides + [f"train.run_dir='{trial_dir / 'checkpoints'}'", f"device={config['device']}"])
@@ -90,7 +88,7 @@ def _pretrain(spec: SweepSpec, parent_id: str, uri: str) -> list[str]:
     from zoo.train import run_key, train
 
     cfg = load_config(base_overrides(spec) + spec.pretrain.overrides)
-    run_dir = PRETRAIN_DIR / f"{run_key(cfg)}-{cfg.train.steps}steps"  # the key leaves steps out for --resume
+    run_dir = cache_dir("pretrain", f"{run_key(cfg)}-{cfg.train.steps}steps")  # the key leaves steps out for --resume
     done = run_dir / "done.json"
     if not done.exists():
         print(f"[sweep] pretraining {cfg.preset} once (cached in {run_dir})", flush=True)
@@ -142,7 +140,7 @@ def _param_space(spec: SweepSpec, extra: list[str], threads: float, device: str)
     from ray import tune
 
     base = base_overrides(spec) + extra
-    space = {"threads": threads, "device": device}
+    space = {"threads": threads, "device": device, "home": str(state_root())}
     if spec.search is None:
         points = [{"name": t.name, "overrides": base + t.overrides} for t in trials(spec)]
         space["trial"] = tune.grid_search(points)
@@ -162,9 +160,17 @@ def trial_name(config: dict) -> str:
                     for k, v in config.get("search", {}).items())
 
 
-def dry_run(spec: SweepSpec) -> int:
+def tune_objects(spec: SweepSpec, concurrency: int, extra: list[str], threads: float, device: str):
+    """The param space and TuneConfig that `run` hands to Tune; built in --dry-run too, without starting Ray."""
+    return _param_space(spec, extra, threads, device), _tune_config(spec, concurrency)
+
+
+def dry_run(spec: SweepSpec, concurrency: int) -> int:
     import torch
 
+    space, tune_config = tune_objects(spec, concurrency, [], 1.0, "cpu")
+    if tune_config.search_alg is not None:  # converts the space to Optuna's distributions, as the Tuner will
+        tune_config.search_alg.set_search_properties(spec.search.metric, spec.search.mode, space)
     rows = []
     for t in trials(spec) if spec.search is None else [Trial("(sampled by Optuna)", [], {})]:
         cfg = load_config(base_overrides(spec) + t.overrides)
@@ -176,28 +182,34 @@ def dry_run(spec: SweepSpec) -> int:
     print(f"  {'trial':<32} {'idm':<10} {'fdm':<8} {'processor':<10} {'params':>9}")
     for name, idm, fdm, proc, params in rows:
         print(f"  {name:<32} {idm:<10} {fdm:<8} {proc:<10} {params / 1e6:>8.2f}M")
+    searcher, scheduler = tune_config.search_alg, tune_config.scheduler
+    print(f"  tune: {type(searcher).__name__ if searcher else 'grid search'}"
+          + (f" on {spec.search.metric} ({spec.search.mode})" if searcher else "")
+          + (f", ASHA on {scheduler.metric} (grace {spec.search.scheduler.grace_period}, max_t {scheduler._max_t})"
+             if scheduler else "") + f", {concurrency} at once")
     return 0
 
 
 def run(file: str, overrides: list[str] = (), resume: bool = False, address: str | None = None,
         tracking_uri: str | None = None, max_concurrent: int | None = None, is_dry_run: bool = False) -> int:
     spec = load(file, list(overrides))
+    concurrency = max_concurrent or spec.max_concurrent
     if is_dry_run:
-        return dry_run(spec)
+        return dry_run(spec, concurrency)
     import mlflow
     import ray
     from ray import tune
 
     from zoo.sweep.callback import MlflowSweepCallback, find_or_create_parent
 
-    state_file = RAY_DIR / f"{spec.name}.json"
+    ray_dir = cache_dir("ray")
+    state_file = ray_dir / f"{spec.name}.json"
     previous = json.loads(state_file.read_text()) if state_file.exists() else None
     if resume and previous is None:
         raise ConfigError(f"--resume: sweep '{spec.name}' has no earlier run here ({state_file}); run it without --resume")
     uri = resolve_uri(tracking_uri or (previous["uri"] if resume else None))
     experiment_id = init_store(uri)  # once, before any trial, so no two processes migrate a fresh store
     client = mlflow.MlflowClient(tracking_uri=uri)
-    concurrency = max_concurrent or spec.max_concurrent
 
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # our own progress line replaces Tune's tables
@@ -209,9 +221,9 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
         if resume:
             exp_dir, parent_id = previous["exp_dir"], previous["parent_run_id"]
         else:
-            exp_dir = str(RAY_DIR / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+            exp_dir = str(ray_dir / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}")
             parent_id = find_or_create_parent(client, experiment_id, spec, spec_hash(spec))
-            RAY_DIR.mkdir(parents=True, exist_ok=True)
+            ray_dir.mkdir(parents=True, exist_ok=True)
             state_file.write_text(json.dumps({"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri}))
         client.update_run(parent_id, status="RUNNING")
         extra = _pretrain(spec, parent_id, uri) if spec.pretrain else []
@@ -221,9 +233,9 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             # The run config, our callback included, is restored from Tune's own pickle of it.
             tuner = tune.Tuner.restore(exp_dir, trainable, resume_unfinished=True, resume_errored=True)
         else:
-            tuner = tune.Tuner(trainable, param_space=_param_space(spec, extra, resources["cpu"], device),
-                               tune_config=_tune_config(spec, concurrency),
-                               run_config=tune.RunConfig(name=name, storage_path=str(RAY_DIR),
+            space, tune_config = tune_objects(spec, concurrency, extra, resources["cpu"], device)
+            tuner = tune.Tuner(trainable, param_space=space, tune_config=tune_config,
+                               run_config=tune.RunConfig(name=name, storage_path=str(ray_dir),
                                                          callbacks=[MlflowSweepCallback(uri, experiment_id, parent_id,
                                                                                         spec, trial_name)],
                                                          verbose=0, failure_config=tune.FailureConfig(max_failures=0)))
@@ -257,7 +269,10 @@ def _tune_config(spec: SweepSpec, concurrency: int):
         # reuse_actors: a slot's worker process (torch, zoo and the config already imported) runs its next trial
         return tune.TuneConfig(max_concurrent_trials=concurrency, trial_name_creator=lambda t: trial_name(t.config),
                                trial_dirname_creator=lambda t: f"trial_{t.trial_id}", reuse_actors=True)
+    import optuna
     from ray.tune.search.optuna import OptunaSearch
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)  # no "new study created" line per sweep
 
     class FinalMetricOptuna(OptunaSearch):
         """Our search metrics (probe, util) come with a trial's final result; intermediate ones carry losses."""
@@ -272,9 +287,10 @@ def _tune_config(spec: SweepSpec, concurrency: int):
         from ray.tune.schedulers import ASHAScheduler
 
         scheduler = ASHAScheduler(metric=s.scheduler.metric, mode=s.scheduler.mode, time_attr="zoo_step",
-                                  grace_period=s.scheduler.grace_period, reduction_factor=s.scheduler.reduction_factor)
+                                  max_t=trial_steps(spec), grace_period=s.scheduler.grace_period,
+                                  reduction_factor=s.scheduler.reduction_factor)
     return tune.TuneConfig(search_alg=FinalMetricOptuna(metric=s.metric, mode=s.mode, seed=0), scheduler=scheduler,
                            num_samples=s.num_samples, max_concurrent_trials=concurrency, reuse_actors=True,
                            trial_name_creator=lambda t: trial_name(t.config),
-                               trial_dirname_creator=lambda t: f"trial_{t.trial_id}")
+                           trial_dirname_creator=lambda t: f"trial_{t.trial_id}")
 

@@ -13,10 +13,8 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest, typed_config
-from zoo import PROJECT_ROOT
-from zoo.config import load_config
-
-SWEEPS_DIR = PROJECT_ROOT / "sweeps"
+from zoo import SHIPPED_SWEEPS
+from zoo.config import build_lam, load_config
 
 
 @dataclasses.dataclass
@@ -96,14 +94,23 @@ class Trial:
     params: dict[str, Any]  # the grid point
 
 
+def sweep_dirs() -> list[Path]:
+    """Where a bare sweep name is looked up: the user's ./sweeps first, then the sweeps shipped with zoo."""
+    return [Path("sweeps"), SHIPPED_SWEEPS]
+
+
+def sweep_names() -> list[str]:
+    return sorted({p.stem for d in sweep_dirs() for p in d.glob("*.yaml")})
+
+
 def find(file: str) -> Path:
-    """A path, or a bare name looked up in sweeps/."""
-    candidates = [Path(file), SWEEPS_DIR / file, SWEEPS_DIR / f"{file}.yaml"]
+    """A path, or a bare name looked up in ./sweeps, then in the shipped sweeps."""
+    candidates = [Path(file)] + [d / name for d in sweep_dirs() for name in (file, f"{file}.yaml")]
     for path in candidates:
         if path.is_file():
             return path
-    known = sorted(p.stem for p in SWEEPS_DIR.glob("*.yaml"))
-    raise ConfigError(f"sweep file '{file}' not found (looked in ./ and sweeps/): {closest(Path(file).stem, known)}")
+    raise ConfigError(f"sweep file '{file}' not found (looked in ./, ./sweeps and zoo's shipped sweeps): "
+                      f"{closest(Path(file).stem, sweep_names())}")
 
 
 def load(file: str, overrides: list[str] = ()) -> SweepSpec:
@@ -192,9 +199,62 @@ def validate(spec: SweepSpec) -> None:
         for part in spec.pretrain.freeze:
             if part not in PARTS:
                 raise ConfigError(f"sweep.pretrain.freeze: unknown part '{part}' (parts: {', '.join(PARTS)})")
-    # Every trial composes: unknown components, keys and bad values fail here, before any trial starts.
-    for trial in trials(spec):
-        load_config(base_overrides(spec) + trial.overrides + _search_probe(spec))
+    # Every trial composes and builds (on the meta device: no memory): unknown components, keys, bad values and
+    # inconsistent sizes fail here, before any trial starts.
+    import torch
+
+    configs = [load_config(base_overrides(spec) + trial.overrides + _search_probe(spec)) for trial in trials(spec)]
+    with torch.device("meta"):
+        for cfg in configs:
+            build_lam(cfg)
+    if spec.search is not None:
+        _check_search(spec.search, configs[0])
+    _check_report(spec, configs)
+
+
+def _check_report(spec: SweepSpec, configs: list) -> None:
+    """A table column that no trial logs would stay empty: name it now."""
+    from zoo.metrics import produces
+
+    families = sorted({str(f) for cfg in configs for f in cfg.eval.metrics})
+    for key in spec.report.metrics:
+        if not (key.startswith(("val/", "train/")) or produces(families, key)):
+            raise ConfigError(f"sweep.report.metrics: no trial logs '{key}' (their eval.metrics: "
+                              f"{', '.join(families) or 'none'}); fix the key or add its family (`zoo list metrics`)")
+
+
+def _check_search(s: Search, cfg) -> None:
+    """What Tune would reject (or silently ignore) only once trials run."""
+    from zoo.metrics import produces
+    from zoo.train import VAL_KEYS
+
+    families = list(cfg.eval.metrics)
+    if not (produces(families, s.metric) or s.metric.startswith("val/") and s.metric[4:] in VAL_KEYS):
+        raise ConfigError(f"sweep.search.metric='{s.metric}': no trial reports it (their eval.metrics: "
+                          f"{', '.join(families) or 'none'}); add the family that logs it to eval.metrics in "
+                          "base.overrides (`zoo list metrics`), or search on a val/ loss")
+    if s.scheduler is None:
+        return
+    sc = s.scheduler
+    if sc.type != "asha":
+        raise ConfigError(f"sweep.search.scheduler.type='{sc.type}': only asha is supported")
+    if sc.mode not in ("min", "max"):
+        raise ConfigError(f"sweep.search.scheduler.mode='{sc.mode}': use min or max")
+    validation = [f"val/{k}" for k in VAL_KEYS]
+    if sc.metric not in validation:
+        raise ConfigError(f"sweep.search.scheduler.metric='{sc.metric}' is not logged at each validation, so ASHA "
+                          f"cannot compare trials part-way: use one of {', '.join(validation)}")
+    steps, every = int(cfg.train.steps), int(cfg.train.ckpt_every)
+    if not 1 <= sc.grace_period <= steps:
+        raise ConfigError(f"sweep.search.scheduler.grace_period={sc.grace_period} must be between 1 and the trials' "
+                          f"train.steps={steps} (ASHA's max_t): lower it, e.g. to {max(1, min(every, steps // 2))}")
+    if sc.reduction_factor < 2:
+        raise ConfigError(f"sweep.search.scheduler.reduction_factor={sc.reduction_factor}: use 2 or more")
+
+
+def trial_steps(spec: SweepSpec) -> int:
+    """The trials' train.steps: ASHA's max_t."""
+    return int(load_config(base_overrides(spec) + _search_probe(spec)).train.steps)
 
 
 def _search_probe(spec: SweepSpec) -> list[str]:

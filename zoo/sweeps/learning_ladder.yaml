@@ -13,7 +13,7 @@ grid:
   rung:
     # the minimal LAM: raw features as states, per-patch MLP IDM, conv FDM, MSE on Δf, no other term
     - &minimal {name: minimal, adapter: identity, idm: mlp, fdm: conv, decoder: identity, bottleneck: none,
-                dims.state: 128, loss.rec: mse, loss.lambda_r: 1.0, loss.lambda_g: 0.0, loss.lambda_a: 0.0,
+                dims.state: '\${dims.feat}', loss.rec: mse, loss.lambda_r: 1.0, loss.lambda_g: 0.0, loss.lambda_a: 0.0,
                 loss.lambda_s: 0.0, loss.lambda_v: 0.0}
     # one paper part at a time
     - {<<: *minimal, name: +aq_idm, idm: aq}

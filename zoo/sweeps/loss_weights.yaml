@@ -15,6 +15,6 @@ search:
     loss.lambda_a: {type: loguniform, low: 0.005, high: 0.5}
     loss.lambda_v: {type: loguniform, low: 0.001, high: 0.1}
     loss.lambda_s: {type: loguniform, low: 0.0001, high: 0.01}
-  scheduler: {type: asha, metric: val/rec_loss, mode: min, grace_period: 500, reduction_factor: 2}
+  scheduler: {type: asha, metric: val/rec_loss, mode: min, grace_period: 200, reduction_factor: 2}   # rungs at 200 and 400 of 600 steps
 report:
   metrics: [probe/mse, val/rec_loss]

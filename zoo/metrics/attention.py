@@ -1,13 +1,14 @@
-"""Figures: AQ-IDM's action-to-patch attention (paper App. B.4) and a UMAP of the latents (App. B.3).
-
-Both return PNG bytes, rendered with matplotlib's Agg canvas without touching pyplot.
-"""
+"""AQ-IDM's action-to-patch attention heatmap (paper App. B.4), as PNG bytes (matplotlib's Agg canvas, no pyplot)."""
 from __future__ import annotations
 
-import matplotlib
-import numpy as np
+import dataclasses
 
+import numpy as np
+import torch
+
+from registry import METRICS
 from zoo.metrics.common import figure_png, new_figure, to_numpy
+from zoo.metrics.family import EvalInputs, FamilyResult
 
 
 def attention_heatmap(attn, grid: int, frames=None, mode: str = "both", title: str | None = None) -> bytes:
@@ -70,51 +71,27 @@ def attention_heatmap(attn, grid: int, frames=None, mode: str = "both", title: s
     return figure_png(fig)
 
 
-def umap_embedding(z, n_neighbors: int = 15, min_dist: float = 0.1, seed: int = 0) -> np.ndarray:
-    """2-D UMAP (umap-learn) of z (N,dz); raises ImportError naming the package when it is not installed."""
-    try:
-        import umap
-    except ImportError as err:
-        raise ImportError("the UMAP figure needs umap-learn: pip install umap-learn "
-                          f"(import failed: {err})") from None
-    z = to_numpy(z).astype(np.float32).reshape(len(z), -1)
-    kwargs = {"n_neighbors": max(2, min(n_neighbors, len(z) - 1)), "min_dist": min_dist, "random_state": seed,
-              "n_jobs": 1}
-    try:
-        reducer = umap.UMAP(compatibility_layout=True, **kwargs)  # umap-learn >= 0.6: keep 0.5's layout
-    except TypeError:
-        reducer = umap.UMAP(**kwargs)
-    return reducer.fit_transform(z)
+@dataclasses.dataclass
+class AttentionConfig:
+    mode: str = "both"  # mean | queries | both
+
+    def __post_init__(self):
+        if self.mode not in ("mean", "queries", "both"):
+            raise ValueError(f"eval.attention.mode='{self.mode}': use mean, queries or both")
 
 
-def umap_figure(z, labels, label_names=None, n_neighbors: int = 15, min_dist: float = 0.1, seed: int = 0,
-                max_points: int | None = 5000, title: str = "Latent actions (UMAP)") -> bytes:
-    """PNG of a 2-D UMAP of z (N,dz) coloured by the true discrete action labels (N,).
-
-    `label_names` maps a label to its name for the legend (a dict or a list indexed by label). At most `max_points`
-    samples (a seeded random subset) are embedded. Raises ImportError when umap-learn is not installed.
-    """
-    z = to_numpy(z).reshape(len(z), -1)
-    labels = to_numpy(labels).reshape(-1)
-    if len(labels) != len(z):
-        raise ValueError(f"umap_figure: {len(z)} latents but {len(labels)} labels")
-    if len(z) < 4:
-        raise ValueError(f"umap_figure: UMAP needs at least 4 samples, got {len(z)}")
-    if max_points is not None and len(z) > max_points:
-        keep = np.random.default_rng(seed).choice(len(z), max_points, replace=False)
-        z, labels = z[keep], labels[keep]
-    emb = umap_embedding(z, n_neighbors, min_dist, seed)
-    fig = new_figure(5.0, 4.4)
-    ax = fig.add_subplot()
-    classes = np.unique(labels)
-    cmap = matplotlib.colormaps["tab10" if len(classes) <= 10 else "tab20"]
-    for i, c in enumerate(classes):
-        sel = labels == c
-        name = label_names[c] if label_names is not None else str(c)
-        ax.scatter(emb[sel, 0], emb[sel, 1], s=6, alpha=0.7, label=name, color=cmap(i % cmap.N))
-    ax.set_xticks([])
-    ax.set_yticks([])
-    ax.set_title(title)
-    if len(classes) <= 20:
-        ax.legend(title="true action", fontsize=7, markerscale=2, loc="best")
-    return figure_png(fig)
+@METRICS.register("attention", config=AttentionConfig)
+def attention_family(inputs: EvalInputs, cfg: AttentionConfig) -> FamilyResult:
+    """attention.png: where AQ-IDM's action queries look, on the first test window."""
+    lam = inputs.lam
+    attn_fn = getattr(lam.idm, "attention", None)
+    if not callable(attn_fn):
+        return FamilyResult(notes=[(f"attention.png: not drawn: the IDM ({type(lam.idm).__name__}) has no "
+                                   "attention(s_prev, s_next) method (only AQ-IDM's action queries attend to "
+                                   "patches)")])
+    with torch.no_grad():
+        s = lam.states(inputs.feats_test[:1].to(inputs.device).float())
+        attn = attn_fn(s[:, :-1], s[:, 1:])[0].cpu()  # (T',M,P)
+    background = inputs.frames_test[0] if inputs.frames_test is not None else None
+    return FamilyResult(figures={"attention.png": attention_heatmap(attn, lam.dims.grid, frames=background,
+                                                                    mode=cfg.mode)})
