@@ -20,7 +20,7 @@ from collections.abc import Callable
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
+from omegaconf.errors import ConfigKeyError, MissingMandatoryValue, OmegaConfBaseException
 
 
 class ConfigError(ValueError):
@@ -73,13 +73,15 @@ def typed_config(config_cls: type, node: Any, path: str):
     schema = OmegaConf.structured(config_cls)
     try:
         merged = OmegaConf.merge(schema, node if node is not None else {})
+        return OmegaConf.to_object(merged)
+    except MissingMandatoryValue as err:
+        raise ConfigError(f"{path}.{err.full_key} is missing: set it") from None
     except OmegaConfBaseException as err:
         key = getattr(err, "full_key", None) or getattr(err, "key", None) or "?"
         reason = str(err).splitlines()[0]
         valid = ", ".join(f.name for f in dataclasses.fields(config_cls))
         hint = f" (valid keys: {valid})" if isinstance(err, ConfigKeyError) else ""
         raise ConfigError(f"{path}.{key}: {reason}{hint}") from None
-    return OmegaConf.to_object(merged)
 
 
 class Registry:

@@ -42,7 +42,8 @@ def _cut(body: dict) -> dict:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", SWEEPS, ids=lambda p: p.stem)
-def test_shipped_sweep_runs_end_to_end(path, tmp_path, capsys):
+def test_shipped_sweep_runs_end_to_end(path, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("ZOO_HOME", str(tmp_path))  # its own caches: a cached pretrain stage would log no run here
     small = tmp_path / path.name
     small.write_text(yaml.safe_dump(_cut(yaml.safe_load(path.read_text()))))
     spec = load(str(small), ["base.scale=tiny"])

@@ -68,14 +68,17 @@ def test_optuna_search_logs_sampled_weights(tmp_path):
 
 def test_a_failed_trial_does_not_stop_the_others(tmp_path, capsys):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    path = _sweep(tmp_path, "t_fail", grid={"train.lr": [0.001, "nan"]})  # AdamW rejects lr=nan at run time
+    path = _sweep(tmp_path, "t_fail", grid={"train.lr": [0.001, 1e30]})  # a valid config whose loss diverges
     assert run(str(path), tracking_uri=uri) == 1
     _, _, children = _runs(uri)
     status = {r.info.run_name: r.info.status for r in children}
-    assert status == {"train.lr=0.001": "FINISHED", "train.lr=nan": "FAILED"}
+    assert status == {"train.lr=0.001": "FINISHED", "train.lr=1e+30": "FAILED"}
     failed = next(r for r in children if r.info.status == "FAILED")
-    assert "Invalid learning rate" in failed.data.tags["zoo.error"]
-    assert "train.lr=nan" in capsys.readouterr().err
+    assert "loss is" in failed.data.tags["zoo.error"]
+    out, err = capsys.readouterr()
+    assert "train.lr=1e+30" in err and "Traceback" not in out + err  # one line per failed trial, and its error file
+    line = next(x for x in out.splitlines() if x.startswith("[sweep] trial train.lr=1e+30 failed"))
+    assert "TrainingDiverged" in line or "loss is" in line
 
 
 @pytest.mark.parametrize("spec,message", [

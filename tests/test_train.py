@@ -78,7 +78,8 @@ def test_corrupt_checkpoint_is_one_clear_error(tiny, tmp_path):
     train(cfg, progress=False)
     last = checkpoint.latest(tmp_path / "run")
     (last / "model.safetensors").write_bytes(b"not a safetensors file")
-    with pytest.raises(checkpoint.CheckpointError, match="corrupt or missing weights"):
+    with pytest.raises(checkpoint.CheckpointError, match="no checkpoint loads in full.*model.safetensors is "
+                                                         "truncated or not a safetensors file"):
         train(tiny("train.steps=4", f"train.run_dir={tmp_path / 'run'}", "eval.metrics=[]"), resume=True,
               progress=False)
 

@@ -95,3 +95,33 @@ def test_zoo_ui_shows_the_sweep_in_chromium(tmp_path):
     with pytest.raises(OSError):  # the server is gone
         urllib.request.urlopen(grouped.split("/#")[0] + "/health", timeout=2)
     assert (ARTIFACTS / "mlflow_ui_sweep.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_zoo_ui_stopped_by_a_signal_stops_its_server(tmp_path, sig):
+    from zoo.ui import free_port
+
+    port = free_port()
+    ui = subprocess.Popen([sys.executable, "-m", "zoo.cli", "ui", "--port", str(port), "--tracking-uri",
+                           f"sqlite:///{tmp_path / 'mlflow.db'}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          text=True)
+    deadline = time.time() + 120
+    while True:
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=2):
+                break
+        except OSError:
+            assert time.time() < deadline and ui.poll() is None, "the UI did not start"
+            time.sleep(0.5)
+    ui.send_signal(sig)
+    ui.wait(timeout=30)
+    deadline = time.time() + 20
+    while True:  # nothing listens on the port any more: the server's whole group is gone
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=2):
+                pass
+        except OSError:
+            break
+        assert time.time() < deadline, "the MLflow server outlived zoo ui"
+        time.sleep(0.5)

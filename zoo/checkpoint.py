@@ -4,23 +4,59 @@ A run directory holds `step-XXXXXXX/` folders and a `latest` file naming the new
   model.safetensors   the LAM's weights (the frozen encoder is rebuilt from the config, not saved)
   optim.safetensors   optimizer tensors, keyed `<param index>.<name>`
   state.json          step, optimizer param groups, the resolved config, the MLflow run id
+`latest(run_dir)` is the newest checkpoint that is intact (all three files whole), whatever `latest` says, and
+retention never deletes an intact checkpoint while a newer one is broken. `run_id` holds the MLflow run id from the
+moment the run is created, so a kill before the first checkpoint still resumes into the same run.
 """
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shutil
+import struct
 from pathlib import Path
 
 import torch
+from filelock import FileLock, Timeout
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from registry import ConfigError
+from zoo.faults import fault
+
+log = logging.getLogger("zoo.checkpoint")
+FILES = ("model.safetensors", "optim.safetensors", "state.json")
 
 
 class CheckpointError(ValueError):
     pass
+
+
+def broken(path: Path) -> str | None:
+    """Why a checkpoint folder cannot be loaded in full, or None when it is intact (cheap: headers and sizes)."""
+    for name in FILES:
+        if not (path / name).is_file():
+            return f"{name} is missing"
+    try:
+        json.loads((path / "state.json").read_text())["step"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        return f"state.json is unreadable ({type(err).__name__})"
+    for name in FILES[:2]:  # safetensors: 8-byte header size, JSON header, then the tensors' bytes
+        file = path / name
+        try:
+            total = file.stat().st_size
+            with open(file, "rb") as f:
+                (size,) = struct.unpack("<Q", f.read(8))
+                if size > total - 8:
+                    return f"{name} is truncated or not a safetensors file"
+                header = json.loads(f.read(size))
+            end = max((t["data_offsets"][1] for k, t in header.items() if k != "__metadata__"), default=0)
+            if total < 8 + size + end:
+                return f"{name} is truncated"
+        except (OSError, ValueError, KeyError, TypeError, struct.error) as err:
+            return f"{name} is unreadable ({type(err).__name__})"
+    return None
 
 
 def _model_state(model: torch.nn.Module) -> dict[str, torch.Tensor]:
@@ -49,20 +85,66 @@ def save(run_dir: Path, model, optimizer, step: int, state: dict, keep: int = 2)
     (tmp / "state.json").write_text(json.dumps(meta, indent=1, default=str))
     shutil.rmtree(final, ignore_errors=True)
     os.replace(tmp, final)
+    fault("checkpoint_before_latest")
     pointer = run_dir / f".latest-{os.getpid()}"
     pointer.write_text(final.name)
     os.replace(pointer, run_dir / "latest")
-    for old in sorted(run_dir.glob("step-*"))[:-keep]:
-        shutil.rmtree(old, ignore_errors=True)
+    prune(run_dir, keep)
     return final
 
 
+def prune(run_dir: Path, keep: int) -> None:
+    """Keep the `keep` newest intact checkpoints and any broken ones newer than them; delete the older ones."""
+    steps = sorted(run_dir.glob("step-*"), reverse=True)
+    intact = [p for p in steps if broken(p) is None][:keep]
+    if len(intact) < keep:
+        return
+    for old in steps:
+        if old.name < intact[-1].name:
+            shutil.rmtree(old, ignore_errors=True)
+
+
 def latest(run_dir: Path) -> Path | None:
-    pointer = run_dir / "latest"
-    if not pointer.exists():
+    """The newest intact checkpoint (saying which newer ones it skipped and why); None when there is none.
+    Raises CheckpointError when checkpoints exist but none is intact, rather than starting over silently."""
+    steps = sorted(Path(run_dir).glob("step-*"), reverse=True)
+    for path in steps:
+        reason = broken(path)
+        if reason is None:
+            return path
+        log.warning("checkpoint %s skipped: %s", path, reason)
+    if steps:
+        raise CheckpointError(f"{run_dir}: no checkpoint loads in full ({steps[0].name}: {broken(steps[0])}); "
+                              "delete the folder to start over")
+    return None
+
+
+def stored_run_id(run_dir: Path) -> str | None:
+    try:
+        return (Path(run_dir) / "run_id").read_text().strip() or None
+    except OSError:
         return None
-    path = run_dir / pointer.read_text().strip()
-    return path if (path / "state.json").exists() else None
+
+
+def store_run_id(run_dir: Path, run_id: str) -> None:
+    Path(run_dir).mkdir(parents=True, exist_ok=True)
+    tmp = Path(run_dir) / f".run_id-{os.getpid()}"
+    tmp.write_text(run_id)
+    os.replace(tmp, Path(run_dir) / "run_id")
+
+
+def lock(run_dir: Path) -> FileLock:
+    """Held while a process trains in run_dir; a second process fails in one line naming the holder."""
+    Path(run_dir).mkdir(parents=True, exist_ok=True)
+    held = FileLock(str(Path(run_dir) / ".lock"))
+    try:
+        held.acquire(timeout=0)
+    except Timeout:
+        holder = (Path(run_dir) / ".lock.pid").read_text().strip() if (Path(run_dir) / ".lock.pid").exists() else "?"
+        raise CheckpointError(f"{run_dir} is in use by another training process (PID {holder}): wait for it, or "
+                              "give this run its own train.run_dir") from None
+    (Path(run_dir) / ".lock.pid").write_text(str(os.getpid()))
+    return held
 
 
 def resolve(path: str | Path) -> Path:
@@ -99,7 +181,11 @@ def load(path: Path, model, optimizer=None) -> dict:
         raise CheckpointError(f"{path}: weights do not fit this model (missing {missing[:3]}, unexpected "
                               f"{unexpected[:3]}); was it trained with another config?")
     if optimizer is not None:
-        tensors = load_file(str(path / "optim.safetensors"))
+        try:
+            tensors = load_file(str(path / "optim.safetensors"))
+        except (OSError, SafetensorError) as err:
+            raise CheckpointError(f"{path / 'optim.safetensors'}: corrupt or missing optimizer state ({err}); "
+                                  "delete this checkpoint folder to resume from the one before") from None
         opt_state: dict = {int(i): dict(scalars) for i, scalars in state["optim_scalars"].items()}
         for key, value in tensors.items():
             idx, name = key.split(".", 1)

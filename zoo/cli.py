@@ -9,9 +9,29 @@ from zoo.checkpoint import CheckpointError
 from zoo.data.errors import DataError
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (its default prints the whole usage first)."""
+
+    def error(self, message):
+        self.exit(2, f"zoo: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def port(text: str) -> int:
+    value = int(text) if text.lstrip("-").isdigit() else -1
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"port {text!r}: use 1-65535, or 0 for a free one")
+    return value
+
+
+def positive(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be an integer >= 1")
+    return int(text)
+
+
 def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
-    parser = argparse.ArgumentParser(prog="zoo", description="Run and compare latent action model ablations.")
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = Parser(prog="zoo", description="Run and compare latent action model ablations.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     ls = sub.add_parser("list", help="registered components and presets with parameter counts")
     ls.add_argument("slot", nargs="?", help="one slot: encoder, processor, adapter, idm, bottleneck, fdm, decoder, "
@@ -34,7 +54,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     plan = sub.add_parser("plan", help="visual planning with a trained model: zoo plan RUN_ID --task shapes-reach")
     plan.add_argument("target", help="an MLflow run id, a run directory or a checkpoint directory")
     plan.add_argument("--task", nargs="+", help="shapes-reach, shapes-push, pusht (default: eval.planning.tasks)")
-    plan.add_argument("--episodes", type=int, help="episodes per task (default: eval.planning.episodes)")
+    plan.add_argument("--episodes", type=positive, help="episodes per task (default: eval.planning.episodes)")
     plan.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
     sweep = sub.add_parser("sweep", help="run a YAML sweep on Ray Tune, logged to MLflow: zoo sweep fdm_conditioning")
@@ -59,7 +79,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     report.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
     ui = sub.add_parser("ui", help="the MLflow UI on this project's store, bound to 127.0.0.1")
-    ui.add_argument("--port", type=int, default=0, help="default: a free port")
+    ui.add_argument("--port", type=port, default=0, help="default: a free port")
     ui.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
     sub.add_parser("data", help="make or inspect datasets (zoo data make|info ...)", add_help=False)
@@ -126,6 +146,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, CheckpointError, DataError) as err:
         print(f"zoo: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        again = " --resume continues from the last checkpoint;" if args.command in ("train", "sweep") else ""
+        print(f"zoo: interrupted ({args.command});{again} what was logged and checkpointed is kept", file=sys.stderr)
+        return 130
     return 0
 
 

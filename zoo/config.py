@@ -1,12 +1,15 @@
 """Compose the config with Hydra and turn it into components: `load_config` -> `build_lam`."""
 from __future__ import annotations
 
+import dataclasses
+import math
+
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException, HydraException, MissingConfigException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigAttributeError, ConfigKeyError, OmegaConfBaseException
 
-from components.lam import LAM
+from components.lam import LAM, PARTS
 from components.losses import LossConfig
 from registry import SLOTS, ConfigError, Dims, closest, typed_config
 from zoo import CONF_DIR
@@ -92,8 +95,62 @@ def load_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = 
     return cfg
 
 
+@dataclasses.dataclass
+class TrainConfig:
+    """The `train` node, typed: a wrong type or range fails at config time, naming the key."""
+
+    steps: int = 2000
+    batch_size: int = 16
+    lr: float = 1e-4
+    betas: list[float] = dataclasses.field(default_factory=lambda: [0.9, 0.999])
+    weight_decay: float = 1e-5
+    grad_clip: float = 1.0
+    val_every: int = 200
+    val_windows: int = 256
+    ckpt_every: int = 200
+    bf16: bool = False
+    compile: bool = False
+    threads: int = 0
+    run_dir: str | None = None
+    init_from: str | None = None
+    init_parts: list[str] = dataclasses.field(default_factory=list)
+    freeze: list[str] = dataclasses.field(default_factory=list)
+
+    def __post_init__(self):
+        for key in ("steps", "batch_size", "val_every", "val_windows", "ckpt_every"):
+            if getattr(self, key) < 1:
+                raise ValueError(f"train.{key}={getattr(self, key)}: must be >= 1")
+        for key in ("lr", "grad_clip"):
+            if not (math.isfinite(getattr(self, key)) and getattr(self, key) > 0):
+                raise ValueError(f"train.{key}={getattr(self, key)}: must be a finite number > 0")
+        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
+            raise ValueError(f"train.weight_decay={self.weight_decay}: must be a finite number >= 0")
+        if len(self.betas) != 2 or not all(0 <= b < 1 for b in self.betas):
+            raise ValueError(f"train.betas={self.betas}: two numbers in [0, 1), e.g. [0.9, 0.999]")
+        if self.threads < 0:
+            raise ValueError(f"train.threads={self.threads}: 0 (torch's default) or more")
+        for key in ("init_parts", "freeze"):
+            unknown = [p for p in getattr(self, key) if p not in PARTS]
+            if unknown:
+                raise ValueError(f"train.{key}: unknown part '{unknown[0]}' (parts: {', '.join(PARTS)})")
+
+
+def train_config(cfg: DictConfig) -> TrainConfig:
+    try:
+        return typed_config(TrainConfig, cfg.train, "train")
+    except ConfigError:
+        raise
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+
+
 def validate(cfg: DictConfig) -> None:
     """Fail at config time, naming the key path, for anything the components would reject later."""
+    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int):
+        raise ConfigError(f"seed={cfg.seed!r}: must be an integer, e.g. seed=3")
+    if cfg.device not in ("auto", "cpu", "cuda") and not str(cfg.device).startswith("cuda:"):
+        raise ConfigError(f"device={cfg.device!r}: use auto, cpu, cuda or cuda:N")
+    train_config(cfg)
     dims(cfg)
     loss_config(cfg)
     for slot in MODEL_SLOTS:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import subprocess
 import tempfile
 import time
@@ -44,20 +45,40 @@ def artifact_root(uri: str) -> str | None:
 
 def init_store(uri: str, experiment: str = EXPERIMENT) -> str:
     """Create the store and experiment once, under a file lock (concurrent migrations of a new SQLite file race).
-    Returns the experiment id."""
-    import mlflow
+    A new SQLite store is built under a temporary name and renamed into place, so a kill during MLflow's migrations
+    never leaves a half-made store behind. Returns the experiment id."""
+    import logging
 
+    import mlflow
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from registry import ConfigError
+
+    for name in ("mlflow.store.db.utils", "alembic"):  # "Creating initial MLflow database tables..." is noise
+        logging.getLogger(name).setLevel(logging.WARNING)
     lock = None
     if uri.startswith("sqlite:///"):
         db = Path(uri[len("sqlite:///"):])
         db.parent.mkdir(parents=True, exist_ok=True)
         lock = FileLock(str(db) + ".lock")
-    with lock if lock else contextlib.nullcontext():
-        client = mlflow.MlflowClient(tracking_uri=uri)
-        found = client.get_experiment_by_name(experiment)
-        if found is not None:
-            return found.experiment_id
-        return client.create_experiment(experiment, artifact_location=artifact_root(uri))
+    try:
+        with lock if lock else contextlib.nullcontext():
+            if lock and not db.exists():
+                building = db.with_name(f".{db.name}.creating")
+                building.unlink(missing_ok=True)  # a killed creator's leftover
+                mlflow.MlflowClient(tracking_uri=f"sqlite:///{building}").create_experiment(
+                    experiment, artifact_location=artifact_root(uri))
+                os.replace(building, db)
+            client = mlflow.MlflowClient(tracking_uri=uri)
+            found = client.get_experiment_by_name(experiment)
+            if found is not None:
+                return found.experiment_id
+            return client.create_experiment(experiment, artifact_location=artifact_root(uri))
+    except SQLAlchemyError as err:
+        first = str(err).strip().splitlines()[0]
+        raise ConfigError(f"the MLflow store {uri} cannot be opened ({first}); it may be a half-made store from a "
+                          "process killed while creating it (older zoo versions): move it aside to start a new "
+                          "one") from None
 
 
 def flatten(cfg: DictConfig) -> dict[str, str]:
@@ -112,6 +133,22 @@ def log_png(client, run_id: str, name: str, png: bytes) -> None:
         client.log_artifact(run_id, str(path), "figures")
 
 
+def logged_steps(client, run_id: str) -> set[tuple[str, int]]:
+    """Every (metric key, step) already in a run: a resumed run skips them, so no step is logged twice."""
+    run = client.get_run(run_id)
+    return {(key, m.step) for key in run.data.metrics for m in client.get_metric_history(run_id, key)}
+
+
+def new_metrics(values: dict[str, float], step: int, logged: set[tuple[str, int]], now: int) -> list:
+    """The MLflow Metric entities of `values` at `step` not yet in `logged` (which they are added to)."""
+    from mlflow.entities import Metric
+
+    fresh = [Metric(metric_key(k), float(v), now, step) for k, v in values.items()
+             if (metric_key(k), step) not in logged]
+    logged.update((m.key, step) for m in fresh)
+    return fresh
+
+
 class MlflowTracker:
     """Logs one run. Used by `zoo train`; sweeps log from the driver instead (zoo/sweep)."""
 
@@ -122,17 +159,22 @@ class MlflowTracker:
         self.experiment_id = init_store(self.uri, experiment)
         self.client = mlflow.MlflowClient(tracking_uri=self.uri)
         self.run_id: str | None = None
+        self.logged: set[tuple[str, int]] = set()
 
-    def start(self, cfg: DictConfig, run_name: str, run_id: str | None = None) -> str:
-        """A new run, or the given one reopened (resume). Params are written once, on creation."""
+    def start(self, cfg: DictConfig, run_name: str, run_id: str | None = None, tags: dict | None = None) -> str:
+        """A new run (with `tags` from its first moment), or the given one reopened (resume). Params are written
+        once, on creation."""
         from mlflow.entities import Param
 
-        if run_id:
+        if run_id:  # resumed: the steps between its last checkpoint and the interruption are already logged
             self.client.update_run(run_id, status="RUNNING")
+            if self.client.get_run(run_id).data.tags.get("zoo.error"):
+                self.client.delete_tag(run_id, "zoo.error")
             self.run_id = run_id
+            self.logged = logged_steps(self.client, run_id)
             return run_id
         run = self.client.create_run(self.experiment_id, run_name=run_name,
-                                     tags={"mlflow.runName": run_name, **run_tags(cfg)})
+                                     tags={"mlflow.runName": run_name, **run_tags(cfg), **(tags or {})})
         self.run_id = run.info.run_id
         params = [Param(k, v) for k, v in flatten(cfg).items()]
         for i in range(0, len(params), 100):  # MLflow's batch limit
@@ -145,10 +187,7 @@ class MlflowTracker:
         self.run_id = run_id
 
     def metrics(self, values: dict[str, float], step: int) -> None:
-        from mlflow.entities import Metric
-
-        now = int(time.time() * 1000)
-        batch = [Metric(metric_key(k), float(v), now, step) for k, v in values.items()]
+        batch = new_metrics(values, step, self.logged, int(time.time() * 1000))
         for i in range(0, len(batch), 1000):
             self.client.log_batch(self.run_id, metrics=batch[i:i + 1000])
 

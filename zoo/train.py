@@ -108,16 +108,25 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
     seed_everything(cfg.seed)
     lam, opt = _prepare(cfg, device)
     data = FeatureData(cfg, lam.encoder)
-    loss_cfg = loss_config(cfg)
+    held = checkpoint.lock(run_dir)  # one process per run dir, or their checkpoints overwrite each other
+    try:
+        return _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss_config(cfg))
+    finally:
+        held.release()
 
-    step, run_id = 0, None
+
+def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss_cfg) -> RunResult:
+    t = cfg.train
+    step, run_id = 0, checkpoint.stored_run_id(run_dir) if resume else None
     last = checkpoint.resolve(resume) if isinstance(resume, Path) else checkpoint.latest(run_dir) if resume else None
     if last is not None:
         state = checkpoint.load(last, lam, opt)
-        step, run_id = state["step"], state.get("run_id")
+        step, run_id = state["step"], state.get("run_id") or run_id
         log.info("resuming %s from step %d", run_dir, step)
     if tracker is not None:
         run_id = tracker.start(cfg, f"{cfg.get('preset', 'custom')} seed={cfg.seed}", run_id)
+        if run_id:
+            checkpoint.store_run_id(run_dir, run_id)  # now, so a kill before the first checkpoint resumes this run
         tracker.tag("zoo.run_dir", str(run_dir))
 
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(t.bf16) and device.type == "cuda")
@@ -168,7 +177,9 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
     except BaseException as err:
         bar.close()
         if tracker is not None:  # a crash or Ctrl-C: the run is marked, the checkpoints stay for --resume
-            tracker.finish("KILLED" if isinstance(err, KeyboardInterrupt) else "FAILED", f"{type(err).__name__}: {err}")
+            interrupted = isinstance(err, KeyboardInterrupt)
+            tracker.finish("KILLED" if interrupted else "FAILED",
+                           f"interrupted at step {step}" if interrupted else f"{type(err).__name__}: {err}")
         raise
     if tracker is not None:
         tracker.finish("FINISHED")

@@ -84,6 +84,15 @@ def wait_until_up(url: str, server: subprocess.Popen, timeout: float = 120) -> b
 def main(port: int = 0, tracking_uri: str | None = None) -> int:
     import mlflow
 
+    from registry import ConfigError
+
+    if port:  # taken: one line now, rather than the server's log and a timeout
+        with socket.socket() as probe:
+            try:
+                probe.bind(("127.0.0.1", port))
+            except OSError:
+                raise ConfigError(f"--port {port}: that port is in use on 127.0.0.1; pass another one, or no --port "
+                                  "for a free one") from None
     uri = resolve_uri(tracking_uri)
     init_store(uri)
     port = port or free_port()
@@ -96,6 +105,8 @@ def main(port: int = 0, tracking_uri: str | None = None) -> int:
     # Its own process group, so stopping it also stops uvicorn's workers; no GenAI job runners (huey) are needed.
     env = {**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}
     server = subprocess.Popen(cmd, env=env, start_new_session=True)
+    for sig in (signal.SIGTERM, signal.SIGHUP):  # what a terminal, systemd or `timeout` sends: stop the server too
+        signal.signal(sig, _exit_on)
     try:
         if not wait_until_up(base, server):
             print(f"zoo: error: the MLflow UI did not start on port {port} (is it taken? pass --port)", file=sys.stderr)
@@ -109,6 +120,10 @@ def main(port: int = 0, tracking_uri: str | None = None) -> int:
         return 0
     finally:
         _stop(server)
+
+
+def _exit_on(signum, frame) -> None:
+    raise SystemExit(128 + signum)  # unwinds into main's finally, which stops the server's process group
 
 
 def _stop(server: subprocess.Popen) -> None:

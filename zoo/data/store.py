@@ -358,9 +358,16 @@ def open_store(path: Path, verify: bool = True) -> EpisodeStore:
         manifest = json.loads(mpath.read_text())
     except (OSError, json.JSONDecodeError) as err:
         raise DataError(f"{mpath}: unreadable manifest ({err}); regenerate the dataset")
-    if manifest.get("format") != FORMAT:
-        raise DataError(f"{mpath}: format {manifest.get('format')!r} is not {FORMAT!r}; regenerate the dataset")
-    for spec in [*manifest["fields"].values(), manifest["episode_index"]]:
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        found = manifest.get("format") if isinstance(manifest, dict) else type(manifest).__name__
+        raise DataError(f"{mpath}: format {found!r} is not {FORMAT!r}; regenerate the dataset")
+    missing = [k for k in ("fields", "episode_index") if not isinstance(manifest.get(k), dict)]
+    if missing:
+        raise DataError(f"{mpath}: the manifest lacks {' and '.join(missing)}; regenerate the dataset")
+    specs = [*manifest["fields"].values(), manifest["episode_index"]]
+    if not all(isinstance(spec, dict) and isinstance(spec.get("file"), str) for spec in specs):
+        raise DataError(f"{mpath}: a field in the manifest names no file; regenerate the dataset")
+    for spec in specs:
         if not (path / spec["file"]).is_file():
             raise DataError(f"{path / spec['file']}: missing file listed in the manifest; regenerate the dataset")
     try:

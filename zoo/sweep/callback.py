@@ -12,9 +12,10 @@ from pathlib import Path
 from ray.tune import Callback
 
 from zoo.config import load_config
+from zoo.faults import fault
 from zoo.sweep.spec import trial_overrides, trials
 from zoo.table import higher_is_better
-from zoo.tracking import flatten, log_png, metric_key, run_tags
+from zoo.tracking import flatten, log_png, logged_steps, new_metrics, run_tags
 from zoo.train import run_key
 
 
@@ -32,7 +33,7 @@ class MlflowSweepCallback(Callback):
         self.spec, self.name_of = spec, name_of
         self._client = None
         self.runs: dict[str, str] = {}  # tune trial id -> MLflow run id
-        self.logged_until: dict[str, int] = {}  # run id -> last step already in the store
+        self.logged: dict[str, set] = {}  # run id -> (metric key, step) already in the store
         self.started = time.time()
         self.best: tuple[float, str] | None = None
         self.shown = None
@@ -40,6 +41,7 @@ class MlflowSweepCallback(Callback):
 
     def setup(self, **info):
         self.started = time.time()  # also on resume, where Tune restores this callback from its pickle
+        self.runs, self.logged = {}, {}  # a pickle may predate the last points logged: re-read them from the store
 
     def __getstate__(self):  # Tune pickles its run config; the client is rebuilt on demand
         return {**self.__dict__, "_client": None}
@@ -59,13 +61,15 @@ class MlflowSweepCallback(Callback):
             [self.experiment_id],
             f"tags.`zoo.trial_id` = '{trial.trial_id}' and tags.`mlflow.parentRunId` = '{self.parent_id}'",
             max_results=1)
-        if found:  # a resumed trial: the same run, and no step logged twice
+        if found:  # a resumed trial: the same run, and no (metric, step) logged twice
             run_id = found[0].info.run_id
             self.client.update_run(run_id, status="RUNNING")
-            history = self.client.get_metric_history(run_id, "train/loss")
-            self.logged_until[run_id] = max((m.step for m in history), default=-1)
+            if found[0].data.tags.get("zoo.error"):
+                self.client.delete_tag(run_id, "zoo.error")
+            self.logged[run_id] = logged_steps(self.client, run_id)
         else:
             run_id = self._create(trial)
+            self.logged[run_id] = set()
         self.runs[trial.trial_id] = run_id
         return run_id
 
@@ -87,15 +91,14 @@ class MlflowSweepCallback(Callback):
         self._child(trial)
 
     def on_trial_result(self, iteration, trials, trial, result, **info):
-        from mlflow.entities import Metric
-
         run_id = self._child(trial)
         now = int(time.time() * 1000)
-        seen = self.logged_until.get(run_id, -1)
-        metrics = [Metric(metric_key(k), float(v), now, step) for values, step in json.loads(result.get("zoo_history", "[]"))
-                   if step > seen or result.get("zoo_done") for k, v in values.items()]
+        logged = self.logged.setdefault(run_id, set())
+        metrics = [m for values, step in json.loads(result.get("zoo_history", "[]"))
+                   for m in new_metrics(values, step, logged, now)]
         for i in range(0, len(metrics), 1000):
             self.client.log_batch(run_id, metrics=metrics[i:i + 1000])
+            fault("metric_batch")
         for key, value in result.get("zoo_tags", {}).items():
             self.client.set_tag(run_id, key, value)
         if result.get("zoo_done"):
@@ -104,6 +107,7 @@ class MlflowSweepCallback(Callback):
             for name, text in result.get("zoo_texts", {}).items():
                 self.client.log_text(run_id, text, name)
             self._track_best(trial, result)
+            fault("trial_after_final_report")
         self._progress(trials)
 
     def on_trial_complete(self, iteration, trials, trial, **info):
@@ -120,6 +124,9 @@ class MlflowSweepCallback(Callback):
         message = _error_text(trial)
         self.client.set_tag(run_id, "zoo.error", message[:5000])
         self.client.set_terminated(run_id, status="FAILED")
+        where = getattr(trial, "error_file", None)
+        print(f"[sweep] trial {self.name_of(trial.config)} failed: {message}" + (f" (traceback: {where})" if where else ""),
+              flush=True)
         self._progress(trials)
 
     def _track_best(self, trial, result):

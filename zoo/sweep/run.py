@@ -11,6 +11,7 @@ from pathlib import Path
 from registry import ConfigError
 from zoo import cache_dir, state_root
 from zoo.config import build_lam, load_config
+from zoo.faults import fault
 from zoo.sweep.spec import SweepSpec, Trial, base_overrides, load, spec_hash, trial_overrides, trial_steps, trials
 from zoo.tracking import init_store, resolve_uri
 
@@ -108,10 +109,14 @@ class _ChildTracker:
         self.tracker, self.parent_id, self.sweep = tracker, parent_id, sweep
 
     def start(self, cfg, run_name, run_id=None):
-        run_id = self.tracker.start(cfg, "pretrain", run_id)
-        self.tracker.tag("mlflow.parentRunId", self.parent_id)
-        self.tracker.tag("zoo.sweep", self.sweep)
-        self.tracker.tag("zoo.role", "pretrain")
+        tags = {"mlflow.parentRunId": self.parent_id, "zoo.sweep": self.sweep, "zoo.role": "pretrain"}
+        if run_id is None:  # killed before it stored its id: the parent's one pretrain run, found by its tags
+            found = self.tracker.client.search_runs(
+                [self.tracker.experiment_id],
+                f"tags.`mlflow.parentRunId` = '{self.parent_id}' and tags.`zoo.role` = 'pretrain'", max_results=1)
+            run_id = found[0].info.run_id if found else None
+        run_id = self.tracker.start(cfg, "pretrain", run_id, tags=tags)  # tagged from its first moment
+        fault("pretrain_before_checkpoint")
         return run_id
 
     def __getattr__(self, name):
@@ -193,6 +198,9 @@ def dry_run(spec: SweepSpec, concurrency: int) -> int:
 def run(file: str, overrides: list[str] = (), resume: bool = False, address: str | None = None,
         tracking_uri: str | None = None, max_concurrent: int | None = None, is_dry_run: bool = False) -> int:
     spec = load(file, list(overrides))
+    if max_concurrent is not None and max_concurrent < 1:
+        raise ConfigError(f"--max-concurrent {max_concurrent}: must be >= 1 (default: the sweep's max_concurrent, "
+                          f"{spec.max_concurrent})")
     concurrency = max_concurrent or spec.max_concurrent
     if is_dry_run:
         return dry_run(spec, concurrency)
@@ -239,8 +247,9 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
                                                          callbacks=[MlflowSweepCallback(uri, experiment_id, parent_id,
                                                                                         spec, trial_name)],
                                                          verbose=0, failure_config=tune.FailureConfig(max_failures=0)))
-        results = tuner.fit()
-        failed = [(r.config and trial_name(r.config), r.error) for r in results if r.error]
+        with _one_line_trial_errors():
+            results = tuner.fit()
+        failed = [(r.config and trial_name(r.config), r.error, Path(r.path) / "error.txt") for r in results if r.error]
         client.set_terminated(parent_id, status="FAILED" if failed else "FINISHED")
     finally:
         ray.shutdown()
@@ -256,10 +265,26 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
         print(f"[sweep] no table ({type(err).__name__}: {err}); the runs are in MLflow", file=sys.stderr)
     if failed:
         print(f"[sweep] {len(failed)} trial(s) failed:", file=sys.stderr)
-        for name, err in failed:
-            print(f"  {name}: {str(err).strip().splitlines()[-1] if err else 'unknown error'}", file=sys.stderr)
+        for name, err, where in failed:
+            line = str(err).strip().splitlines()[-1] if err else "unknown error"
+            print(f"  {name}: {line}" + (f" (traceback: {where})" if where.exists() else ""), file=sys.stderr)
         return 1
     return 0
+
+
+@contextlib.contextmanager
+def _one_line_trial_errors():
+    """Tune logs each failed trial's whole traceback; the callback prints one line and the error file instead."""
+    import logging
+
+    drop = logging.Filter()
+    drop.filter = lambda record: not str(record.msg).startswith("Trial task failed")
+    logger = logging.getLogger("ray.tune.execution.tune_controller")
+    logger.addFilter(drop)
+    try:
+        yield
+    finally:
+        logger.removeFilter(drop)
 
 
 def _tune_config(spec: SweepSpec, concurrency: int):

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest, typed_config
@@ -105,6 +105,8 @@ def sweep_names() -> list[str]:
 
 def find(file: str) -> Path:
     """A path, or a bare name looked up in ./sweeps, then in the shipped sweeps."""
+    if Path(file).is_dir():
+        raise ConfigError(f"sweep file '{file}' is a directory: give a YAML file in it, e.g. {file}/NAME.yaml")
     candidates = [Path(file)] + [d / name for d in sweep_dirs() for name in (file, f"{file}.yaml")]
     for path in candidates:
         if path.is_file():
@@ -117,10 +119,19 @@ def load(file: str, overrides: list[str] = ()) -> SweepSpec:
     path = find(file)
     try:
         node = OmegaConf.load(path)
-    except (yaml.YAMLError, OmegaConfBaseException, OSError) as err:
-        raise ConfigError(f"{path}: not valid YAML ({str(err).splitlines()[0]})") from None
+    except yaml.MarkedYAMLError as err:  # the line and the problem, e.g. "found duplicate key name"
+        line = f":{err.problem_mark.line + 1}" if err.problem_mark else ""
+        raise ConfigError(f"{path}{line}: not valid YAML: {err.problem or err.context}") from None
+    except (yaml.YAMLError, OmegaConfBaseException, OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{path}: not readable YAML ({type(err).__name__}: {str(err).splitlines()[0]})") from None
+    if not isinstance(node, DictConfig):
+        raise ConfigError(f"{path}: a sweep file is a mapping (name:, base:, grid: ...), not a "
+                          f"{'list' if isinstance(node, ListConfig) else type(node).__name__}")
     if overrides:
-        node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
+        try:
+            node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
+        except OmegaConfBaseException as err:
+            raise ConfigError(f"sweep overrides {' '.join(overrides)}: {str(err).splitlines()[0]}") from None
     spec = typed_config(SweepSpec, node, "sweep")
     validate(spec)
     return spec
@@ -171,12 +182,19 @@ def validate(spec: SweepSpec) -> None:
     for key, values in spec.grid.items():
         if not values:
             raise ConfigError(f"sweep.grid.{key} is empty: list at least one value or remove the axis")
+        seen = [json.dumps(v, sort_keys=True, default=str) for v in values]
+        repeated = next((values[i] for i, v in enumerate(seen) if v in seen[:i]), None)
+        if len(set(seen)) < len(seen):
+            raise ConfigError(f"sweep.grid.{key} lists {repeated!r} twice: identical trials would count as two seeds or "
+                              "rows; list each value once")
     if spec.search is not None:
         if spec.grid:
             raise ConfigError("sweep.grid and sweep.search cannot be combined: put categorical axes (seeds too) in "
                               "search.space as {type: choice, values: [...]}")
         if not spec.search.space:
             raise ConfigError("sweep.search.space is empty: name at least one key to search")
+        if spec.search.num_samples < 1:
+            raise ConfigError(f"sweep.search.num_samples={spec.search.num_samples}: must be >= 1")
         for key, p in spec.search.space.items():
             if p.type not in ("uniform", "loguniform", "int", "choice"):
                 raise ConfigError(f"sweep.search.space.{key}.type='{p.type}': use uniform, loguniform, int or choice")

@@ -1,0 +1,167 @@
+"""The bad-input corpus: every case exits 2 with one line that names the offending key or file, no traceback, and
+leaves nothing behind (no RUNNING run, no sweep state file, no run folder)."""
+import json
+import socket
+
+import mlflow
+import pytest
+import yaml
+
+from zoo.cli import main
+
+BASE = {"preset": "act_lam", "scale": "tiny", "data": "shapes", "overrides": ["eval.metrics=[util]", "train.steps=4"]}
+
+
+def sweep_file(**body):
+    """A sweep file's text: a valid tiny sweep with `body` merged in (a key set to None is removed)."""
+    spec = {"name": "t_bad", "base": dict(BASE), "grid": {"seed": [0]}, **body}
+    return yaml.safe_dump({k: v for k, v in spec.items() if v is not None})
+
+
+S = "{tmp}/s.yaml"  # where a case's sweep file is written
+TRAIN = ["train", "scale=tiny"]
+CASES = [
+    # zoo train: Hydra conventions and config typos
+    ("multirun comma", TRAIN + ["fdm=at,add"], None, "grid: {fdm: [at, add]}"),
+    ("multirun range", TRAIN + ["seed=range(3)"], None, "grid: {seed: [0, 1, 2]}"),
+    ("multirun glob", TRAIN + ["seed=glob(*)"], None, "zoo sweep"),
+    ("unknown component", TRAIN + ["fdm=att"], None, "unknown fdm 'att': did you mean 'at'"),
+    ("unknown preset", TRAIN + ["preset=act_lamm"], None, "unknown preset 'act_lamm'"),
+    ("unknown scale", TRAIN + ["scale=huge"], None, "unknown scale 'huge'"),
+    ("unknown data", TRAIN + ["data=shape"], None, "unknown data 'shape'"),
+    ("unknown key", TRAIN + ["train.lrr=1"], None, "unknown config key 'train.lrr': did you mean 'lr'"),
+    ("unknown top key", TRAIN + ["sed=1"], None, "unknown config key 'sed'"),
+    ("component key", TRAIN + ["idm.hiden=3"], None, "idm.hiden"),
+    ("not key=value", TRAIN + ["train.lr"], None, "override 'train.lr' is not key=value"),
+    ("unclosed list", TRAIN + ["train.steps=[1,2"], None, "train.steps=[1,2"),
+    ("append existing", TRAIN + ["+train.lr=1"], None, "train.lr"),
+    ("delete missing", TRAIN + ["~nothing"], None, "nothing"),
+    ("lr not a number", TRAIN + ["train.lr=abc"], None, "train.lr"),
+    ("lr zero", TRAIN + ["train.lr=0"], None, "train.lr=0"),
+    ("lr nan", TRAIN + ["train.lr=nan"], None, "train.lr=nan"),
+    ("lr inf", TRAIN + ["train.lr=inf"], None, "train.lr=inf"),
+    ("batch zero", TRAIN + ["train.batch_size=0"], None, "train.batch_size=0"),
+    ("batch text", TRAIN + ["train.batch_size=abc"], None, "train.batch_size"),
+    ("steps negative", TRAIN + ["train.steps=-5"], None, "train.steps=-5"),
+    ("steps zero", TRAIN + ["train.steps=0"], None, "train.steps=0"),
+    ("steps list", TRAIN + ["train.steps=[abc]"], None, "train.steps"),
+    ("val every zero", TRAIN + ["train.val_every=0"], None, "train.val_every=0"),
+    ("ckpt every zero", TRAIN + ["train.ckpt_every=0"], None, "train.ckpt_every=0"),
+    ("grad clip negative", TRAIN + ["train.grad_clip=-1"], None, "train.grad_clip=-1"),
+    ("betas", TRAIN + ["train.betas=[1,2]"], None, "train.betas"),
+    ("seed text", TRAIN + ["seed=abc"], None, "seed='abc'"),
+    ("seed float", TRAIN + ["seed=1.5"], None, "seed=1.5"),
+    ("device", TRAIN + ["device=tpu"], None, "device='tpu'"),
+    ("freeze part", TRAIN + ["train.freeze=[idmm]"], None, "train.freeze: unknown part 'idmm'"),
+    ("negative loss weight", TRAIN + ["loss.lambda_v=-1"], None, "loss.lambda_v"),
+    ("metric family", TRAIN + ["eval.metrics=[prob]"], None, "unknown metric family 'prob': did you mean 'probe'"),
+    ("family config", TRAIN + ["eval.probe.method=lasso"], None, "eval.probe.method='lasso'"),
+    ("family horizons", TRAIN + ["eval.util.horizons=[0]"], None, "horizons"),
+    ("planning task", TRAIN + ["eval.metrics=[planning]", "eval.planning.tasks=[reach]"], None, "reach"),
+    ("init from missing", TRAIN + ["train.init_from={tmp}/nowhere", "train.init_parts=[idm]"], None, "nowhere"),
+    ("cfg mode", TRAIN + ["--cfg", "hydra"], None, "--cfg"),
+    # zoo sweep: files
+    ("sweep not found", ["sweep", "fdm_conditionin"], None, "did you mean 'fdm_conditioning'"),
+    ("sweep is a directory", ["sweep", "{tmp}"], None, "is a directory"),
+    ("sweep is a list", ["sweep", S], "- a\n- b\n", "not a list"),
+    ("sweep duplicate key", ["sweep", S], "name: a\nname: b\n", "duplicate key name"),
+    ("sweep bad yaml", ["sweep", S], "name: [a\n", "not valid YAML"),
+    ("sweep binary", ["sweep", S], b"\xff\xfe\x00name", "s.yaml"),
+    ("sweep no name", ["sweep", S], sweep_file(name=None), "sweep.name is missing"),
+    ("sweep typo key", ["sweep", S], sweep_file(gird={"seed": [0]}), "sweep.gird"),
+    ("sweep empty axis", ["sweep", S], sweep_file(grid={"seed": []}), "sweep.grid.seed is empty"),
+    ("sweep duplicate values", ["sweep", S], sweep_file(grid={"seed": [0, 0]}), "sweep.grid.seed lists 0 twice"),
+    ("sweep value type", ["sweep", S], sweep_file(grid={"train.steps": ["abc"]}), "train.steps"),
+    ("sweep unknown grid key", ["sweep", S], sweep_file(grid={"fdm.depht": [1]}), "depht"),
+    ("sweep unknown component", ["sweep", S], sweep_file(grid={"fdm": ["add", "atx"]}), "unknown fdm 'atx'"),
+    ("sweep negative weight", ["sweep", S], sweep_file(grid={"loss.lambda_v": [-1.0]}), "loss.lambda_v"),
+    ("sweep max_concurrent 0", ["sweep", S], sweep_file(max_concurrent=0), "max_concurrent"),
+    ("cli max-concurrent 0", ["sweep", S, "--max-concurrent", "0"], sweep_file(), "--max-concurrent 0"),
+    ("cli max-concurrent -1", ["sweep", S, "--max-concurrent", "-1"], sweep_file(), "--max-concurrent -1"),
+    ("sweep gpu", ["sweep", S], sweep_file(resources={"cpu": 1, "gpu": "lots"}), "sweep.resources.gpu"),
+    ("sweep pretrain part", ["sweep", S], sweep_file(pretrain={"freeze": ["idmm"]}), "idmm"),
+    ("sweep base preset", ["sweep", S], sweep_file(base={**BASE, "preset": "nope"}), "unknown preset 'nope'"),
+    ("sweep report metric", ["sweep", S], sweep_file(report={"metrics": ["probe/mse"]}), "'probe/mse'"),
+    ("sweep override typo", ["sweep", S, "base.scal=tiny"], sweep_file(), "base.scal"),
+    ("sweep resume nothing", ["sweep", S, "--resume"], sweep_file(), "has no earlier run"),
+    # zoo sweep: search
+    ("search and grid", ["sweep", S], sweep_file(search={"space": {"seed": {"type": "choice", "values": [0]}}}),
+     "cannot be combined"),
+    ("search num_samples", ["sweep", S], sweep_file(grid=None, search={
+        "metric": "val/rec_loss", "num_samples": 0, "space": {"seed": {"type": "choice", "values": [0]}}}),
+     "num_samples=0"),
+    ("search empty space", ["sweep", S], sweep_file(grid=None, search={"space": {}}), "search.space is empty"),
+    ("search type", ["sweep", S], sweep_file(grid=None, search={"space": {"loss.lambda_g": {"type": "normal"}}}),
+     "type='normal'"),
+    ("search range", ["sweep", S], sweep_file(grid=None, search={
+        "space": {"loss.lambda_g": {"type": "uniform", "low": 1, "high": 0}}}), "needs low < high"),
+    ("search metric unlogged", ["sweep", S], sweep_file(grid=None, search={
+        "metric": "probe/mse", "space": {"loss.lambda_g": {"type": "uniform", "low": 0, "high": 1}}}),
+     "search.metric='probe/mse': no trial reports it"),
+    ("asha grace", ["sweep", S], sweep_file(grid=None, search={
+        "metric": "val/rec_loss", "space": {"loss.lambda_g": {"type": "uniform", "low": 0, "high": 1}},
+        "scheduler": {"metric": "val/rec_loss", "grace_period": 500}}), "grace_period=500"),
+    ("asha metric", ["sweep", S], sweep_file(grid=None, search={
+        "metric": "val/rec_loss", "space": {"loss.lambda_g": {"type": "uniform", "low": 0, "high": 1}},
+        "scheduler": {"metric": "util/U@1", "grace_period": 1}}), "not logged at each validation"),
+    # data
+    ("manifest without fields", TRAIN + ["data=episodes", "data.source=store", "data.path={tmp}/store"],
+     "manifest", "lacks fields"),
+    ("data folder missing", TRAIN + ["data=episodes", "data.path={tmp}/none"], None, "none"),
+    ("store not a database", TRAIN, "brokendb", "cannot be opened"),
+    # other commands
+    ("list slot", ["list", "idmm"], None, "unknown slot 'idmm'"),
+    ("eval target", ["eval", "{tmp}/nowhere"], None, "nowhere"),
+    ("eval metric", ["eval", "{tmp}/nowhere", "--metrics", "prob"], None, "did you mean 'probe'"),
+    ("plan target", ["plan", "{tmp}/nowhere"], None, "nowhere"),
+    ("plan episodes", ["plan", "x", "--episodes", "0"], None, "--episodes"),
+    ("table unknown sweep", ["table", "no_such_sweep"], None, "no_such_sweep"),
+    ("ui port range", ["ui", "--port", "70000"], None, "port '70000'"),
+    ("ui port negative", ["ui", "--port", "-1"], None, "port '-1'"),
+    ("ui port in use", ["ui", "--port", "{port}"], None, "is in use"),
+    ("unknown command", ["trian"], None, "invalid choice: 'trian'"),
+]
+
+
+@pytest.mark.parametrize("argv,content,expected", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_bad_input_is_one_line_and_leaves_nothing(argv, content, expected, tmp_path, monkeypatch, capfd):
+    monkeypatch.setenv("ZOO_HOME", str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    busy = socket.socket()
+    busy.bind(("127.0.0.1", 0))
+    busy.listen()
+    if content == "brokendb":
+        (tmp_path / "mlruns").mkdir()
+        (tmp_path / "mlruns" / "mlflow.db").write_bytes(b"this is not sqlite" * 100)
+    elif content == "manifest":
+        (tmp_path / "store").mkdir()
+        (tmp_path / "store" / "manifest.json").write_text(json.dumps({"format": "zoo-episodes/1", "name": "x"}))
+    elif content is not None:
+        (tmp_path / "s.yaml").write_bytes(content if isinstance(content, bytes) else content.encode())
+    before = set(tmp_path.rglob("*"))
+    fill = lambda text: text.replace("{tmp}", str(tmp_path)).replace("{port}", str(busy.getsockname()[1]))
+    expected = fill(expected)
+    try:
+        code = main([fill(a) for a in argv])
+    except SystemExit as exited:  # argparse's errors exit
+        code = exited.code
+    finally:
+        busy.close()
+    out, err = capfd.readouterr()
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2, f"exit {code}\n{out[-1500:]}\n{err[-3000:]}"
+    assert len(lines) == 1 and lines[0].startswith("zoo: error:"), err[-3000:]
+    assert "Traceback" not in out + err
+    assert expected in lines[0], lines[0]
+    # nothing left behind: no run, no sweep state, no checkpoint folder
+    created = {p.relative_to(tmp_path).as_posix() for p in set(tmp_path.rglob("*")) - before}
+    assert not [p for p in created if p.startswith((".cache/ray/", ".cache/runs/", ".cache/pretrain/"))], created
+    db = tmp_path / "mlruns" / "mlflow.db"
+    if db.exists() and content != "brokendb":
+        client = mlflow.MlflowClient(f"sqlite:///{db}")
+        experiments = [e.experiment_id for e in client.search_experiments()]
+        assert not client.search_runs(experiments), "a run was created"
+
+
+def test_the_corpus_is_large():
+    assert len(CASES) >= 60

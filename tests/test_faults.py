@@ -1,0 +1,184 @@
+"""Kill and resume at every named fault point (ZOO_FAULT), Ctrl-C, and checkpoints that never lose work."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import mlflow
+import pytest
+import torch
+import yaml
+
+from zoo import checkpoint
+from zoo.checkpoint import CheckpointError
+from zoo.faults import POINTS
+
+
+def _history_ok(client, run) -> None:
+    """Every run FINISHED, no stale error, and no (metric, step) logged twice in its full history."""
+    assert run.info.status == "FINISHED", (run.info.run_name, run.info.status)
+    assert "zoo.error" not in run.data.tags, run.data.tags["zoo.error"]
+    for key in run.data.metrics:
+        steps = [m.step for m in client.get_metric_history(run.info.run_id, key)]
+        assert len(steps) == len(set(steps)), f"{run.info.run_name}: {key} logged twice at a step"
+
+
+def _all_runs(uri):
+    client = mlflow.MlflowClient(uri)
+    return client, client.search_runs([client.get_experiment_by_name("lam-zoo").experiment_id], max_results=1000)
+
+
+FEW = ["train.steps=6", "train.val_every=3", "train.ckpt_every=3"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("point", POINTS)
+def test_kill_at_a_fault_point_then_resume_loses_and_doubles_nothing(point, tmp_path):
+    sweep = tmp_path / "t_fault.yaml"
+    sweep.write_text(yaml.safe_dump({
+        "name": "t_fault", "base": {"preset": "act_lam", "scale": "tiny", "overrides": ["eval.metrics=[util]", *FEW]},
+        "pretrain": {"overrides": ["eval.metrics=[probe]", *FEW], "freeze": ["adapter", "idm"]},
+        "grid": {"fdm": ["add", "at"], "seed": [0, 1]}, "max_concurrent": 2}))
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    cmd = [sys.executable, "-m", "zoo.cli", "sweep", str(sweep), "--tracking-uri", uri]
+    env = {**os.environ, "ZOO_HOME": str(tmp_path)}
+    with open(tmp_path / "killed.log", "w") as log:
+        driver = subprocess.Popen(cmd, cwd=tmp_path, env={**env, "ZOO_FAULT": point}, start_new_session=True,
+                                  stdout=log, stderr=subprocess.STDOUT)
+    try:
+        code = driver.wait(timeout=300)
+    finally:
+        try:
+            os.killpg(driver.pid, signal.SIGKILL)  # whatever the dead driver left running (Ray's processes)
+        except ProcessLookupError:
+            pass
+    assert code == -signal.SIGKILL, f"{point} was not reached:\n" + (tmp_path / "killed.log").read_text()[-3000:]
+    resumed = subprocess.run(cmd + ["--resume"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
+                             check=False)
+    assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-3000:]
+    client, runs = _all_runs(uri)
+    roles = sorted(r.data.tags.get("zoo.role") for r in runs)
+    assert roles == ["parent", "pretrain", "trial", "trial", "trial", "trial"], roles
+    for run in runs:
+        _history_ok(client, run)
+
+
+@pytest.mark.slow
+def test_ctrl_c_then_resume_is_one_run_each_step_once(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    cmd = [sys.executable, "-m", "zoo.cli", "train", "scale=tiny", "train.steps=400", "train.val_every=20",
+           "train.ckpt_every=20", "eval.metrics=[util]", "--tracking-uri", uri]
+    env = {**os.environ, "ZOO_HOME": str(tmp_path)}
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not list((tmp_path / ".cache" / "runs").glob("*/step-0000040")):
+        assert time.time() < deadline and proc.poll() is None, "no checkpoint in time"
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-3000:]
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("zoo: interrupted (train); --resume")
+    client, runs = _all_runs(uri)
+    assert len(runs) == 1 and runs[0].info.status == "KILLED"
+    assert runs[0].data.tags["zoo.error"].startswith("interrupted at step")
+    again = subprocess.run(cmd + ["--resume"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
+                           check=False)
+    assert again.returncode == 0, again.stderr[-3000:]
+    client, runs = _all_runs(uri)
+    assert len(runs) == 1
+    _history_ok(client, runs[0])
+    assert len(client.get_metric_history(runs[0].info.run_id, "train/loss")) == 40  # every 10th of 400 steps, once
+
+
+# ---------------------------------------------------------------- checkpoints
+
+
+def _save(run_dir, step, model, opt):
+    return checkpoint.save(run_dir, model, opt, step, {"run_id": f"run-{step}", "config": {}}, keep=2)
+
+
+@pytest.fixture
+def model_opt():
+    model = torch.nn.Linear(3, 2)
+    opt = torch.optim.AdamW(model.parameters())
+    model(torch.ones(1, 3)).sum().backward()
+    opt.step()
+    return model, opt
+
+
+@pytest.mark.parametrize("damage", ["state.json missing", "optim truncated", "model truncated", "latest dangling"])
+def test_resume_takes_the_newest_checkpoint_that_loads_in_full(tmp_path, model_opt, damage, caplog):
+    model, opt = model_opt
+    _save(tmp_path, 10, model, opt)
+    newest = _save(tmp_path, 20, model, opt)
+    if damage == "state.json missing":
+        (newest / "state.json").unlink()
+    elif damage == "latest dangling":
+        (tmp_path / "latest").write_text("step-0000030")
+    else:
+        file = newest / ("optim.safetensors" if damage.startswith("optim") else "model.safetensors")
+        file.write_bytes(file.read_bytes()[:-4])
+    expected = newest if damage == "latest dangling" else tmp_path / "step-0000010"
+    found = checkpoint.latest(tmp_path)
+    assert found == expected
+    assert checkpoint.load(found, model, opt)["step"] == int(expected.name[5:])
+    if expected != newest:
+        assert any("step-0000020 skipped" in r.getMessage() for r in caplog.records)
+        # saving again never deletes the intact step 10 while step 20 is broken
+        checkpoint.prune(tmp_path, keep=2)
+        assert (tmp_path / "step-0000010").is_dir()
+
+
+def test_no_intact_checkpoint_is_an_error_not_a_fresh_start(tmp_path, model_opt):
+    model, opt = model_opt
+    newest = _save(tmp_path, 10, model, opt)
+    (newest / "model.safetensors").unlink()
+    with pytest.raises(CheckpointError, match="no checkpoint loads in full.*model.safetensors is missing"):
+        checkpoint.latest(tmp_path)
+
+
+def test_a_truncated_optimizer_file_is_one_line(tmp_path, model_opt):
+    model, opt = model_opt
+    newest = _save(tmp_path, 10, model, opt)
+    (newest / "optim.safetensors").write_bytes(b"\x00" * 5)
+    with pytest.raises(CheckpointError, match="optim.safetensors: corrupt or missing optimizer state") as err:
+        checkpoint.load(newest, model, opt)
+    assert "\n" not in str(err.value)
+
+
+def test_a_run_dir_has_one_training_process(tmp_path):
+    held = checkpoint.lock(tmp_path)
+    try:
+        with pytest.raises(CheckpointError, match=f"in use by another training process \\(PID {os.getpid()}\\)"):
+            checkpoint.lock(tmp_path)
+    finally:
+        held.release()
+    checkpoint.lock(tmp_path).release()  # free again
+
+
+def test_the_run_id_is_stored_when_the_run_is_created(tmp_path, tiny):
+    from zoo.train import train
+
+    class Tracker:
+        def start(self, cfg, name, run_id=None):
+            return run_id or "run-abc"
+
+        def __getattr__(self, name):
+            return lambda *a, **k: None
+
+    cfg = tiny("train.steps=2", "eval.metrics=[]", f"train.run_dir={tmp_path}")
+    train(cfg, Tracker(), progress=False)
+    assert checkpoint.stored_run_id(tmp_path) == "run-abc"
+    assert Path(tmp_path / "run_id").read_text() == "run-abc"
+
+
+def test_a_new_store_appears_whole_or_not_at_all(tmp_path):
+    from zoo.tracking import init_store
+
+    db = tmp_path / "mlruns" / "mlflow.db"
+    db.parent.mkdir()
+    (db.parent / ".mlflow.db.creating").write_bytes(b"a creator killed half-way")  # its leftover is replaced
+    assert init_store(f"sqlite:///{db}") == init_store(f"sqlite:///{db}")
+    assert db.is_file() and not (db.parent / ".mlflow.db.creating").exists()
