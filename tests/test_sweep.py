@@ -47,6 +47,8 @@ def test_grid_sweep_one_parent_four_children(tmp_path):
         assert r.data.tags["zoo.sweep"] == "t_grid" and r.data.tags["zoo.trial_id"] and r.data.tags["zoo.config_hash"]
         assert r.data.tags["fdm"] in ("add", "at") and r.data.tags["seed"] in ("0", "1")
         assert {"util/U_1", "probe/mse", "val/rec_loss"} <= set(r.data.metrics)
+        assert "checkpoint/model.safetensors" in {a.path for a in client.list_artifacts(r.info.run_id, "checkpoint")}
+        assert len(r.inputs.dataset_inputs) == 1 and r.data.tags["mlflow.source.name"] == "zoo"
     tables = [a.path for a in client.list_artifacts(parents[0].info.run_id, "tables")]
     assert tables == ["tables/t_grid.md"]
 

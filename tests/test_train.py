@@ -113,7 +113,7 @@ def test_zoo_eval_unknown_target_is_one_line(tmp_path):
     from registry import ConfigError
     from zoo.evaluate import main as eval_main
 
-    with pytest.raises(ConfigError, match="neither a checkpoint path nor a run id"):
+    with pytest.raises(ConfigError, match="neither a checkpoint path nor a run"):
         eval_main("deadbeef", None, _store(tmp_path))
 
 

@@ -64,6 +64,8 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     sweep.add_argument("--address", help="join an existing Ray cluster (e.g. 127.0.0.1:6379)")
     sweep.add_argument("--tracking-uri", help="MLflow store, e.g. http://127.0.0.1:5000")
     sweep.add_argument("--max-concurrent", type=int, help="trials at once (default: the sweep's max_concurrent)")
+    sweep.add_argument("--storage-path", help="Tune's trial storage: a folder, or a URI every node reaches (s3://...) "
+                       "on a multi-node cluster (default: .cache/ray)")
     sweep.add_argument("--dry-run", action="store_true", help="expand and validate every trial, print them, train nothing")
 
     table = sub.add_parser("table", help="a sweep's ablation table from MLflow: zoo table fdm_conditioning")
@@ -130,7 +132,8 @@ def main(argv: list[str] | None = None) -> int:
             from zoo.sweep.run import run
 
             return run(args.file, args.overrides, resume=args.resume, address=args.address,
-                       tracking_uri=args.tracking_uri, max_concurrent=args.max_concurrent, is_dry_run=args.dry_run)
+                       tracking_uri=args.tracking_uri, max_concurrent=args.max_concurrent, is_dry_run=args.dry_run,
+                       storage_path=args.storage_path)
         if args.command == "table":
             from zoo.table import main as table_main
 

@@ -4,29 +4,25 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from mlflow.exceptions import MlflowException
 from omegaconf import OmegaConf
 
 from registry import ConfigError
 from zoo import checkpoint
 from zoo.config import build_lam
-from zoo.tracking import MlflowTracker
+from zoo.tracking import MlflowTracker, fetch_checkpoint, run_reference
 
 
 def locate(target: str, tracker: MlflowTracker) -> tuple[Path, str | None]:
-    """A checkpoint or run directory on disk, or an MLflow run id whose `zoo.run_dir` tag names one."""
+    """A checkpoint or run directory on disk, or a run (`runs:/<id>` or a bare id): its run dir when this machine
+    has it, else its checkpoint artifact, downloaded."""
     path = Path(target).expanduser()
     if path.exists():
         found = checkpoint.resolve(path)
         return found, checkpoint.read_state(found).get("run_id")
-    try:
-        run = tracker.client.get_run(target)
-    except MlflowException:
-        raise ConfigError(f"'{target}' is neither a checkpoint path nor a run id in {tracker.uri}") from None
-    run_dir = run.data.tags.get("zoo.run_dir")
-    if not run_dir:
-        raise ConfigError(f"run {target} has no zoo.run_dir tag: pass its checkpoint directory instead")
-    return checkpoint.resolve(run_dir), target
+    run_id = run_reference(target)
+    if run_id is None:
+        raise ConfigError(f"'{target}' is neither a checkpoint path nor a run (runs:/<id> or a 32-hex id)")
+    return fetch_checkpoint(run_id, tracker.uri), run_id
 
 
 def load_trained(target: str, tracker: MlflowTracker, verb: str):

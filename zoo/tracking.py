@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
+import re
 import subprocess
 import tempfile
 import time
@@ -14,6 +16,8 @@ from omegaconf import DictConfig, OmegaConf
 from zoo import PACKAGE_DIR, state_root
 
 EXPERIMENT = "lam-zoo"
+CHECKPOINT_ARTIFACT = "checkpoint"  # a finished run's final checkpoint (safetensors + state.json), in MLflow
+RUN_ID = re.compile(r"^(runs:/)?([0-9a-f]{32})(/checkpoint)?/?$")
 
 
 def metric_key(name: str) -> str:
@@ -26,7 +30,9 @@ def default_uri() -> str:
 
 
 def resolve_uri(uri: str | None) -> str:
-    """Absolute URIs only: trials run in other working directories, where a relative one logs to a throwaway store."""
+    """`uri` (--tracking-uri), else $MLFLOW_TRACKING_URI, else the project's SQLite store; always absolute: trials run
+    in other working directories, where a relative one logs to a throwaway store."""
+    uri = uri or os.environ.get("MLFLOW_TRACKING_URI")
     if not uri:
         return default_uri()
     if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
@@ -43,7 +49,12 @@ def artifact_root(uri: str) -> str | None:
     return None
 
 
-def init_store(uri: str, experiment: str = EXPERIMENT) -> str:
+def experiment_name(configured: str | None = None) -> str:
+    """$MLFLOW_EXPERIMENT_NAME, else the config's tracking.experiment, else lam-zoo."""
+    return os.environ.get("MLFLOW_EXPERIMENT_NAME") or configured or EXPERIMENT
+
+
+def init_store(uri: str, experiment: str | None = None) -> str:
     """Create the store and experiment once, under a file lock (concurrent migrations of a new SQLite file race).
     A new SQLite store is built under a temporary name and renamed into place, so a kill during MLflow's migrations
     never leaves a half-made store behind. Returns the experiment id."""
@@ -56,6 +67,7 @@ def init_store(uri: str, experiment: str = EXPERIMENT) -> str:
 
     for name in ("mlflow.store.db.utils", "alembic"):  # "Creating initial MLflow database tables..." is noise
         logging.getLogger(name).setLevel(logging.WARNING)
+    experiment = experiment_name(experiment)
     lock = None
     if uri.startswith("sqlite:///"):
         db = Path(uri[len("sqlite:///"):])
@@ -113,16 +125,42 @@ def git_commit() -> str:
         return "unknown"
 
 
+def system_tags() -> dict[str, str]:
+    """MLflow's own source tags, as `mlflow run` would set them: the UI shows commit, user and entry point."""
+    import getpass
+
+    from mlflow.utils.mlflow_tags import MLFLOW_GIT_COMMIT, MLFLOW_SOURCE_NAME, MLFLOW_SOURCE_TYPE, MLFLOW_USER
+
+    try:
+        user = getpass.getuser()
+    except (KeyError, OSError):
+        user = "unknown"
+    tags = {MLFLOW_USER: user, MLFLOW_SOURCE_NAME: "zoo", MLFLOW_SOURCE_TYPE: "LOCAL"}
+    commit = git_commit()
+    if commit != "unknown":
+        tags[MLFLOW_GIT_COMMIT] = commit
+    return tags
+
+
 def run_tags(cfg: DictConfig) -> dict[str, str]:
     return {
+        **system_tags(),
         "preset": str(cfg.get("preset", "custom")),
         "idm": str(cfg.idm.name),
         "fdm": str(cfg.fdm.name),
         "processor": str(cfg.processor.name),
         "scale": str(cfg.scale),
         "dataset": str(cfg.data.get("name", cfg.data.get("source", "unknown"))),
-        "git_commit": git_commit(),
     }
+
+
+def log_dataset(client, run_id: str, name: str, digest: str, source: str) -> None:
+    """The run's training data as an MLflow dataset input (the UI's Dataset column): name, content hash, where."""
+    from mlflow.entities import Dataset, DatasetInput, InputTag
+
+    dataset = Dataset(name=name, digest=digest[:36], source_type="local", source=json.dumps({"uri": source}))
+    if not any(d.dataset.digest == dataset.digest for d in client.get_run(run_id).inputs.dataset_inputs):
+        client.log_inputs(run_id, [DatasetInput(dataset, [InputTag("mlflow.data.context", "training")])])
 
 
 def log_png(client, run_id: str, name: str, png: bytes) -> None:
@@ -152,7 +190,7 @@ def new_metrics(values: dict[str, float], step: int, logged: set[tuple[str, int]
 class MlflowTracker:
     """Logs one run. Used by `zoo train`; sweeps log from the driver instead (zoo/sweep)."""
 
-    def __init__(self, uri: str | None, experiment: str = EXPERIMENT):
+    def __init__(self, uri: str | None, experiment: str | None = None):
         import mlflow
 
         self.uri = resolve_uri(uri)
@@ -194,6 +232,9 @@ class MlflowTracker:
     def figure(self, name: str, png: bytes) -> None:
         log_png(self.client, self.run_id, name, png)
 
+    def dataset(self, name: str, digest: str, source: str) -> None:
+        log_dataset(self.client, self.run_id, name, digest, source)
+
     def text(self, name: str, text: str) -> None:
         self.client.log_text(self.run_id, text, name)
 
@@ -201,10 +242,54 @@ class MlflowTracker:
         self.client.set_tag(self.run_id, key, value)
 
     def checkpointed(self, path: Path, step: int) -> None:
-        """Checkpoints stay on disk for --resume; MLflow only logs metrics and figures."""
+        """Checkpoints stay on disk for --resume; the final one is logged as the run's `checkpoint/` artifact."""
+        self.last_checkpoint = path
 
     def finish(self, status: str = "FINISHED", message: str | None = None) -> None:
+        if status == "FINISHED" and getattr(self, "last_checkpoint", None):
+            self.client.log_artifacts(self.run_id, str(self.last_checkpoint), CHECKPOINT_ARTIFACT)
         if message:
             self.client.set_tag(self.run_id, "zoo.error", message[:5000])
         self.client.set_terminated(self.run_id, status=status)
 
+
+
+def run_reference(target: str) -> str | None:
+    """The run id of `runs:/<id>`, `runs:/<id>/checkpoint` or a bare 32-hex id; None for anything else."""
+    match = RUN_ID.match(str(target))
+    return match.group(2) if match else None
+
+
+def fetch_checkpoint(run_id: str, uri: str | None) -> Path:
+    """A run's final checkpoint folder: its own run dir when this machine has it intact (the fast path), else the
+    `checkpoint/` artifact downloaded from the store into .cache/downloads/<run id> (any machine, any store)."""
+    import mlflow
+    from mlflow.exceptions import MlflowException
+
+    from registry import ConfigError
+    from zoo import cache_dir, checkpoint
+
+    uri = resolve_uri(uri)
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    try:
+        run = client.get_run(run_id)
+    except MlflowException:
+        raise ConfigError(f"runs:/{run_id}: no such run in {uri}; check the id, or pass --tracking-uri") from None
+    local = run.data.tags.get("zoo.run_dir")
+    if local and Path(local).is_dir():
+        found = checkpoint.latest(Path(local))
+        if found is not None and checkpoint.read_state(found).get("run_id") in (run_id, None):  # None: a trial's
+            return found
+    folder = cache_dir("downloads", run_id)
+    if checkpoint.broken(folder / CHECKPOINT_ARTIFACT) is None:
+        return folder / CHECKPOINT_ARTIFACT
+    if not any(a.path == CHECKPOINT_ARTIFACT for a in client.list_artifacts(run_id)):
+        raise ConfigError(f"runs:/{run_id} has no {CHECKPOINT_ARTIFACT} artifact (it has not finished, or an older "
+                          "zoo logged it) and its run dir is not on this machine; pass a checkpoint folder instead")
+    folder.mkdir(parents=True, exist_ok=True)
+    path = Path(client.download_artifacts(run_id, CHECKPOINT_ARTIFACT, str(folder)))
+    reason = checkpoint.broken(path)
+    if reason:
+        raise ConfigError(f"runs:/{run_id}: the downloaded checkpoint is incomplete ({reason}); delete {folder} and "
+                          "retry")
+    return path

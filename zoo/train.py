@@ -24,6 +24,7 @@ from registry import ConfigError
 from zoo import cache_dir, checkpoint
 from zoo.config import build_lam, load_config, loss_config
 from zoo.data.feature_data import FeatureData
+from zoo.tracking import run_reference
 
 log = logging.getLogger("zoo.train")
 VAL_KEYS = ("rec_loss", "grid_loss", "action_loss")
@@ -68,7 +69,12 @@ def seed_everything(seed: int) -> None:
 def _prepare(cfg: DictConfig, device: torch.device) -> tuple[LAM, torch.optim.Optimizer]:
     lam = build_lam(cfg)
     if cfg.train.init_from:
-        checkpoint.init_parts(lam, cfg.train.init_from, list(cfg.train.init_parts))
+        source = cfg.train.init_from
+        if run_reference(source):  # runs:/<id>: that run's checkpoint, from this machine or the store
+            from zoo.tracking import fetch_checkpoint
+
+            source = fetch_checkpoint(run_reference(source), cfg.tracking.uri)
+        checkpoint.init_parts(lam, source, list(cfg.train.init_parts))
     for part in cfg.train.freeze:
         if part not in PARTS:
             raise ConfigError(f"train.freeze: unknown part '{part}' (parts: {', '.join(PARTS)})")
@@ -128,6 +134,9 @@ def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss
         if run_id:
             checkpoint.store_run_id(run_dir, run_id)  # now, so a kill before the first checkpoint resumes this run
         tracker.tag("zoo.run_dir", str(run_dir))
+        store = data.splits.store
+        if hasattr(tracker, "dataset"):
+            tracker.dataset(store.name, store.content_hash, str(store.path))
 
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(t.bf16) and device.type == "cuda")
     forward = torch.compile(lam) if t.compile else lam  # shares lam's weights; checkpoints still save lam

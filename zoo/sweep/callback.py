@@ -15,7 +15,7 @@ from zoo.config import load_config
 from zoo.faults import fault
 from zoo.sweep.spec import trial_overrides, trials
 from zoo.table import higher_is_better
-from zoo.tracking import flatten, log_png, logged_steps, new_metrics, run_tags
+from zoo.tracking import CHECKPOINT_ARTIFACT, flatten, log_dataset, log_png, logged_steps, new_metrics, run_tags
 from zoo.train import run_key
 
 
@@ -100,8 +100,11 @@ class MlflowSweepCallback(Callback):
             self.client.log_batch(run_id, metrics=metrics[i:i + 1000])
             fault("metric_batch")
         for key, value in result.get("zoo_tags", {}).items():
+            if key == "zoo.dataset":  # the trial's data, as an MLflow dataset input
+                log_dataset(self.client, run_id, **json.loads(value))
             self.client.set_tag(run_id, key, value)
         if result.get("zoo_done"):
+            self._log_checkpoint(run_id, trial)
             for name, hexed in result.get("zoo_figures", {}).items():
                 log_png(self.client, run_id, name, bytes.fromhex(hexed))
             for name, text in result.get("zoo_texts", {}).items():
@@ -128,6 +131,15 @@ class MlflowSweepCallback(Callback):
         print(f"[sweep] trial {self.name_of(trial.config)} failed: {message}" + (f" (traceback: {where})" if where else ""),
               flush=True)
         self._progress(trials)
+
+    def _log_checkpoint(self, run_id: str, trial) -> None:
+        """The trial's final checkpoint (from Tune's storage, wherever it ran) as the run's checkpoint artifact."""
+        import tempfile
+
+        if trial.checkpoint is None:
+            return
+        with tempfile.TemporaryDirectory() as tmp:
+            self.client.log_artifacts(run_id, trial.checkpoint.to_directory(tmp), CHECKPOINT_ARTIFACT)
 
     def _track_best(self, trial, result):
         metric = self.spec.search.metric if self.spec.search else (self.spec.report.metrics or [None])[0]

@@ -41,6 +41,9 @@ class TuneReporter:
     def text(self, name: str, text: str) -> None:
         self.texts[name] = text
 
+    def dataset(self, name: str, digest: str, source: str) -> None:
+        self.tags["zoo.dataset"] = json.dumps({"name": name, "digest": digest, "source": source})
+
     def checkpointed(self, path: Path, step: int) -> None:
         from ray import tune
 
@@ -94,12 +97,18 @@ def _pretrain(spec: SweepSpec, parent_id: str, uri: str) -> list[str]:
     if not done.exists():
         print(f"[sweep] pretraining {cfg.preset} once (cached in {run_dir})", flush=True)
         cfg.train.run_dir = str(run_dir)
-        train(cfg, _ChildTracker(MlflowTracker(uri, cfg.tracking.experiment), parent_id, spec.name), resume=True)
-        done.write_text(json.dumps({"step": int(cfg.train.steps)}))
+        result = train(cfg, _ChildTracker(MlflowTracker(uri, cfg.tracking.experiment), parent_id, spec.name),
+                       resume=True)
+        done.write_text(json.dumps({"step": int(cfg.train.steps), "run_id": result.run_id, "uri": uri}))
     else:
         print(f"[sweep] reusing pretrained stage {run_dir}", flush=True)
+    stored = json.loads(done.read_text())
     parts = list(spec.pretrain.freeze)  # loaded from the pretrained checkpoint and kept fixed in every trial
-    return [f"train.init_from={run_dir}", f"train.init_parts=[{','.join(parts)}]", f"train.freeze=[{','.join(parts)}]"]
+    # A trial fetches the checkpoint by run id (its run dir when on this machine, else the store's artifact), so a
+    # worker node needs no shared disk; a cache from the same store is reused.
+    source = f"runs:/{stored['run_id']}" if stored.get("run_id") and stored.get("uri") == uri else str(run_dir)
+    return [f"train.init_from={source}", f"tracking.uri='{uri}'", f"train.init_parts=[{','.join(parts)}]",
+            f"train.freeze=[{','.join(parts)}]"]
 
 
 class _ChildTracker:
@@ -195,8 +204,30 @@ def dry_run(spec: SweepSpec, concurrency: int) -> int:
     return 0
 
 
+def _storage(path: str) -> str:
+    """Tune's storage: a local folder (made absolute) or a pyarrow URI (s3://, gs://, ...), checked writable now."""
+    if "://" in path:
+        import pyarrow.fs
+
+        try:
+            pyarrow.fs.FileSystem.from_uri(path)
+        except (pyarrow.ArrowException, ValueError, OSError) as err:
+            raise ConfigError(f"--storage-path {path}: not a usable storage URI ({err})") from None
+        return path
+    folder = Path(path).expanduser().resolve()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / ".zoo-write-test").write_text("")
+        (folder / ".zoo-write-test").unlink()
+    except OSError as err:
+        raise ConfigError(f"--storage-path {path}: not writable ({err.strerror}); give a folder you can write to, "
+                          "shared by every node on a cluster") from None
+    return str(folder)
+
+
 def run(file: str, overrides: list[str] = (), resume: bool = False, address: str | None = None,
-        tracking_uri: str | None = None, max_concurrent: int | None = None, is_dry_run: bool = False) -> int:
+        tracking_uri: str | None = None, max_concurrent: int | None = None, is_dry_run: bool = False,
+        storage_path: str | None = None) -> int:
     spec = load(file, list(overrides))
     if max_concurrent is not None and max_concurrent < 1:
         raise ConfigError(f"--max-concurrent {max_concurrent}: must be >= 1 (default: the sweep's max_concurrent, "
@@ -216,37 +247,47 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     if resume and previous is None:
         raise ConfigError(f"--resume: sweep '{spec.name}' has no earlier run here ({state_file}); run it without --resume")
     uri = resolve_uri(tracking_uri or (previous["uri"] if resume else None))
+    storage = _storage(storage_path or (previous.get("storage") if resume else None) or str(ray_dir))
     experiment_id = init_store(uri)  # once, before any trial, so no two processes migrate a fresh store
     client = mlflow.MlflowClient(tracking_uri=uri)
 
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # our own progress line replaces Tune's tables
     os.environ.setdefault("TUNE_DISABLE_STRICT_METRIC_CHECKING", "1")  # search metrics arrive with the final result
-    ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
-             **({} if address else {"num_cpus": os.cpu_count()}))
+    joining = address or os.environ.get("RAY_ADDRESS")  # a cluster sets its own resources
+    try:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
+                 **({} if joining else {"num_cpus": os.cpu_count()}))
+    except (ConnectionError, RuntimeError, ValueError) as err:
+        raise ConfigError(f"cannot join the Ray cluster at {joining}: {str(err).strip().splitlines()[0]}; check "
+                          "--address / RAY_ADDRESS (`ray status` on the head node)") from None
     try:
         resources, device = _resources(spec, concurrency)
         if resume:
             exp_dir, parent_id = previous["exp_dir"], previous["parent_run_id"]
         else:
-            exp_dir = str(ray_dir / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+            exp_dir = f"{storage.rstrip('/')}/{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
             parent_id = find_or_create_parent(client, experiment_id, spec, spec_hash(spec))
             ray_dir.mkdir(parents=True, exist_ok=True)
-            state_file.write_text(json.dumps({"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri}))
+            state_file.write_text(json.dumps({"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri,
+                                              "storage": storage}))
         client.update_run(parent_id, status="RUNNING")
         extra = _pretrain(spec, parent_id, uri) if spec.pretrain else []
         trainable = tune.with_resources(trial_fn, resources)
-        name = Path(exp_dir).name
+        name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
         if resume and tune.Tuner.can_restore(exp_dir):
             # The run config, our callback included, is restored from Tune's own pickle of it.
             tuner = tune.Tuner.restore(exp_dir, trainable, resume_unfinished=True, resume_errored=True)
         else:
             space, tune_config = tune_objects(spec, concurrency, extra, resources["cpu"], device)
             tuner = tune.Tuner(trainable, param_space=space, tune_config=tune_config,
-                               run_config=tune.RunConfig(name=name, storage_path=str(ray_dir),
-                                                         callbacks=[MlflowSweepCallback(uri, experiment_id, parent_id,
-                                                                                        spec, trial_name)],
-                                                         verbose=0, failure_config=tune.FailureConfig(max_failures=0)))
+                               run_config=tune.RunConfig(
+                                   name=name, storage_path=storage, verbose=0,
+                                   callbacks=[MlflowSweepCallback(uri, experiment_id, parent_id, spec, trial_name)],
+                                   # the final checkpoint is the run's artifact; one before it covers a retry
+                                   checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
+                                   # a retried trial (a preempted node) resumes from its checkpoint, same MLflow run
+                                   failure_config=tune.FailureConfig(max_failures=spec.max_failures)))
         with _one_line_trial_errors():
             results = tuner.fit()
         failed = [(r.config and trial_name(r.config), r.error, Path(r.path) / "error.txt") for r in results if r.error]

@@ -84,6 +84,7 @@ class SweepSpec:
     search: Search | None = None
     resources: Resources = dataclasses.field(default_factory=Resources)
     max_concurrent: int = 2
+    max_failures: int = 1  # retries of a failed trial (from its last checkpoint) before it counts as failed
     report: Report = dataclasses.field(default_factory=Report)
 
 
@@ -208,6 +209,8 @@ def validate(spec: SweepSpec) -> None:
             raise ConfigError(f"sweep.search.mode='{spec.search.mode}': use min or max")
     if spec.max_concurrent < 1:
         raise ConfigError("sweep.max_concurrent must be >= 1")
+    if spec.max_failures < 0:
+        raise ConfigError(f"sweep.max_failures={spec.max_failures}: 0 (a failure is final) or more retries")
     gpu = spec.resources.gpu
     if not (gpu == "auto" or isinstance(gpu, (int, float)) and gpu >= 0):
         raise ConfigError(f"sweep.resources.gpu={gpu!r}: use auto or a fraction like 0.25")
