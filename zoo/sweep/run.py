@@ -75,7 +75,9 @@ def trial_fn(config: dict) -> None:
     from zoo.train import train
 
     torch.set_num_threads(max(1, int(config["threads"])))
-    os.environ["ZOO_HOME"] = config["home"]  # the driver's state folder (Tune runs trials in their own folders)
+    # The node's own state folder when it set one (`ZOO_HOME` in the worker's environment), else the driver's: Tune
+    # runs trials in their own folders, where the default (the working directory's project) would be wrong.
+    os.environ.setdefault("ZOO_HOME", config["home"])
     overrides = trial_overrides(config)
     trial_dir = Path(tune.get_context().get_trial_dir())
     cfg = load_config(overrides + [f"train.run_dir='{trial_dir / 'checkpoints'}'", f"device={config['device']}"])
