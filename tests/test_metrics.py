@@ -413,3 +413,17 @@ def test_each_family_runs_and_logs_only_the_keys_it_declares(family, tiny):
     for key in values:
         assert any(fnmatch.fnmatch(key, pattern) for pattern in entry.keys), f"{family} logs undeclared {key}"
     assert all(png.startswith(PNG) for png in figures.values())
+
+
+def test_families_run_without_autograd_graphs(tiny, monkeypatch):
+    """Rollouts under autograd kept a 15-step graph per chunk: 10 GB per trial at the cpu scale."""
+    from zoo.config import build_lam
+
+    lam = build_lam(tiny())
+    seen = []
+    rollout = lam.rollout
+    monkeypatch.setattr(lam, "rollout", lambda *a, **k: seen.append(torch.is_grad_enabled()) or rollout(*a, **k))
+    feats_train, _, _ = _data(lam, 8, seed=1)
+    feats, actions, labels = _data(lam)
+    evaluate(lam, feats_train, feats, actions, labels, ["util", "rollout", "probe", "spectrum"], "cpu", chunk=5)
+    assert seen and not any(seen)

@@ -104,7 +104,8 @@ def evaluate(lam, feats_train, feats_test, actions_test=None, labels_test=None,
     notes: list[str] = []
     try:
         for entry, cfg in families:
-            result = entry.cls(inputs, cfg)  # gradients stay on: eff and planning train copies of the model
+            with torch.no_grad():  # eff and planning train copies of the model: they enable gradients themselves
+                result = entry.cls(inputs, cfg)
             values.update(result.values)
             figures.update(result.figures)
             notes += result.notes

@@ -263,6 +263,7 @@ class EffConfig:
 
 
 @METRICS.register("eff", config=EffConfig, keys=("eff/*",))
+@torch.enable_grad()  # it times training steps of a copy
 def efficiency_family(inputs: EvalInputs, cfg: EffConfig) -> FamilyResult:
     """Parameters, GFLOPs per frame, peak memory and frames/s of one training step on a copy of the model."""
     lam = inputs.lam

@@ -188,6 +188,7 @@ def planning_metrics(lam: LAM, cfg: DictConfig, device, pc: PlanConfig) -> dict[
 
 
 @METRICS.register("planning", config=PlanConfig, keys=("planning/*",))
+@torch.enable_grad()  # it fits the adapter and finetunes a copy of the model
 def planning_family(inputs: EvalInputs, pc: PlanConfig) -> FamilyResult:
     """Visual planning: MPPI with the model on shapes/Push-T tasks, success normalised by the Simulator's."""
     if inputs.run_config is None:
