@@ -12,7 +12,16 @@ from registry import ConfigError
 from zoo import cache_dir, state_root
 from zoo.config import build_lam, load_config
 from zoo.faults import fault
-from zoo.sweep.spec import SweepSpec, Trial, base_overrides, load, spec_hash, trial_overrides, trial_steps, trials
+from zoo.sweep.spec import (
+    SweepSpec,
+    Trial,
+    base_overrides,
+    load_trials,
+    spec_hash,
+    trial_overrides,
+    trial_steps,
+    trials,
+)
 from zoo.tracking import init_store, resolve_uri
 
 
@@ -181,15 +190,15 @@ def tune_objects(spec: SweepSpec, concurrency: int, extra: list[str], threads: f
     return _param_space(spec, extra, threads, device), _tune_config(spec, concurrency)
 
 
-def dry_run(spec: SweepSpec, concurrency: int) -> int:
+def dry_run(spec: SweepSpec, configs: list, concurrency: int) -> int:
     import torch
 
     space, tune_config = tune_objects(spec, concurrency, [], 1.0, "cpu")
     if tune_config.search_alg is not None:  # converts the space to Optuna's distributions, as the Tuner will
         tune_config.search_alg.set_search_properties(spec.search.metric, spec.search.mode, space)
     rows = []
-    for t in trials(spec) if spec.search is None else [Trial("(sampled by Optuna)", [], {})]:
-        cfg = load_config(base_overrides(spec) + t.overrides)
+    named = trials(spec) if spec.search is None else [Trial("(sampled by Optuna)", [], {})]
+    for t, cfg in zip(named, configs, strict=True):  # composed once, by load_trials
         with torch.device("meta"):
             params = sum(build_lam(cfg).part_params().values())
         rows.append((t.name, cfg.idm.name, cfg.fdm.name, cfg.processor.name, params))
@@ -230,13 +239,13 @@ def _storage(path: str) -> str:
 def run(file: str, overrides: list[str] = (), resume: bool = False, address: str | None = None,
         tracking_uri: str | None = None, max_concurrent: int | None = None, is_dry_run: bool = False,
         storage_path: str | None = None) -> int:
-    spec = load(file, list(overrides))
+    spec, configs = load_trials(file, list(overrides))
     if max_concurrent is not None and max_concurrent < 1:
         raise ConfigError(f"--max-concurrent {max_concurrent}: must be >= 1 (default: the sweep's max_concurrent, "
                           f"{spec.max_concurrent})")
     concurrency = max_concurrent or spec.max_concurrent
     if is_dry_run:
-        return dry_run(spec, concurrency)
+        return dry_run(spec, configs, concurrency)
     import mlflow
     import ray
     from ray import tune

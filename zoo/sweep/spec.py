@@ -117,6 +117,11 @@ def find(file: str) -> Path:
 
 
 def load(file: str, overrides: list[str] = ()) -> SweepSpec:
+    return load_trials(file, overrides)[0]
+
+
+def load_trials(file: str, overrides: list[str] = ()) -> tuple[SweepSpec, list]:
+    """The validated spec and its trials' composed configs (one for a search: the base and a sampled point)."""
     path = find(file)
     try:
         node = OmegaConf.load(path)
@@ -134,8 +139,7 @@ def load(file: str, overrides: list[str] = ()) -> SweepSpec:
         except OmegaConfBaseException as err:
             raise ConfigError(f"sweep overrides {' '.join(overrides)}: {str(err).splitlines()[0]}") from None
     spec = typed_config(SweepSpec, node, "sweep")
-    validate(spec)
-    return spec
+    return spec, validate(spec)
 
 
 def base_overrides(spec: SweepSpec) -> list[str]:
@@ -177,7 +181,7 @@ def trial_overrides(config: dict) -> list[str]:
     return list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()]
 
 
-def validate(spec: SweepSpec) -> None:
+def validate(spec: SweepSpec) -> list:
     if spec.name in ("", "???"):
         raise ConfigError("sweep.name is missing: give the sweep a name")
     for key, values in spec.grid.items():
@@ -231,6 +235,7 @@ def validate(spec: SweepSpec) -> None:
     if spec.search is not None:
         _check_search(spec.search, configs[0])
     _check_report(spec, configs)
+    return configs
 
 
 def _check_report(spec: SweepSpec, configs: list) -> None:
