@@ -14,6 +14,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest, typed_config
 from zoo import SHIPPED_SWEEPS
+from zoo.claims import parse, resolve, row_names
 from zoo.config import build_lam, load_config
 
 
@@ -68,10 +69,21 @@ class Resources:
 
 
 @dataclasses.dataclass
+class Paper:
+    """The paper's numbers for this sweep's table: values[row][metric], and where they come from."""
+
+    source: str = ""  # e.g. "Tab. B.10, average over four datasets"
+    values: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass
 class Report:
     metrics: list[str] = dataclasses.field(default_factory=list)
     table: str = ""  # the paper table the sweep reproduces (zoo table)
     rows: list[str] = dataclasses.field(default_factory=list)  # config keys naming a row; default: the grid keys
+    paper: Paper | None = None
+    claims: list[str] = dataclasses.field(default_factory=list)  # zoo.claims: e.g. "at > adaln on util/U@15"
+    note: str = ""  # how this sweep differs from the paper's setting (zoo results prints it)
 
 
 @dataclasses.dataclass
@@ -243,10 +255,33 @@ def _check_report(spec: SweepSpec, configs: list) -> None:
     from zoo.metrics import produces
 
     families = sorted({str(f) for cfg in configs for f in cfg.eval.metrics})
-    for key in spec.report.metrics:
+
+    def check(key: str, where: str) -> None:
         if not (key.startswith(("val/", "train/")) or produces(families, key)):
-            raise ConfigError(f"sweep.report.metrics: no trial logs '{key}' (their eval.metrics: "
-                              f"{', '.join(families) or 'none'}); fix the key or add its family (`zoo list metrics`)")
+            raise ConfigError(f"{where}: no trial logs '{key}' (their eval.metrics: {', '.join(families) or 'none'}); "
+                              "fix the key or add its family (`zoo list metrics`)")
+
+    for key in spec.report.metrics:
+        check(key, "sweep.report.metrics")
+    names = row_names(report_rows(spec))
+    if spec.report.paper is not None:
+        for row, values in spec.report.paper.values.items():
+            resolve(row, names, "sweep.report.paper.values")
+            for key in values:
+                check(key, f"sweep.report.paper.values.{row}")
+    for i, text in enumerate(spec.report.claims):
+        where = f"sweep.report.claims[{i}]"
+        claim = parse(text, where)
+        check(claim.metric, where)
+        for row in (r for g in claim.groups for r in g):
+            resolve(row, names, where)
+
+
+def report_rows(spec: SweepSpec) -> list[str]:
+    """The table's row labels, in trial order (search trials are one row each, named only once they run)."""
+    from zoo.results import row_label
+
+    return list(dict.fromkeys(row_label(t.name, spec.report.rows or None) for t in trials(spec)))
 
 
 def _check_search(s: Search, cfg) -> None:

@@ -7,13 +7,30 @@ base:
   overrides: ["eval.metrics=[probe,util,rollout]"]
 grid:
   variant:
-    - {preset: plain_lam}
-    - {preset: plain_lam_no_stt}
-    - {preset: baseline}
-    - {preset: baseline_aq}
-    - {preset: baseline_at}
-    - {preset: act_lam, loss.lambda_v: 0.0}
-  seed: [0, 1]
+    - {name: plain_lam, preset: plain_lam}
+    - {name: plain_lam_no_stt, preset: plain_lam_no_stt}
+    - {name: baseline, preset: baseline}
+    - {name: baseline_aq, preset: baseline_aq}
+    - {name: baseline_at, preset: baseline_at}
+    - {name: act_lam_no_var, preset: act_lam, loss.lambda_v: 0.0}
+  seed: [0, 1, 2]
 report:
   table: component ablation (paper Tab. B.1)
   metrics: [probe/mse, util/U@8, rollout/mse@8, val/rec_loss]
+  paper:
+    source: Tab. B.1, Block Pushing (4 seeds)
+    values:
+      plain_lam:        {probe/mse: 0.103}
+      plain_lam_no_stt: {probe/mse: 0.104}
+      baseline:         {probe/mse: 0.061}
+      baseline_aq:      {probe/mse: 0.035}
+      baseline_at:      {probe/mse: 0.050}
+      act_lam_no_var:   {probe/mse: 0.033}
+  claims:   # the paper's losses help; each module helps; together they help most
+    - baseline < plain_lam_no_stt on probe/mse
+    - baseline_aq < baseline on probe/mse
+    - baseline_at < baseline on probe/mse
+    - act_lam_no_var < baseline_aq, baseline_at on probe/mse
+  note: >-
+    The paper trains each row 50k steps on real video and probes on Block Pushing; here each row trains the cpu
+    scale's 600 steps on the built-in shapes world and is probed on its held-out episodes.

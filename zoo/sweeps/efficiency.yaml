@@ -14,7 +14,25 @@ grid:
     - {name: aq_idm_only, preset: baseline_aq}
     - {name: at_fdm_only, preset: baseline_at}
     - act_lam
+  seed: [0, 1, 2]   # repeated timings: throughput and memory vary run to run
 max_concurrent: 1
 report:
   table: efficiency (paper Tab. 15)
   metrics: [eff/params_trainable, eff/gflops_per_frame, eff/peak_mem_mb, eff/frames_per_s]
+  paper:
+    source: Tab. 15, paper scale on one A6000 (its params and GiB written as counts and MB)
+    values:
+      plain_lam:        {eff/params_trainable: 118400000.0, eff/peak_mem_mb: 9626.0, eff/gflops_per_frame: 162.4, eff/frames_per_s: 45.8}
+      plain_lam_no_stt: {eff/params_trainable: 67300000.0, eff/peak_mem_mb: 5837.0, eff/gflops_per_frame: 70.1, eff/frames_per_s: 79.6}
+      mformer:          {eff/params_trainable: 39900000.0, eff/peak_mem_mb: 5734.0, eff/gflops_per_frame: 109.3, eff/frames_per_s: 68.9}
+      aq_idm_only:      {eff/params_trainable: 44700000.0, eff/peak_mem_mb: 4096.0, eff/gflops_per_frame: 64.3, eff/frames_per_s: 118.1}
+      at_fdm_only:      {eff/params_trainable: 78700000.0, eff/peak_mem_mb: 3379.0, eff/gflops_per_frame: 50.6, eff/frames_per_s: 155.9}
+      act_lam:          {eff/params_trainable: 54600000.0, eff/peak_mem_mb: 3789.0, eff/gflops_per_frame: 68.2, eff/frames_per_s: 124.7}
+  claims:   # ACT-LAM is lighter and faster than the PlainLAM family and MFormer
+    - act_lam < plain_lam, plain_lam_no_stt, mformer on eff/gflops_per_frame
+    - act_lam > plain_lam, plain_lam_no_stt, mformer on eff/frames_per_s
+    - act_lam < plain_lam, plain_lam_no_stt, mformer on eff/peak_mem_mb
+  note: >-
+    The cpu scale's widths, one CPU thread, not the paper's GPU: ratios between rows carry over at best roughly,
+    since FLOPs per frame scale with the widths and a CPU has no GPU's parallelism. `zoo bench efficiency --scale
+    paper` measures the paper's sizes.

@@ -18,9 +18,25 @@ pretrain:   # act_lam trained once with the paper's losses
   freeze: [adapter, idm, decoder]   # "train only the FDMs" (App. B.8)
 grid:
   fdm: [add, concat, xattn, adaln, at]
-  seed: [0, 1]
+  seed: [0, 1, 2]
 resources: {cpu: 1, gpu: auto}
 max_concurrent: 2
 report:
   table: utilization (paper Tab. B.10)
   metrics: [util/U@1, util/U@4, util/U@8, util/U@15]
+  paper:
+    source: Tab. B.10, the average over SSv2, RT-1, RECON and LoopNav (4 seeds)
+    values:
+      add:    {util/U@1: 20.4, util/U@4: 24.2, util/U@8: 25.7, util/U@15: 27.5}
+      concat: {util/U@1: 20.7, util/U@4: 24.2, util/U@8: 25.5, util/U@15: 25.2}
+      xattn:  {util/U@1: 20.2, util/U@4: 23.9, util/U@8: 25.4, util/U@15: 27.1}
+      adaln:  {util/U@1: 22.5, util/U@4: 26.4, util/U@8: 27.9, util/U@15: 30.0}
+      at:     {util/U@1: 22.8, util/U@4: 30.9, util/U@8: 37.7, util/U@15: 46.3}
+  claims:   # "AT-FDM consistently achieves larger utilization gains than other action-conditioning schemes"
+    - at > add, concat, xattn, adaln on util/U@1
+    - at > add, concat, xattn, adaln on util/U@4
+    - at > add, concat, xattn, adaln on util/U@8
+    - at > add, concat, xattn, adaln on util/U@15
+  note: >-
+    The paper pretrains ACT-LAM for 50k steps on real videos and trains ~18M-parameter FDMs on 8000 clips; here the
+    pretrain stage has 450 steps and each FDM 200 steps on the built-in shapes world, at the cpu scale's widths.

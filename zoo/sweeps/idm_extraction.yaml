@@ -6,10 +6,25 @@ base:
   preset: baseline
   scale: cpu
   data: shapes
-  overrides: ["eval.metrics=[probe,spectrum]"]
+  overrides: ["eval.metrics=[probe,spectrum]", eval.probe_data=pusht]   # also probed on Push-T windows
 grid:
   idm: [deepconv, mformer, aq]
-  seed: [0, 1]
+  seed: [0, 1, 2]
 report:
   table: linear probing (paper Tab. 2)
-  metrics: [probe/mse, spectrum/rankme, val/rec_loss]
+  metrics: [probe/mse, probe/pusht/mse, spectrum/rankme, val/rec_loss]
+  paper:
+    source: >-
+      Tab. B.1 (Baseline, Baseline w/ AQ-IDM) and Tab. 2 (MFormer), Block Pushing as probe/mse, Push-T as
+      probe/pusht/mse (4 seeds)
+    values:
+      deepconv: {probe/mse: 0.061, probe/pusht/mse: 0.018}
+      mformer:  {probe/mse: 0.048, probe/pusht/mse: 0.016}
+      aq:       {probe/mse: 0.035, probe/pusht/mse: 0.011}
+  claims:   # AQ-IDM extracts the action better than the IDMs it replaces
+    - aq < deepconv, mformer on probe/mse
+    - aq < deepconv, mformer on probe/pusht/mse
+  note: >-
+    The paper's MFormer row is the MFormer model (its own recipe), not an M-Former IDM in the baseline; here every
+    IDM shares the baseline's FDM, decoder and losses, so the rows differ in the IDM alone. Probed on held-out
+    episodes of the shapes world (the paper: Block Pushing) and on Push-T windows no model saw in training.

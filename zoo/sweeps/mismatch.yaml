@@ -9,7 +9,15 @@ base:
 grid:
   # plain_lam (with the STT) is Fig. 1's best reconstructor; plain_lam_no_stt is the same model as baseline.
   preset: [plain_lam, baseline, mformer, baseline_aq, baseline_at, act_lam]
-  seed: [0, 1]
+  seed: [0, 1, 2]
 report:
   table: reconstruction-action mismatch (paper Fig. 1)
   metrics: [val/rec_loss, probe/mse, util/U@8, rollout/mse@8]
+  claims:   # Fig. 1: PlainLAM reconstructs best, yet ACT-LAM acts best
+    - plain_lam < act_lam on val/rec_loss
+    - act_lam < plain_lam on probe/mse
+    - act_lam > plain_lam on util/U@8
+  note: >-
+    Fig. 1 shows curves, not a table, so there is no paper column; the claims are its ordering, and the rank
+    correlations below test the mismatch across every trial. The nuisance world adds distractors, camera shake and
+    lighting changes that a reconstructor must model and an action need not.

@@ -9,7 +9,7 @@ base:
   data: shapes
   overrides: ["eval.metrics=[planning]"]
 grid:                   # seed first: both presets of seed 0 run first
-  seed: [0, 1]
+  seed: [0, 1, 2]
   preset: [act_lam, baseline]
 resources: {cpu: 1, gpu: auto}
 max_concurrent: 2
@@ -17,3 +17,13 @@ report:
   table: visual planning, success % (VP²-style, paper Tab. 4)
   rows: [preset]
   metrics: [planning/success_shapes-reach, planning/success_shapes-push, planning/aggregate_norm]
+  paper:
+    source: Tab. 4, the aggregate over VP² (RoboSuite and RoboDesk), normalised by the Simulator (4 seeds)
+    values:
+      act_lam:  {planning/aggregate_norm: 49.04}
+      baseline: {planning/aggregate_norm: 41.44}   # the paper's DiLA row: baseline is DiLA's IDM and FDM
+  claims:
+    - act_lam > baseline on planning/aggregate_norm
+  note: >-
+    VP² needs MuJoCo scenes we cannot ship; these are the built-in reach and push tasks with the paper's protocol at
+    the cpu scale's budget (10 episodes per task, 32 MPPI samples, short adapter fit and finetune).

@@ -1,0 +1,153 @@
+"""The paper's claims as checkable orderings, and a verdict per claim across seeds.
+
+A claim is `ROWS OP ROWS [OP ROWS ...] on METRIC`, OP one of `>` or `<` (one kind per claim), ROWS one row or a
+comma list of rows, e.g. `at > add, concat, xattn, adaln on util/U@15` or `act_lam < baseline < mformer on
+probe/mse`. It compares the rows' means over seeds: every row of a group against every row of the next.
+
+The verdict is an intersection-union test. Each pair (a OP b) gets a one-sided Welch t-test across seeds. The claim
+holds when every pair is significant at ALPHA (the test of "all pairs hold" then has level ALPHA with no correction).
+It does not hold when some pair is significantly reversed at ALPHA / k (Bonferroni over its k pairs). Otherwise it is
+inconclusive, as it is with fewer than MIN_SEEDS seeds on a row, or a metric no trial logged.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from registry import ConfigError
+from zoo.tracking import metric_key
+
+ALPHA, MIN_SEEDS = 0.05, 3
+HOLDS, FAILS, INCONCLUSIVE = "holds", "does not hold", "inconclusive"
+FORM = "write it as 'A > B on METRIC' (or A < B < C, or A > B, C: rows as in the table, one metric)"
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    text: str
+    groups: tuple[tuple[str, ...], ...]  # rows, in the claimed order
+    op: str                              # ">" or "<"
+    metric: str
+
+    @property
+    def pairs(self) -> list[tuple[str, str]]:
+        """(a, b) with a OP b claimed."""
+        return [(a, b) for g, h in zip(self.groups, self.groups[1:]) for a in g for b in h]
+
+
+def parse(text: str, where: str = "claim") -> Claim:
+    head, sep, metric = str(text).rpartition(" on ")
+    metric = metric.strip()
+    if not sep or not head.strip() or not metric or " " in metric:
+        raise ConfigError(f"{where}='{text}' names no metric: {FORM}")
+    ops = set(re.findall(r"[<>]", head))
+    if not ops:
+        raise ConfigError(f"{where}='{text}' has no > or <: {FORM}")
+    if len(ops) > 1:
+        raise ConfigError(f"{where}='{text}' mixes > and <: write the order one way, e.g. A > B > C")
+    op = ops.pop()
+    groups = tuple(tuple(r.strip() for r in part.split(",")) for part in head.split(op))
+    if any(not r for g in groups for r in g):
+        raise ConfigError(f"{where}='{text}' has an empty row around '{op}' or ',': {FORM}")
+    rows = [r for g in groups for r in g]
+    if len(set(rows)) < len(rows):
+        raise ConfigError(f"{where}='{text}' names a row twice: each row once")
+    return Claim(str(text), groups, op, metric)
+
+
+def row_names(labels: list[str]) -> dict[str, str]:
+    """What a claim or the paper block may call each table row: its label ('fdm=at') and, when its grid point has one
+    key, that key's value ('at'); -> the label."""
+    from zoo.results import trial_params
+
+    names = {}
+    for label in labels:
+        names[label] = label
+        params = trial_params(label)
+        if len(params) == 1:
+            names.setdefault(next(iter(params.values())), label)
+    return names
+
+
+def resolve(row: str, names: dict[str, str], where: str) -> str:
+    from registry import closest
+
+    if row not in names:
+        raise ConfigError(f"{where}: unknown row '{row}': {closest(row, names)}")
+    return names[row]
+
+
+# ------------------------------------------------------------------------------------------------------------ verdict
+@dataclasses.dataclass
+class Pair:
+    a: str
+    b: str
+    diff: float      # mean(a) - mean(b), signed so that > 0 is the claimed direction
+    d: float         # Cohen's d of that difference (pooled std); inf when both rows have no spread
+    t: float
+    p: float         # one-sided p of the claimed direction
+    p_reverse: float
+    n: tuple[int, int]
+
+
+@dataclasses.dataclass
+class Verdict:
+    claim: Claim
+    verdict: str
+    reason: str
+    pairs: list[Pair]
+
+    @property
+    def weakest(self) -> Pair | None:
+        return max(self.pairs, key=lambda p: p.p) if self.pairs else None
+
+    def statistic(self) -> str:
+        w = self.weakest
+        if w is None:
+            return self.reason
+        d = "∞" if math.isinf(w.d) else f"{w.d:.2f}"
+        n = "" if len(self.pairs) == 1 else f"weakest of {len(self.pairs)} pairs: {w.a} vs {w.b}, "
+        return f"{n}Δ = {w.diff:+.3g}, d = {d}, t = {w.t:.2f}, p = {_p(w.p)} (n = {w.n[0]}, {w.n[1]})"
+
+
+def _p(p: float) -> str:
+    return f"{p:.2g}" if p >= 1e-4 else "<1e-4"
+
+
+def compare(x: np.ndarray, y: np.ndarray, op: str) -> tuple[float, float, float, float, float]:
+    """(diff, d, t, p, p_reverse) for the claim mean(x) OP mean(y), one-sided Welch."""
+    sign = 1.0 if op == ">" else -1.0
+    diff = sign * (x.mean() - y.mean())
+    pooled = math.sqrt(((len(x) - 1) * x.var(ddof=1) + (len(y) - 1) * y.var(ddof=1)) / (len(x) + len(y) - 2))
+    if pooled == 0:  # deterministic metrics (parameter counts, FLOPs): the sign is the answer
+        return diff, math.copysign(math.inf, diff) if diff else 0.0, math.nan, float(diff <= 0), float(diff >= 0)
+    t, p = stats.ttest_ind(x, y, equal_var=False, alternative="greater" if op == ">" else "less")
+    return diff, diff / pooled, sign * float(t), float(p), 1.0 - float(p)
+
+
+def judge(claim: Claim, runs: pd.DataFrame, alpha: float = ALPHA) -> Verdict:
+    """`runs`: one row per trial with a `config` column (the table row) and metric columns as MLflow logs them."""
+    key = metric_key(claim.metric)
+    if key not in runs or runs[key].isna().all():
+        return Verdict(claim, INCONCLUSIVE, f"no trial logged {claim.metric}", [])
+    values = {r: runs.loc[runs["config"] == r, key].dropna().to_numpy(float) for g in claim.groups for r in g}
+    missing = [r for r, v in values.items() if len(v) == 0]
+    if missing:
+        return Verdict(claim, INCONCLUSIVE, f"no trial of {', '.join(missing)} logged {claim.metric}", [])
+    few = [f"{r} ({len(v)})" for r, v in values.items() if len(v) < MIN_SEEDS]
+    if few:
+        return Verdict(claim, INCONCLUSIVE, f"fewer than {MIN_SEEDS} seeds: {', '.join(few)}", [])
+    pairs = [Pair(a, b, *compare(values[a], values[b], claim.op), (len(values[a]), len(values[b])))
+             for a, b in claim.pairs]
+    reversed_ = [p for p in pairs if p.p_reverse < alpha / len(pairs)]
+    if reversed_:
+        w = min(reversed_, key=lambda p: p.p_reverse)
+        return Verdict(claim, FAILS, f"{w.a} vs {w.b} reversed (p = {_p(w.p_reverse)} < {alpha}/{len(pairs)})", pairs)
+    if all(p.p < alpha for p in pairs):
+        return Verdict(claim, HOLDS, f"every pair p < {alpha}", pairs)
+    return Verdict(claim, INCONCLUSIVE, f"not significant at α = {alpha}", pairs)
