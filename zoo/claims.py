@@ -24,6 +24,9 @@ from zoo.tracking import metric_key
 
 ALPHA, MIN_SEEDS = 0.05, 3
 HOLDS, FAILS, INCONCLUSIVE = "holds", "does not hold", "inconclusive"
+TEST = (f"One-sided Welch t-test per pair of rows across seeds: a claim holds when every pair has p < {ALPHA}, does not "
+        f"hold when some pair is reversed at p < {ALPHA}/k (k pairs), and is inconclusive otherwise or with fewer "
+        f"than {MIN_SEEDS} seeds a row. Δ: the difference of means in the claimed direction; d: Cohen's d.")
 FORM = "write it as 'A > B on METRIC' (or A < B < C, or A > B, C: rows as in the table, one metric)"
 
 
@@ -151,3 +154,14 @@ def judge(claim: Claim, runs: pd.DataFrame, alpha: float = ALPHA) -> Verdict:
     if all(p.p < alpha for p in pairs):
         return Verdict(claim, HOLDS, f"every pair p < {alpha}", pairs)
     return Verdict(claim, INCONCLUSIVE, f"not significant at α = {alpha}", pairs)
+
+
+def judge_report(report: dict, runs: pd.DataFrame, alpha: float = ALPHA) -> list[Verdict]:
+    """Every claim of a sweep's report block (as logged), against its trials (`config` names each row)."""
+    names = row_names(list(dict.fromkeys(runs["config"]))) if "config" in runs else {}
+    out = []
+    for text in report.get("claims") or []:
+        claim = parse(text)
+        groups = tuple(tuple(names.get(r, r) for r in g) for g in claim.groups)
+        out.append(judge(dataclasses.replace(claim, groups=groups), runs, alpha))
+    return out

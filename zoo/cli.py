@@ -80,6 +80,11 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     report.add_argument("--out", help="the HTML file (default: reports/<sweep>.html at the project root)")
     report.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
+    results = sub.add_parser("results", help="RESULTS.md: the paper's numbers and claims beside ours, per sweep")
+    results.add_argument("sweeps", nargs="*", help="default: every sweep file with report.paper or report.claims")
+    results.add_argument("--out", help="default: RESULTS.md at the project root")
+    results.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+
     ui = sub.add_parser("ui", help="the MLflow UI on this project's store, bound to 127.0.0.1")
     ui.add_argument("--port", type=port, default=0, help="default: a free port")
     ui.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
@@ -142,6 +147,10 @@ def main(argv: list[str] | None = None) -> int:
             from zoo.report import main as report_main
 
             return report_main(args.sweep, args.out, args.tracking_uri)
+        if args.command == "results":
+            from zoo.results_md import main as results_main
+
+            return results_main(args.sweeps, args.out, args.tracking_uri)
         if args.command == "ui":
             from zoo.ui import main as ui_main
 

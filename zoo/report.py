@@ -1,8 +1,9 @@
 """`zoo report SWEEP`: one self-contained HTML page (figures inlined as PNG) of a sweep, logged to its parent run.
 
-Sections: the ablation table; the reconstruction-action mismatch (rank correlations across trials between
-`val/rec_loss` and each action metric, with scatter plots and a plain verdict); the validation curves of paper
-Fig. 1; utilization against horizon; the singular-value spectra; the attention heatmaps.
+Sections: the ablation table (the paper's column beside ours); the paper's claims with their verdicts; the
+reconstruction-action mismatch (rank correlations across trials between `val/rec_loss` and each action metric, with
+scatter plots and a plain verdict); the validation curves of paper Fig. 1; utilization against horizon; the
+singular-value spectra; the attention heatmaps.
 """
 from __future__ import annotations
 
@@ -19,9 +20,10 @@ from mlflow.exceptions import MlflowException
 from scipy import stats
 
 from zoo import state_root
+from zoo.claims import judge_report
 from zoo.metrics.common import figure_png, new_figure
 from zoo.results import SweepRuns, open_sweep
-from zoo.table import FORMATS, higher_is_better, sweep_table, title
+from zoo.table import FORMATS, claims_table, higher_is_better, sweep_table, title
 
 REC = "val/rec_loss"
 CURVES = ("val/rec_loss", "val/grid_loss", "val/action_loss")
@@ -225,6 +227,9 @@ def build(sweep: SweepRuns, client, table: pd.DataFrame) -> str:
         _section("table", f"Table: {title(sweep)}",
                  f"<p>Mean ± std over seeds; best per column in bold; ↑/↓: higher/lower is better.</p>"
                  f"{sweep_table(sweep, 'html')}"),
+        _section("claims", "The paper's claims", claims_table(sweep, "html") or
+                 '<p class="missing">This sweep states no claims: add report.claims to its file, e.g. '
+                 "<code>at &gt; adaln on util/U@15</code>.</p>"),
         _section("mismatch", "Reconstruction-action mismatch", _mismatch_html(table, runs)),
         _section("curves", "Validation curves (paper Fig. 1)",
                  _img(curves_figure(curves, runs), "validation curves") if has_curves else
@@ -259,6 +264,8 @@ def main(target: str, out: str | None, tracking_uri: str | None) -> int:
     client.log_text(sweep.parent_id, page, f"report/{sweep.name}{FORMATS['html']}")
     print(f"report of sweep {sweep.name} ({len(sweep.runs)} trials): {path}")
     print(conclusion(table))
+    for v in judge_report(sweep.report, sweep.runs):
+        print(f"claim {v.claim.text}: {v.verdict} ({v.statistic() if v.pairs else v.reason})")
     if len(table):
         print(table[["metric", "n", "spearman", "kendall", "alignment"]].to_string(index=False,
                                                                                    float_format="%+.3f"))

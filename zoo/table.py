@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from registry import ConfigError
+from zoo.claims import TEST, Verdict, judge_report, row_names
 from zoo.results import SweepRuns, child_runs, open_sweep, trial_params
 from zoo.tracking import metric_key
 
@@ -82,16 +83,32 @@ def row_header(rows: list[str]) -> tuple[str, list[str]]:
     return "config", rows
 
 
-def format_table(summary: pd.DataFrame, fmt: str = "md", digits: int = 3) -> str:
+def number(v: float, digits: int = 3, scale: float | None = None) -> str:
+    """Fixed decimals, or thousands separators from 1e4 (parameter counts); `scale`: the value whose format to use."""
+    return f"{v:,.0f}" if abs(v if scale is None else scale) >= 1e4 else f"{v:.{digits}f}"
+
+
+def paper_column(paper: dict[str, dict[str, float]] | None, rows: list[str], metric: str) -> dict[str, float] | None:
+    """The paper's value of `metric` per table row, when the sweep's report.paper gives any."""
+    found = {r: v for r in rows for m, v in (paper or {}).get(r, {}).items() if metric_key(m) == metric_key(metric)}
+    return found or None
+
+
+def format_table(summary: pd.DataFrame, fmt: str = "md", digits: int = 3,
+                 paper: dict[str, dict[str, float]] | None = None) -> str:
+    """`paper`: the paper's numbers by row label and metric; each metric that has some gets a column beside ours."""
     if fmt not in FORMATS:
         raise ConfigError(f"--format {fmt}: choose from {', '.join(FORMATS)}")
     metrics = list(dict.fromkeys(summary.columns.get_level_values(0)))
     rows = list(summary.index)
     best = best_rows(summary)
+    papers = {m: col for m in metrics if (col := paper_column(paper, rows, m))}
     header, labels = row_header(rows)
     if fmt == "csv":
         flat = summary.copy()
         flat.columns = [f"{m}_{stat}" for m, stat in flat.columns]
+        for m, col in papers.items():
+            flat.insert(flat.columns.get_loc(f"{m}_n") + 1, f"{m}_paper", [col.get(r, np.nan) for r in rows])
         flat.insert(0, "best", [" ".join(m for m in metrics if r in best.get(m, ())) for r in rows])
         flat.index = labels
         return flat.to_csv(index_label=header)
@@ -100,33 +117,67 @@ def format_table(summary: pd.DataFrame, fmt: str = "md", digits: int = 3) -> str
         mean, std = summary.loc[row, (m, "mean")], summary.loc[row, (m, "std")]
         if pd.isna(mean):
             return "–"
-        text = f"{mean:.{digits}f}" + ("" if pd.isna(std) else f" ± {std:.{digits}f}")
+        text = number(mean, digits) + ("" if pd.isna(std) else f" ± {number(std, digits, mean)}")
         bold = row in best.get(m, ())
         if fmt == "latex":
-            text = text.replace("±", r"\pm")
+            text = text.replace("±", r"\pm").replace(",", "{,}")
             return f"$\\mathbf{{{text}}}$" if bold else f"${text}$"
         if fmt == "html":
             return f"<b>{text}</b>" if bold else text
         return f"**{text}**" if bold else text
 
-    arrows = [f"{m} (ref)" if is_reference(m) else f"{m} {'↑' if higher_is_better(m) else '↓'}" for m in metrics]
-    body = [[label, *(cell(r, m) for m in metrics)] for r, label in zip(rows, labels)]
+    def paper_cell(row, m):
+        v = papers[m].get(row)
+        return "–" if v is None else f"{v:,.0f}" if abs(v) >= 1e4 else f"{v:g}"  # as the paper prints it
+
+    columns = []
+    for m in metrics:
+        columns += [(m, cell)] + ([(m, paper_cell)] if m in papers else [])
+    heads = [f"{m} (paper)" if fn is paper_cell else f"{m} (ref)" if is_reference(m)
+             else f"{m} {'↑' if higher_is_better(m) else '↓'}" for m, fn in columns]
+    body = [[label, *(fn(r, m) for m, fn in columns)] for r, label in zip(rows, labels)]
     if fmt == "latex":
         def tex(s):
             return s.replace("_", r"\_").replace("↑", r"$\uparrow$").replace("↓", r"$\downarrow$")
 
-        lines = [r"\begin{tabular}{l" + "c" * len(metrics) + "}", r"\toprule",
-                 " & ".join(tex(h) for h in [header, *arrows]) + r" \\", r"\midrule"]
+        lines = [r"\begin{tabular}{l" + "c" * len(columns) + "}", r"\toprule",
+                 " & ".join(tex(h) for h in [header, *heads]) + r" \\", r"\midrule"]
         lines += [" & ".join([tex(b[0]), *b[1:]]) + r" \\" for b in body]
         return "\n".join(lines + [r"\bottomrule", r"\end{tabular}"])
     if fmt == "html":
-        head = "".join(f"<th>{html.escape(h)}</th>" for h in [header, *arrows])
+        head = "".join(f"<th>{html.escape(h)}</th>" for h in [header, *heads])
         trs = "".join("<tr>" + "".join(f"<td>{c if i else html.escape(c)}</td>" for i, c in enumerate(b)) + "</tr>"
                       for b in body)
         return f"<table><thead><tr>{head}</tr></thead><tbody>{trs}</tbody></table>"
-    lines = ["| " + " | ".join([header, *arrows]) + " |", "|---|" + "---|" * len(metrics)]
+    lines = ["| " + " | ".join([header, *heads]) + " |", "|---|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(b) + " |" for b in body]
     return "\n".join(lines)
+
+
+def paper_rows(sweep: SweepRuns) -> dict[str, dict[str, float]]:
+    """The sweep's report.paper values keyed by table row label."""
+    paper = sweep.report.get("paper") or {}
+    names = row_names(list(dict.fromkeys(sweep.runs["config"])))
+    return {names.get(r, r): values for r, values in (paper.get("values") or {}).items()}
+
+
+def format_claims(verdicts: list[Verdict], fmt: str = "md") -> str:
+    """The claims with their verdicts and statistics (md or html); '' without claims."""
+    if not verdicts:
+        return ""
+    rows = [(v.claim.text, v.verdict, v.statistic() if v.pairs else v.reason) for v in verdicts]
+    if fmt == "html":
+        trs = "".join(f'<tr><td>{html.escape(c)}</td><td class="{v.replace(" ", "-")}"><b>{html.escape(v)}</b></td>'
+                      f"<td>{html.escape(s)}</td></tr>" for c, v, s in rows)
+        return (f"<table><thead><tr><th>claim</th><th>verdict</th><th>statistic</th></tr></thead><tbody>{trs}"
+                f"</tbody></table><p>{html.escape(TEST)}</p>")
+    lines = ["| claim | verdict | statistic |", "|---|---|---|"]
+    lines += [f"| {c} | **{v}** | {s} |" for c, v, s in rows]
+    return "\n".join(lines) + f"\n\n{TEST}"
+
+
+def claims_table(sweep: SweepRuns, fmt: str = "md") -> str:
+    return format_claims(judge_report(sweep.report, sweep.runs), fmt)
 
 
 def table_metrics(sweep: SweepRuns, metrics: list[str] | None = None) -> list[str]:
@@ -143,7 +194,8 @@ def title(sweep: SweepRuns) -> str:
 def sweep_table(sweep: SweepRuns, fmt: str = "md", metrics: list[str] | None = None) -> str:
     if sweep.runs.empty:
         raise ConfigError(f"sweep '{sweep.name}' (parent run {sweep.parent_id}) has no trial runs yet")
-    return format_table(summarise(sweep.runs, with_references(table_metrics(sweep, metrics), sweep.runs)), fmt)
+    summary = summarise(sweep.runs, with_references(table_metrics(sweep, metrics), sweep.runs))
+    return format_table(summary, fmt, paper=paper_rows(sweep))
 
 
 def print_table(client, parent_id: str, spec, fmt: str = "md") -> str:
@@ -153,6 +205,8 @@ def print_table(client, parent_id: str, spec, fmt: str = "md") -> str:
     runs = child_runs(client, parent_id, spec.report.rows or None)
     sweep = SweepRuns(client.tracking_uri, client.get_run(parent_id), dataclasses.asdict(spec), runs)
     text = sweep_table(sweep, fmt)
+    if fmt == "md" and (claims := claims_table(sweep)):
+        text += f"\n\n{claims}"
     print(f"\n{title(sweep)}\n{text}\n")
     client.log_text(parent_id, text, f"tables/{spec.name}{FORMATS[fmt]}")
     return text
@@ -164,6 +218,8 @@ def main(target: str, fmt: str | None, metrics: list[str] | None, out: str | Non
     fmt = fmt or next((f for f, ext in FORMATS.items() if out and out.endswith(ext)), "md")
     sweep = open_sweep(target, tracking_uri)
     text = sweep_table(sweep, fmt, metrics)
+    if fmt == "md" and (claims := claims_table(sweep)):
+        text += f"\n\n{claims}"
     print(text if fmt == "csv" else f"{title(sweep)}\n\n{text}")
     mlflow.MlflowClient(sweep.uri).log_text(sweep.parent_id, text, f"tables/{sweep.name}{FORMATS[fmt]}")
     if out:

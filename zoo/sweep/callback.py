@@ -15,13 +15,24 @@ from zoo.config import load_config
 from zoo.faults import fault
 from zoo.sweep.spec import trial_overrides, trials
 from zoo.table import higher_is_better
-from zoo.tracking import CHECKPOINT_ARTIFACT, flatten, log_dataset, log_png, logged_steps, new_metrics, run_tags
+from zoo.tracking import (
+    CHECKPOINT_ARTIFACT,
+    flatten,
+    log_dataset,
+    log_png,
+    logged_steps,
+    new_metrics,
+    run_tags,
+    system_tags,
+)
 from zoo.train import run_key
 
 
-def find_or_create_parent(client, experiment_id: str, spec, spec_hash: str) -> str:
+def find_or_create_parent(client, experiment_id: str, spec, spec_hash: str, command: str) -> str:
+    """`command`: the `zoo sweep ...` line that reproduces this sweep (zoo results prints it)."""
     run = client.create_run(experiment_id, run_name=f"sweep {spec.name}",
-                            tags={"zoo.sweep": spec.name, "zoo.role": "parent", "zoo.spec_hash": spec_hash,
+                            tags={**system_tags(), "zoo.sweep": spec.name, "zoo.role": "parent",
+                                  "zoo.spec_hash": spec_hash, "zoo.command": command,
                                   "mlflow.note.content": spec.description or spec.name})
     client.log_text(run.info.run_id, json.dumps(dataclasses.asdict(spec), indent=1, default=str), "sweep.json")
     return run.info.run_id

@@ -4,6 +4,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -278,7 +279,8 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             exp_dir, parent_id = previous["exp_dir"], previous["parent_run_id"]
         else:
             exp_dir = f"{storage.rstrip('/')}/{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-            parent_id = find_or_create_parent(client, experiment_id, spec, spec_hash(spec))
+            command = shlex.join(["zoo", "sweep", file, *overrides])
+            parent_id = find_or_create_parent(client, experiment_id, spec, spec_hash(spec), command)
             ray_dir.mkdir(parents=True, exist_ok=True)
             state_file.write_text(json.dumps({"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri,
                                               "storage": storage}))

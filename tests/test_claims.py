@@ -1,0 +1,118 @@
+"""The paper's claims: parsing, verdicts on synthetic seeds with known outcomes, the paper's column, `zoo results`."""
+import mlflow
+import numpy as np
+import pandas as pd
+import pytest
+
+from registry import ConfigError
+from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, judge, parse
+from zoo.cli import main as zoo
+
+
+def _runs(rows: dict[str, list[float]], key: str = "util/U_15") -> pd.DataFrame:
+    return pd.DataFrame([{"config": c, key: v} for c, values in rows.items() for v in values])
+
+
+def test_parse_chains_groups_and_pairs():
+    c = parse("act_lam < baseline < mformer on probe/mse")
+    assert (c.op, c.metric, c.groups) == ("<", "probe/mse", (("act_lam",), ("baseline",), ("mformer",)))
+    assert c.pairs == [("act_lam", "baseline"), ("baseline", "mformer")]
+    assert parse("at > add, adaln on util/U@15").pairs == [("at", "add"), ("at", "adaln")]
+
+
+@pytest.mark.parametrize("text, problem", [
+    ("at > adaln", "names no metric"),
+    ("at > adaln on", "names no metric"),
+    ("at adaln on util/U@15", "has no > or <"),
+    ("a > b < c on probe/mse", "mixes > and <"),
+    ("at > on util/U@15", "empty row"),
+    ("at > add, on util/U@15", "empty row"),
+    ("at > at on util/U@15", "names a row twice"),
+])
+def test_malformed_claims_get_one_line_errors(text, problem):
+    with pytest.raises(ConfigError, match=problem) as err:
+        parse(text)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("rows, verdict", [
+    ({"at": [40.0, 41.0, 42.0], "adaln": [30.0, 31.0, 29.5]}, HOLDS),
+    ({"at": [20.0, 21.0, 19.0], "adaln": [30.0, 31.0, 29.5]}, FAILS),
+    ({"at": [30.0, 35.0, 25.0], "adaln": [29.0, 34.0, 26.0]}, INCONCLUSIVE),
+    ({"at": [40.0, 41.0], "adaln": [30.0, 31.0]}, INCONCLUSIVE),   # two seeds: too few to tell, however clear
+])
+def test_verdicts_on_known_outcomes(rows, verdict):
+    v = judge(parse("at > adaln on util/U@15"), _runs(rows))
+    assert v.verdict == verdict
+    if verdict != INCONCLUSIVE or len(rows["at"]) >= 3:
+        pair = v.pairs[0]
+        assert pair.diff == pytest.approx(np.mean(rows["at"]) - np.mean(rows["adaln"]))
+        assert 0 <= pair.p <= 1 and pair.p + pair.p_reverse == pytest.approx(1)
+
+
+def test_every_pair_must_hold_and_one_reversal_fails_it():
+    rows = {"at": [40.0, 41.0, 42.0], "add": [30.0, 31.0, 29.0], "adaln": [39.0, 42.0, 41.5]}
+    v = judge(parse("at > add, adaln on util/U@15"), _runs(rows))
+    assert v.verdict == INCONCLUSIVE and v.weakest.b == "adaln" and "weakest of 2 pairs" in v.statistic()
+    rows["adaln"] = [50.0, 51.0, 52.0]
+    assert judge(parse("at > add, adaln on util/U@15"), _runs(rows)).verdict == FAILS
+
+
+def test_lower_is_better_chain_and_deterministic_metrics():
+    runs = _runs({"a": [1.0, 1.0, 1.0], "b": [2.0, 2.0, 2.0], "c": [3.0, 3.0, 3.0]}, "eff/gflops_per_frame")
+    assert judge(parse("a < b < c on eff/gflops_per_frame"), runs).verdict == HOLDS
+    assert judge(parse("c < a on eff/gflops_per_frame"), runs).verdict == FAILS
+    assert judge(parse("a < a2 on eff/gflops_per_frame"), runs).verdict == INCONCLUSIVE  # a row with no trial
+
+
+def test_claim_on_a_metric_no_trial_logged_is_inconclusive():
+    v = judge(parse("at > adaln on util/U@99"), _runs({"at": [1.0] * 3, "adaln": [0.0] * 3}))
+    assert v.verdict == INCONCLUSIVE and v.reason == "no trial logged util/U@99" and not v.pairs
+
+
+TRIALS = {f"fdm={f} seed={s}": {"util/U_15": base + s, "val/rec_loss": 1.0 + s / 10}
+          for f, base in (("at", 40.0), ("adaln", 30.0), ("add", 41.0)) for s in range(3)}
+REPORT = {"table": "utilization", "metrics": ["util/U@15"],
+          "paper": {"source": "Tab. B.10", "values": {"at": {"util/U@15": 46.3}, "adaln": {"util/U@15": 30.0}}},
+          "claims": ["at > adaln on util/U@15", "at > add on util/U@15"]}
+
+
+def test_table_shows_the_paper_column_and_verdicts(fake_sweep, capsys):
+    uri, _, _ = fake_sweep("claimed", TRIALS, REPORT)
+    assert zoo(["table", "claimed", "--tracking-uri", uri]) == 0
+    out = capsys.readouterr().out
+    assert "| fdm | util/U@15 ↑ | util/U@15 (paper) |" in out
+    assert "| at | 41.000 ± 1.000 | 46.3 |" in out and "| add | **42.000 ± 1.000** | – |" in out
+    assert "| at > adaln on util/U@15 | **holds** | Δ = +10, d = 10.00" in out
+    assert "| at > add on util/U@15 | **inconclusive** |" in out
+
+
+def test_zoo_results_writes_every_sweep_and_logs_a_copy(fake_sweep, tmp_path, capsys):
+    uri, parent, _ = fake_sweep("fdm_conditioning", TRIALS, REPORT)
+    out = tmp_path / "RESULTS.md"
+    assert zoo(["results", "fdm_conditioning", "mismatch", "--tracking-uri", uri, "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| [fdm_conditioning](#fdm_conditioning) | 2 | 1 | 0 | 1 |" in text
+    assert "| mismatch | not run yet: `zoo sweep mismatch` |" in text
+    assert f"Run: parent `{parent}`, finished, 9 of 9 trials finished" in text
+    assert "Paper column: Tab. B.10." in text and "| at > adaln on util/U@15 | **holds** |" in text
+    assert "One-sided Welch t-test" in text
+    assert "1 of 2 sweeps measured, 1 claims hold, 0 do not, 1 inconclusive" in capsys.readouterr().out
+    client = mlflow.MlflowClient(uri)
+    logged = client.search_runs([e.experiment_id for e in client.search_experiments()], "tags.`zoo.role` = 'results'")
+    assert logged and client.download_artifacts(logged[0].info.run_id, "RESULTS.md", str(tmp_path / "dl"))
+    assert zoo(["results", "nope", "--tracking-uri", uri, "--out", str(out)]) == 2
+
+
+@pytest.mark.parametrize("claim, problem", [
+    ("fdm_at > adaln on util/U@1", "unknown row 'fdm_at'"),
+    ("at > adaln on planning/success", "no trial logs 'planning/success'"),
+    ("at adaln on util/U@1", "has no > or <"),
+])
+def test_dry_run_rejects_bad_claims_and_paper_rows(claim, problem, capsys):
+    assert zoo(["sweep", "fdm_conditioning", "--dry-run", "base.scale=tiny", f"report.claims=[{claim}]"]) == 2
+    err = capsys.readouterr().err
+    assert problem in err and err.count("\n") == 1
+    assert zoo(["sweep", "fdm_conditioning", "--dry-run", "base.scale=tiny",
+                "report.paper.values={atfdm: {util/U@1: 1.0}}"]) == 2
+    assert "sweep.report.paper.values: unknown row 'atfdm'" in capsys.readouterr().err

@@ -1,0 +1,162 @@
+"""`zoo results`: RESULTS.md from the MLflow store, one section per sweep that states the paper's numbers or claims.
+
+Each section reads the newest run of its sweep: the table with the paper's column, the claims with their verdicts
+(zoo.claims), the rank correlations of the reconstruction-action mismatch, and what it takes to reproduce it. A sweep
+with no run yet is listed with the command that runs it. A copy is logged to the store as a `zoo.role=results` run.
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import mlflow
+
+from registry import ConfigError
+from zoo import state_root
+from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, TEST, judge_report
+from zoo.report import REC, mismatch
+from zoo.results import SweepRuns, open_sweep
+from zoo.sweep.spec import load, spec_hash, sweep_names
+from zoo.table import format_claims, sweep_table
+from zoo.tracking import init_store, resolve_uri
+
+
+def paper_sweeps() -> list[str]:
+    """The sweep files whose report names the paper's numbers or claims."""
+    out = []
+    for name in sweep_names():
+        spec = load(name)
+        if spec.report.paper is not None or spec.report.claims:
+            out.append(name)
+    return out
+
+
+def _tag(sweep: SweepRuns, key: str) -> str | None:
+    """A parent tag, else the first trial's (sweeps logged before parents carried it)."""
+    if key in sweep.parent.data.tags:
+        return sweep.parent.data.tags[key]
+    client = mlflow.MlflowClient(sweep.uri)
+    for run_id in sweep.runs["run_id"]:
+        value = client.get_run(run_id).data.tags.get(key)
+        if value:
+            return value
+    return None
+
+
+def _minutes(ms: int) -> str:
+    return f"{ms / 60000:.1f} min"
+
+
+def run_facts(sweep: SweepRuns, name: str) -> list[str]:
+    info = sweep.parent.info
+    finished = int((sweep.runs["status"] == "FINISHED").sum())
+    wall = _minutes(info.end_time - info.start_time) if info.end_time else "still running"
+    commit = _tag(sweep, "mlflow.source.git.commit") or "unknown"
+    base = sweep.spec.get("base") or {}
+    seeds = sweep.runs.groupby("config").size() if len(sweep.runs) else None
+    facts = [
+        f"Reproduce: `{sweep.parent.data.tags.get('zoo.command', f'zoo sweep {name}')}`",
+        (f"Run: parent `{sweep.parent_id}`, {info.status.lower()}, {finished} of {len(sweep.runs)} trials finished, "
+        f"started {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime(info.start_time / 1000))}, wall time {wall}"),
+        f"Commit `{commit[:12]}`, scale `{base.get('scale', '?')}`, data `{base.get('data', '?')}`, "
+        + (f"seeds per row: {seeds.min()}" + (f"–{seeds.max()}" if seeds.max() != seeds.min() else "")
+           if seeds is not None else "no trials"),
+    ]
+    now = spec_hash(load(name))
+    logged = sweep.parent.data.tags.get("zoo.spec_hash")
+    if logged and logged != now:
+        facts.append(f"The sweep file changed after this run (spec hash {logged} then, {now} now): the run's own "
+                     f"spec is its parent's `sweep.json`; rerun to measure the file as it is")
+    return facts
+
+
+def correlations(sweep: SweepRuns) -> str:
+    """The mismatch's rank correlations across trials, when the table has val/rec_loss and an action metric."""
+    if REC not in (sweep.report.get("metrics") or []):
+        return ""
+    table = mismatch(sweep.runs)
+    if not len(table):
+        return ""
+    from zoo.report import conclusion
+
+    lines = [(f"Rank correlation across all {int(table['n'].max())} trials between {REC} and each action metric "
+             "(alignment: Spearman ρ signed so that +1 means lower reconstruction loss goes with better actions)."),
+             "", "| metric | n | Spearman ρ | p | Kendall τ | p | alignment | verdict |", "|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r.metric} | {r.n} | {r.spearman:+.2f} | {r.spearman_p:.2g} | {r.kendall:+.2f} | {r.kendall_p:.2g} | "
+              f"{r.alignment:+.2f} | {r.verdict} |" for r in table.itertuples()]
+    return "\n".join(lines + ["", f"**{conclusion(table)}**"])
+
+
+@dataclasses.dataclass
+class Section:
+    name: str
+    text: str
+    counts: dict[str, int]  # verdict -> claims
+    ran: bool
+
+
+def section(name: str, uri: str) -> Section:
+    spec = load(name)
+    try:
+        sweep = open_sweep(name, uri)
+    except ConfigError:  # never run in this store
+        text = f'<a id="{name}"></a>\n\n## {name}\n\n{spec.description}\n\nNot run yet: `zoo sweep {name}`.\n'
+        return Section(name, text, {}, False)
+    verdicts = judge_report(sweep.report, sweep.runs)
+    counts = {v: sum(x.verdict == v for x in verdicts) for v in (HOLDS, FAILS, INCONCLUSIVE)}
+    paper = sweep.report.get("paper") or {}
+    table = sweep.report.get("table")
+    parts = [f'<a id="{name}"></a>\n\n## {name}' + (f": {table}" if table else ""), spec.description, "\n".join(f"- {f}" for f in run_facts(sweep, name))]
+    if sweep.report.get("note"):
+        parts.append(f"Setting: {sweep.report['note']}")
+    if paper.get("source"):
+        parts.append(f"Paper column: {paper['source']}.")
+    parts.append(sweep_table(sweep, "md") if len(sweep.runs) else "No trial has logged yet.")
+    if verdicts:
+        parts.append(format_claims(verdicts, "md").rsplit("\n\n", 1)[0])  # the test is stated once, at the top
+    if corr := correlations(sweep):
+        parts.append(corr)
+    return Section(name, "\n\n".join(p for p in parts if p) + "\n", counts, True)
+
+
+def page(sections: list[Section], uri: str) -> str:
+    rows = ["| sweep | claims | holds | does not hold | inconclusive |", "|---|---|---|---|---|"]
+    for s in sections:
+        if s.ran:
+            rows.append(f"| [{s.name}](#{s.name}) | {sum(s.counts.values())} | {s.counts[HOLDS]} | "
+                        f"{s.counts[FAILS]} | {s.counts[INCONCLUSIVE]} |")
+        else:
+            rows.append(f"| {s.name} | not run yet: `zoo sweep {s.name}` | | | |")
+    head = [
+        "# Results: the paper's claims, measured",
+        (f"Written by `zoo results` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} from the MLflow store "
+        f"`{uri}`; each section is the newest run of its sweep. Every number is ours (mean ± sample std over seeds) "
+        "unless its column says paper; the paper's numbers come from its own datasets and scale, so compare "
+        "orderings, not values."),
+        f"**Verdicts.** {TEST}",
+        "\n".join(rows),
+    ]
+    return "\n\n".join(head) + "\n\n" + "\n".join(s.text for s in sections)
+
+
+def main(names: list[str] | None, out: str | None, tracking_uri: str | None) -> int:
+    uri = resolve_uri(tracking_uri)
+    for name in names or []:
+        load(name)  # an unknown sweep fails here, in one line
+    sections = [section(name, uri) for name in (names or paper_sweeps())]
+    text = page(sections, uri)
+    path = Path(out) if out else state_root() / "RESULTS.md"
+    path.write_text(text)
+    client = mlflow.MlflowClient(uri)
+    run = client.create_run(init_store(uri), run_name="results", tags={"zoo.role": "results"})
+    client.log_text(run.info.run_id, text, "RESULTS.md")
+    client.set_terminated(run.info.run_id, "FINISHED")
+    ran = sum(s.ran for s in sections)
+    print(f"{path}: {ran} of {len(sections)} sweeps measured, "
+          f"{sum(s.counts.get(HOLDS, 0) for s in sections)} claims hold, "
+          f"{sum(s.counts.get(FAILS, 0) for s in sections)} do not, "
+          f"{sum(s.counts.get(INCONCLUSIVE, 0) for s in sections)} inconclusive")
+    print(f"logged to run {run.info.run_id} as RESULTS.md", file=sys.stderr)
+    return 0
