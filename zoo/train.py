@@ -203,9 +203,8 @@ def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.de
     from zoo.metrics import evaluate
 
     step = int(cfg.train.steps)
-    n_test = min(data.size("test"), cfg.eval.windows)
-    n_train = min(data.size("train"), cfg.eval.windows)
-    test, train_idx = data.splits.test, np.arange(n_train)
+    test, n = data.splits.test, cfg.eval.windows
+    test_idx, train_idx = data.spread("test", n), data.spread("train", n)
 
     def log_family(name, result):
         for note in result.notes:
@@ -218,10 +217,10 @@ def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.de
     values, _, notes = evaluate(
         lam,
         feats_train=data.batch("train", train_idx),
-        feats_test=data.batch("test", np.arange(n_test)),
-        actions_test=None if test.actions is None else torch.as_tensor(test.actions[:n_test]),
-        labels_test=None if test.action_labels is None else torch.as_tensor(test.action_labels[:n_test]),
-        episodes_test=test.episode[:n_test],
+        feats_test=data.batch("test", test_idx),
+        actions_test=None if test.actions is None else torch.as_tensor(test.actions[test_idx]),
+        labels_test=None if test.action_labels is None else torch.as_tensor(test.action_labels[test_idx]),
+        episodes_test=test.episode[test_idx],
         metrics=list(cfg.eval.metrics),
         device=device,
         configs=eval_configs(cfg),
@@ -250,10 +249,10 @@ def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, 
     test = data.splits.test
     if test.actions is None:
         raise ConfigError(f"eval.probe_data={name}: that dataset has no actions to probe")
-    n = min(data.size("test"), cfg.eval.windows)
-    values, _, _ = evaluate(lam, data.batch("train", np.arange(min(data.size("train"), n))),
-                            data.batch("test", np.arange(n)), torch.as_tensor(test.actions[:n]), None,
-                            metrics=["probe"], device=device, episodes_test=test.episode[:n],
+    test_idx = data.spread("test", cfg.eval.windows)
+    values, _, _ = evaluate(lam, data.batch("train", data.spread("train", cfg.eval.windows)),
+                            data.batch("test", test_idx), torch.as_tensor(test.actions[test_idx]), None,
+                            metrics=["probe"], device=device, episodes_test=test.episode[test_idx],
                             configs={"probe": cfg.eval.get("probe")})
     values = {k.replace("probe/", f"probe/{name}/"): v for k, v in values.items()}
     if tracker is not None:

@@ -25,3 +25,9 @@ class FeatureData:
 
     def size(self, split: str) -> int:
         return len(getattr(self.splits, split))
+
+    def spread(self, split: str, n: int) -> np.ndarray:
+        """min(n, size) window indices evenly spaced over the split. Its windows are sorted by episode, so the first
+        n would come from a few episodes (100 of the cpu scale's 1000 test windows: 8 of its 80 episodes)."""
+        size = self.size(split)
+        return np.arange(size) if n >= size else np.linspace(0, size - 1, n).round().astype(int)

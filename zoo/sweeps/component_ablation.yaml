@@ -4,7 +4,8 @@ description: PlainLAM, PlainLAM w/o STT, Baseline, Baseline w/ AQ-IDM, Baseline 
 base:
   scale: cpu
   data: shapes
-  overrides: ["eval.metrics=[probe,util,rollout]"]
+  # Tab. B.1 is a probe table; 400 steps keep 18 trials near 40 minutes on 2 cores
+  overrides: ["eval.metrics=[probe]", train.steps=400, train.val_every=200, train.ckpt_every=200]
 grid:
   variant:
     - {name: plain_lam, preset: plain_lam}
@@ -16,7 +17,7 @@ grid:
   seed: [0, 1, 2]
 report:
   table: component ablation (paper Tab. B.1)
-  metrics: [probe/mse, util/U@8, rollout/mse@8, val/rec_loss]
+  metrics: [probe/mse, val/rec_loss]
   paper:
     source: Tab. B.1, Block Pushing (4 seeds)
     values:
@@ -33,4 +34,4 @@ report:
     - act_lam_no_var < baseline_aq, baseline_at on probe/mse
   note: >-
     The paper trains each row 50k steps on real video and probes on Block Pushing; here each row trains the cpu
-    scale's 600 steps on the built-in shapes world and is probed on its held-out episodes.
+    scale's widths for 400 steps on the built-in shapes world and is probed on its held-out episodes.

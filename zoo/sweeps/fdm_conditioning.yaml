@@ -9,9 +9,9 @@ base:
   preset: act_lam
   scale: cpu
   data: shapes
-  # the trials: each FDM learns the frozen states' next step (L_grid alone, loss/state.yaml), scored on the 1000 test
-  # windows of the paper's protocol (100 came from a handful of episodes: U@8 and U@15 varied by ±20 over seeds)
-  overrides: ["eval.metrics=[util,rollout]", eval.windows=1000, loss=state, train.steps=200, train.val_every=100,
+  # the trials: each FDM learns the frozen states' next step (L_grid alone, loss/state.yaml), scored on 200 test
+  # windows spread over the 80 test episodes (1000 would take 6 min a trial: 15-step rollouts recompute the context)
+  overrides: ["eval.metrics=[util,rollout]", eval.windows=200, loss=state, train.steps=200, train.val_every=100,
               train.ckpt_every=100]
 pretrain:   # act_lam trained once with the paper's losses
   overrides: ["eval.metrics=[probe,spectrum,attention]", eval.windows=1000, loss=paper, train.steps=450,

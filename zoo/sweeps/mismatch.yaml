@@ -5,7 +5,9 @@ description: Reconstruction against action quality across presets and seeds.
 base:
   scale: cpu
   data: shapes_nuisance
-  overrides: ["eval.metrics=[probe,util,rollout]"]
+  # 400 steps and 300 test windows (spread over the test episodes) keep 18 trials near 40 minutes on 2 cores
+  overrides: ["eval.metrics=[probe,util,rollout]", eval.windows=300, train.steps=400, train.val_every=200,
+              train.ckpt_every=200]
 grid:
   # plain_lam (with the STT) is Fig. 1's best reconstructor; plain_lam_no_stt is the same model as baseline.
   preset: [plain_lam, baseline, mformer, baseline_aq, baseline_at, act_lam]
