@@ -107,15 +107,16 @@ class Verdict:
 
     @property
     def weakest(self) -> Pair | None:
-        return max(self.pairs, key=lambda p: p.p) if self.pairs else None
+        return max(self.pairs, key=lambda p: (p.p, -p.d, -p.diff)) if self.pairs else None  # ties: the smallest margin
 
     def statistic(self) -> str:
         w = self.weakest
         if w is None:
             return self.reason
-        d = "∞" if math.isinf(w.d) else f"{w.d:.2f}"
         n = "" if len(self.pairs) == 1 else f"weakest of {len(self.pairs)} pairs: {w.a} vs {w.b}, "
-        return f"{n}Δ = {w.diff:+.3g}, d = {d}, t = {w.t:.2f}, p = {_p(w.p)} (n = {w.n[0]}, {w.n[1]})"
+        if math.isnan(w.t):
+            return f"{n}Δ = {w.diff:+.3g}, no spread across seeds (n = {w.n[0]}, {w.n[1]}): the sign decides"
+        return f"{n}Δ = {w.diff:+.3g}, d = {w.d:.2f}, t = {w.t:.2f}, p = {_p(w.p)} (n = {w.n[0]}, {w.n[1]})"
 
 
 def _p(p: float) -> str:
@@ -127,18 +128,22 @@ def compare(x: np.ndarray, y: np.ndarray, op: str) -> tuple[float, float, float,
     sign = 1.0 if op == ">" else -1.0
     diff = sign * (x.mean() - y.mean())
     pooled = math.sqrt(((len(x) - 1) * x.var(ddof=1) + (len(y) - 1) * y.var(ddof=1)) / (len(x) + len(y) - 2))
-    if pooled == 0:  # deterministic metrics (parameter counts, FLOPs): the sign is the answer
+    if pooled <= 1e-9 * max(abs(x.mean()), abs(y.mean())):  # deterministic (params, FLOPs): the sign is the answer
+        diff = 0.0 if math.isclose(x.mean(), y.mean(), rel_tol=1e-9, abs_tol=0) else diff
         return diff, math.copysign(math.inf, diff) if diff else 0.0, math.nan, float(diff <= 0), float(diff >= 0)
     t, p = stats.ttest_ind(x, y, equal_var=False, alternative="greater" if op == ">" else "less")
     return diff, diff / pooled, sign * float(t), float(p), 1.0 - float(p)
 
 
-def judge(claim: Claim, runs: pd.DataFrame, alpha: float = ALPHA) -> Verdict:
-    """`runs`: one row per trial with a `config` column (the table row) and metric columns as MLflow logs them."""
+def judge(claim: Claim, runs: pd.DataFrame, alpha: float = ALPHA, names: dict[str, str] | None = None) -> Verdict:
+    """`runs`: one row per trial with a `config` column (the table row) and metric columns as MLflow logs them;
+    `names`: a claim's row name -> its `config` label (row_names), when they differ."""
     key = metric_key(claim.metric)
     if key not in runs or runs[key].isna().all():
         return Verdict(claim, INCONCLUSIVE, f"no trial logged {claim.metric}", [])
-    values = {r: runs.loc[runs["config"] == r, key].dropna().to_numpy(float) for g in claim.groups for r in g}
+    names = names or {}
+    values = {r: runs.loc[runs["config"] == names.get(r, r), key].dropna().to_numpy(float)
+              for g in claim.groups for r in g}
     missing = [r for r, v in values.items() if len(v) == 0]
     if missing:
         return Verdict(claim, INCONCLUSIVE, f"no trial of {', '.join(missing)} logged {claim.metric}", [])
@@ -159,9 +164,4 @@ def judge(claim: Claim, runs: pd.DataFrame, alpha: float = ALPHA) -> Verdict:
 def judge_report(report: dict, runs: pd.DataFrame, alpha: float = ALPHA) -> list[Verdict]:
     """Every claim of a sweep's report block (as logged), against its trials (`config` names each row)."""
     names = row_names(list(dict.fromkeys(runs["config"]))) if "config" in runs else {}
-    out = []
-    for text in report.get("claims") or []:
-        claim = parse(text)
-        groups = tuple(tuple(names.get(r, r) for r in g) for g in claim.groups)
-        out.append(judge(dataclasses.replace(claim, groups=groups), runs, alpha))
-    return out
+    return [judge(parse(text), runs, alpha, names) for text in report.get("claims") or []]
