@@ -12,6 +12,7 @@ from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
 from zoo.data.errors import DataError, log
+from zoo.data.remote import is_uri, localize
 from zoo.data.store import EpisodeStore, StoreWriter, clean_temp, is_store, open_store
 
 GENERATORS = ("shapes", "pusht")
@@ -204,9 +205,12 @@ def build_locked(out: Path, build: Callable[[Path], EpisodeStore], verify: bool)
 
 def resolve_store(cfg: DataConfig, root: Path) -> EpisodeStore:
     cache = Path(cfg.cache_dir) if cfg.cache_dir else Path(root) / ".cache" / "data"
+    if cfg.source == "store" and not cfg.path:
+        raise DataError("data.source=store needs data.path (a directory made by `zoo data make`)")
+    if is_uri(cfg.path):  # a folder on another filesystem: this node's copy stands in for it
+        local = localize(cfg.path, cache, store=cfg.source in ("store", *GENERATORS))
+        cfg = dataclasses.replace(cfg, path=str(local))
     if cfg.source == "store":
-        if not cfg.path:
-            raise DataError("data.source=store needs data.path (a directory made by `zoo data make`)")
         return open_store(Path(cfg.path), verify=cfg.verify)
     if cfg.source in GENERATORS:
         params = generator(cfg)[0]
