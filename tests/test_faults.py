@@ -13,7 +13,7 @@ import yaml
 
 from zoo import checkpoint
 from zoo.checkpoint import CheckpointError
-from zoo.faults import POINTS
+from zoo.faults import POINTS, WORKER_POINTS
 
 
 def _history_ok(client, run) -> None:
@@ -54,10 +54,15 @@ def test_kill_at_a_fault_point_then_resume_loses_and_doubles_nothing(point, tmp_
             os.killpg(driver.pid, signal.SIGKILL)  # whatever the dead driver left running (Ray's processes)
         except ProcessLookupError:
             pass
-    assert code == -signal.SIGKILL, f"{point} was not reached:\n" + (tmp_path / "killed.log").read_text()[-3000:]
-    resumed = subprocess.run(cmd + ["--resume"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
-                             check=False)
-    assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-3000:]
+    log = (tmp_path / "killed.log").read_text()[-3000:]
+    assert (tmp_path / ".cache" / "faults" / point).exists(), f"{point} was not reached:\n{log}"
+    if point in WORKER_POINTS:  # a worker died: Ray retried the pretrain task, Tune the trial, and the sweep went on
+        assert code == 0, log
+    else:  # the driver died: --resume continues
+        assert code == -signal.SIGKILL, log
+        resumed = subprocess.run(cmd + ["--resume"], cwd=tmp_path, env=env, capture_output=True, text=True,
+                                 timeout=300, check=False)
+        assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-3000:]
     client, runs = _all_runs(uri)
     roles = sorted(r.data.tags.get("zoo.role") for r in runs)
     assert roles == ["parent", "pretrain", "trial", "trial", "trial", "trial"], roles

@@ -141,6 +141,12 @@ class MlflowSweepCallback(Callback):
         where = getattr(trial, "error_file", None)
         print(f"[sweep] trial {self.name_of(trial.config)} failed: {message}" + (f" (traceback: {where})" if where else ""),
               flush=True)
+        try:
+            frames = last_frames(Path(where).read_text()) if where else []
+        except OSError:
+            frames = []
+        for line in frames:
+            print(f"    {line}", flush=True)
         self._progress(trials)
 
     def _log_checkpoint(self, run_id: str, trial) -> None:
@@ -187,3 +193,15 @@ def _error_text(trial) -> str:
         text = ""
     lines = [line for line in text.strip().splitlines() if line.strip()]
     return lines[-1] if lines else "trial failed (no error file)"
+
+
+def last_frames(text: str, frames: int = 3) -> list[str]:
+    """The innermost `frames` frames of a Python traceback (file:line in function, and its source line)."""
+    lines = text.splitlines()
+    starts = [i for i, line in enumerate(lines) if line.lstrip().startswith('File "')]
+    out = []
+    for i in starts[-frames:]:
+        out.append(lines[i].strip())
+        if i + 1 < len(lines) and not lines[i + 1].lstrip().startswith(("File \"", "Traceback")):
+            out.append("    " + lines[i + 1].strip())
+    return out

@@ -34,7 +34,7 @@ class TuneReporter:
         self.latest: dict[str, float] = {}  # carried across reports: schedulers read their metric from every one
         self.figures: dict[str, bytes] = {}
         self.texts: dict[str, str] = {}
-        self.tags: dict[str, str] = {}
+        self.tags: dict[str, str] = {"zoo.node_ip": node_ip()}
 
     def start(self, cfg, run_name, run_id=None):
         return run_id
@@ -58,6 +58,7 @@ class TuneReporter:
         from ray import tune
 
         self._report(step, checkpoint=tune.Checkpoint.from_directory(str(path)))
+        fault("trial_after_checkpoint")
 
     def finish(self, status: str = "FINISHED", message: str | None = None) -> None:
         if status == "FINISHED":
@@ -75,6 +76,13 @@ class TuneReporter:
             result["zoo_texts"] = dict(self.texts)
         self.history = []
         tune.report(result, checkpoint=checkpoint)
+
+
+def node_ip() -> str:
+    """The Ray node this process runs on (tagged on each run: where it trained)."""
+    import ray
+
+    return ray.util.get_node_ip_address()
 
 
 def trial_fn(config: dict) -> None:
@@ -98,47 +106,109 @@ def trial_fn(config: dict) -> None:
         train(cfg, TuneReporter(), resume=Path(restored) if restored else True, progress=False)
 
 
-def _pretrain(spec: SweepSpec, parent_id: str, uri: str) -> list[str]:
-    """Train the shared stage once per resolved config (cached), return the overrides every trial adds."""
-    from zoo.tracking import MlflowTracker
-    from zoo.train import run_key, train
+def _pretrain(spec: SweepSpec, parent_id: str, uri: str, resources: dict, device: str, slots: int) -> list[str]:
+    """Train the shared stage once per resolved config, return the overrides every trial adds.
+
+    It runs as a Ray task with the resources of the `slots` trials it holds up (one GPU when the cluster has GPUs),
+    on whichever node Ray picks; it logs
+    its own child run and checkpoint artifact, and is cached in the store: a FINISHED pretrain run with the same
+    config key is reused. Trials fetch its checkpoint by run id, so no node needs another's disk."""
+    import ray
+
+    from zoo.train import run_key
 
     cfg = load_config(base_overrides(spec) + spec.pretrain.overrides)
-    run_dir = cache_dir("pretrain", f"{run_key(cfg)}-{cfg.train.steps}steps")  # the key leaves steps out for --resume
-    done = run_dir / "done.json"
-    if not done.exists():
-        print(f"[sweep] pretraining {cfg.preset} once (cached in {run_dir})", flush=True)
-        cfg.train.run_dir = str(run_dir)
-        result = train(cfg, _ChildTracker(MlflowTracker(uri, cfg.tracking.experiment), parent_id, spec.name),
-                       resume=True)
-        done.write_text(json.dumps({"step": int(cfg.train.steps), "run_id": result.run_id, "uri": uri}))
+    key = f"{run_key(cfg)}-{cfg.train.steps}steps"  # run_key leaves steps out (for --resume)
+    run_id = cached_pretrain(uri, key)
+    if run_id:
+        print(f"[sweep] reusing the pretrained stage: run {run_id}", flush=True)
     else:
-        print(f"[sweep] reusing pretrained stage {run_dir}", flush=True)
-    stored = json.loads(done.read_text())
+        print(f"[sweep] pretraining {cfg.preset} once, as a Ray task on {device}", flush=True)
+        # a killed task (a preempted node) is retried as trials are; it resumes from its node's last checkpoint
+        cpus = min(resources["cpu"] * slots, max(1.0, max(n.get("CPU", 0) for n in _alive_nodes())))
+        gpus = min(1.0, resources["gpu"] * slots)
+        task = ray.remote(num_cpus=cpus, num_gpus=gpus, max_retries=spec.max_failures,
+                          retry_exceptions=False)(pretrain_task)
+        job = {"overrides": base_overrides(spec) + list(spec.pretrain.overrides), "parent_id": parent_id,
+               "sweep": spec.name, "uri": uri, "home": str(state_root()), "key": key, "device": device,
+               "threads": max(1, int(cpus))}
+        try:
+            run_id = ray.get(task.remote(job))
+        except ray.exceptions.RayError as err:
+            cause = getattr(err, "cause", None) or err
+            raise ConfigError(f"the pretrain stage failed: {str(cause).strip().splitlines()[-1]}; its run is a "
+                              f"child of {parent_id} (zoo ui), `zoo sweep {spec.name} --resume` continues it") from None
     parts = list(spec.pretrain.freeze)  # loaded from the pretrained checkpoint and kept fixed in every trial
-    # A trial fetches the checkpoint by run id (its run dir when on this machine, else the store's artifact), so a
-    # worker node needs no shared disk; a cache from the same store is reused.
-    source = f"runs:/{stored['run_id']}" if stored.get("run_id") and stored.get("uri") == uri else str(run_dir)
-    return [f"train.init_from={source}", f"tracking.uri='{uri}'", f"train.init_parts=[{','.join(parts)}]",
+    return [f"train.init_from=runs:/{run_id}", f"tracking.uri='{uri}'", f"train.init_parts=[{','.join(parts)}]",
             f"train.freeze=[{','.join(parts)}]"]
 
 
-class _ChildTracker:
-    """An MlflowTracker whose run is a child of the sweep's parent run."""
+def _alive_nodes() -> list[dict]:
+    """Each live node's total resources: a task asking for more CPUs than any one node has would wait forever."""
+    import ray
 
-    def __init__(self, tracker, parent_id: str, sweep: str):
-        self.tracker, self.parent_id, self.sweep = tracker, parent_id, sweep
+    return [n["Resources"] for n in ray.nodes() if n.get("Alive")]
+
+
+def cached_pretrain(uri: str, key: str) -> str | None:
+    """A FINISHED pretrain run with this config key and its checkpoint artifact, from any earlier sweep."""
+    import mlflow
+
+    from zoo.tracking import CHECKPOINT_ARTIFACT
+
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    experiments = [e.experiment_id for e in client.search_experiments()]
+    for run in client.search_runs(experiments, f"tags.`zoo.pretrain_key` = '{key}' and attributes.status = 'FINISHED'",
+                                  order_by=["attributes.start_time DESC"]):
+        if client.list_artifacts(run.info.run_id, CHECKPOINT_ARTIFACT):
+            return run.info.run_id
+    return None
+
+
+def pretrain_task(job: dict) -> str:
+    """The pretrain stage in a Ray worker: train into this node's cache, log to the store; -> its run id."""
+    import torch
+
+    from zoo.tracking import MlflowTracker
+    from zoo.train import train
+
+    torch.set_num_threads(job["threads"])
+    os.environ.setdefault("ZOO_HOME", job["home"])  # as in trial_fn: the node's own state root when it set one
+    cfg = load_config(job["overrides"] + [f"device={job['device']}"])
+    cfg.train.run_dir = str(cache_dir("pretrain", job["key"]))
+    tracker = _ChildTracker(MlflowTracker(job["uri"], cfg.tracking.experiment), job["parent_id"], job["sweep"],
+                            job["key"])
+    return train(cfg, tracker, resume=True, progress=False).run_id
+
+
+class _ChildTracker:
+    """An MlflowTracker whose run is the pretrain child of the sweep's parent run."""
+
+    def __init__(self, tracker, parent_id: str, sweep: str, key: str):
+        self.tracker, self.parent_id, self.sweep, self.key = tracker, parent_id, sweep, key
 
     def start(self, cfg, run_name, run_id=None):
-        tags = {"mlflow.parentRunId": self.parent_id, "zoo.sweep": self.sweep, "zoo.role": "pretrain"}
+        tags = {"mlflow.parentRunId": self.parent_id, "zoo.sweep": self.sweep, "zoo.role": "pretrain",
+                "zoo.pretrain_key": self.key}
+        if run_id is not None and not self._ours(run_id):  # the node's cache holds a run of another sweep or store
+            run_id = None
         if run_id is None:  # killed before it stored its id: the parent's one pretrain run, found by its tags
             found = self.tracker.client.search_runs(
                 [self.tracker.experiment_id],
                 f"tags.`mlflow.parentRunId` = '{self.parent_id}' and tags.`zoo.role` = 'pretrain'", max_results=1)
             run_id = found[0].info.run_id if found else None
         run_id = self.tracker.start(cfg, "pretrain", run_id, tags=tags)  # tagged from its first moment
+        self.tracker.tag("zoo.node_ip", node_ip())
         fault("pretrain_before_checkpoint")
         return run_id
+
+    def _ours(self, run_id: str) -> bool:
+        from mlflow.exceptions import MlflowException
+
+        try:
+            return self.tracker.client.get_run(run_id).data.tags.get("mlflow.parentRunId") == self.parent_id
+        except MlflowException:
+            return False
 
     def __getattr__(self, name):
         return getattr(self.tracker, name)
@@ -285,7 +355,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             state_file.write_text(json.dumps({"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri,
                                               "storage": storage}))
         client.update_run(parent_id, status="RUNNING")
-        extra = _pretrain(spec, parent_id, uri) if spec.pretrain else []
+        extra = _pretrain(spec, parent_id, uri, resources, device, concurrency) if spec.pretrain else []
         trainable = tune.with_resources(trial_fn, resources)
         name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
         if resume and tune.Tuner.can_restore(exp_dir):
