@@ -88,7 +88,7 @@ def check_cluster(tmp_path, short, homes, address, url, base, logs):
     procs = []
     try:
         procs.append(start([str(BIN / "ray"), "start", "--head", "--block", f"--port={address.rsplit(':', 1)[1]}",
-                            "--node-ip-address=127.0.0.1", "--num-cpus=1", "--include-dashboard=false",
+                            "--node-ip-address=127.0.0.1", "--num-cpus=0", "--include-dashboard=false",
                             f"--temp-dir={short}"], {**base, "ZOO_HOME": str(homes["head"])}, logs["head"]))
         wait_for(lambda: ray_nodes(address, base) >= 1, "the Ray head", [logs["head"]])
         # The worker node: its own state root, and the fault that kills the first trial reaching a checkpoint on it.
@@ -103,9 +103,9 @@ def check_cluster(tmp_path, short, homes, address, url, base, logs):
         sweep.write_text(yaml.safe_dump({
             "name": "t_cluster",
             "base": {"preset": "act_lam", "scale": "tiny", "overrides": ["eval.metrics=[probe]", *FEW]},
-            # 2 CPUs: only the worker node fits the pretrain stage
+            # the head node has no CPUs for work (as a GPU cluster's head often has none): all runs go to the worker
             "pretrain": {"overrides": ["eval.metrics=[probe]", *FEW], "freeze": ["adapter", "idm"]},
-            "grid": {"fdm": ["add", "at"], "seed": [0, 1]}, "max_concurrent": 3, "max_failures": 1}))
+            "grid": {"fdm": ["add", "at"], "seed": [0, 1]}, "max_concurrent": 2, "max_failures": 1}))
         started = time.time()
         driver = subprocess.run([str(BIN / "zoo"), "sweep", str(sweep), "--tracking-uri", url,
                                  "--storage-path", str(tmp_path / "shared-storage")],  # no --address: RAY_ADDRESS
@@ -117,7 +117,7 @@ def check_cluster(tmp_path, short, homes, address, url, base, logs):
         for proc in reversed(procs):  # everything this test started, by process group
             stop(proc)
 
-    assert (homes["worker"] / ".cache" / "faults" / "trial_after_checkpoint").exists(), "no trial was killed"
+    assert (homes["worker"] / ".cache" / "faults" / "trial_after_checkpoint").exists(), driver.stdout[-3000:]
     # Nothing of the cluster is left on this machine's disks: the model must come from the server.
     shutil.rmtree(short, ignore_errors=True)
     shutil.rmtree(homes["worker"])
@@ -130,8 +130,7 @@ def check_cluster(tmp_path, short, homes, address, url, base, logs):
         by_role.setdefault(run.data.tags.get("zoo.role"), []).append(run)
     assert sorted((k, len(v)) for k, v in by_role.items()) == [("parent", 1), ("pretrain", 1), ("trial", 4)]
     where = {r.info.run_name: r.data.tags.get("zoo.node_ip") for r in by_role["pretrain"] + by_role["trial"]}
-    assert where["pretrain"] == "127.0.0.2", where
-    assert "127.0.0.2" in [where[r.info.run_name] for r in by_role["trial"]], where
+    assert set(where.values()) == {"127.0.0.2"}, where
     for run in by_role["pretrain"] + by_role["trial"]:
         assert run.info.status == "FINISHED" and "zoo.error" not in run.data.tags, run.info.run_name
         assert client.list_artifacts(run.info.run_id, "checkpoint"), run.info.run_name

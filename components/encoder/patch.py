@@ -27,14 +27,18 @@ class PatchEncoder(nn.Module):
         self.image_size = dims.grid * cfg.patch_size
         pixels = 3 * cfg.patch_size**2
         gen = torch.Generator().manual_seed(cfg.seed)
-        # Orthogonal columns keep distances between patches (up to the truncated dims), unlike plain Gaussian.
-        basis, _ = torch.linalg.qr(torch.randn(max(pixels, dims.feat), max(pixels, dims.feat), generator=gen))
-        scale = (max(pixels, dims.feat) / dims.feat) ** 0.5
-        self.register_buffer("proj", basis[:pixels, : dims.feat].contiguous() * scale, persistent=False)
+        # Orthogonal columns keep distances between patches (up to the truncated dims), unlike plain Gaussian. In
+        # float64, rounded to float32: a float32 QR depends on the thread count, so two processes (a worker node and
+        # `zoo eval` elsewhere) would build slightly different encoders and cache different features under one key.
+        n = max(pixels, dims.feat)
+        basis, _ = torch.linalg.qr(torch.randn(n, n, generator=gen, dtype=torch.float64))
+        proj = basis[:pixels, : dims.feat] * (n / dims.feat) ** 0.5
+        self.register_buffer("proj", proj.float().contiguous(), persistent=False)
         self.requires_grad_(False)
 
     def cache_key(self) -> str:
-        spec = {"encoder": "patch", **dataclasses.asdict(self.cfg), "feat": self.dims.feat, "grid": self.dims.grid}
+        spec = {"encoder": "patch", **dataclasses.asdict(self.cfg), "feat": self.dims.feat, "grid": self.dims.grid,
+                "basis": "float64 qr"}
         return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
     @torch.no_grad()

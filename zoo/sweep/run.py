@@ -79,10 +79,12 @@ class TuneReporter:
 
 
 def node_ip() -> str:
-    """The Ray node this process runs on (tagged on each run: where it trained)."""
+    """The address of the Ray node this worker runs on (tagged on each run: where it trained). Not
+    ray.util.get_node_ip_address(): in a worker that is the host's outward address, whatever --node-ip-address says."""
     import ray
 
-    return ray.util.get_node_ip_address()
+    node = ray.get_runtime_context().get_node_id()
+    return next((n["NodeManagerAddress"] for n in ray.nodes() if n["NodeID"] == node), ray.util.get_node_ip_address())
 
 
 def trial_fn(config: dict) -> None:
