@@ -120,6 +120,15 @@ CASES = [
     ("ui port negative", ["ui", "--port", "-1"], None, "port '-1'"),
     ("ui port in use", ["ui", "--port", "{port}"], None, "is in use"),
     ("unknown command", ["trian"], None, "invalid choice: 'trian'"),
+    # clusters: a tracking server that does not answer, a storage folder that cannot be written, data behind a URI
+    ("server down train", TRAIN + ["--tracking-uri", "http://127.0.0.1:{dead}"], None, "does not answer"),
+    ("server down sweep", ["sweep", S, "--tracking-uri", "http://127.0.0.1:{dead}"], sweep_file(), "does not answer"),
+    ("server down table", ["table", "x", "--tracking-uri", "http://127.0.0.1:{dead}"], None, "does not answer"),
+    ("storage unwritable", ["sweep", S, "--storage-path", "/proc/zoo"], sweep_file(), "--storage-path /proc/zoo"),
+    ("data uri missing", TRAIN + ["data=episodes", "data.source=store", "data.path=memory:///no/store"], None,
+     "data.path=memory:///no/store: no such folder"),
+    ("data uri protocol", TRAIN + ["data=episodes", "data.source=store", "data.path=nosuch://b/store"], None,
+     "install the fsspec package"),
 ]
 
 
@@ -139,7 +148,11 @@ def test_bad_input_is_one_line_and_leaves_nothing(argv, content, expected, tmp_p
     elif content is not None:
         (tmp_path / "s.yaml").write_bytes(content if isinstance(content, bytes) else content.encode())
     before = set(tmp_path.rglob("*"))
-    fill = lambda text: text.replace("{tmp}", str(tmp_path)).replace("{port}", str(busy.getsockname()[1]))
+    with socket.socket() as closed:  # a port nothing listens on
+        closed.bind(("127.0.0.1", 0))
+        dead = closed.getsockname()[1]
+    fill = lambda text: (text.replace("{tmp}", str(tmp_path)).replace("{port}", str(busy.getsockname()[1]))
+                         .replace("{dead}", str(dead)))
     expected = fill(expected)
     try:
         code = main([fill(a) for a in argv])

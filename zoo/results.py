@@ -19,7 +19,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest
 from zoo.sweep.spec import sweep_names
-from zoo.tracking import resolve_uri
+from zoo.tracking import check_server, resolve_uri
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # no tqdm bars per downloaded file
 RUN_ID = re.compile(r"^[0-9a-f]{32}$")
@@ -104,6 +104,7 @@ def open_sweep(target: str, tracking_uri: str | None = None) -> SweepRuns:
     import mlflow
 
     uri = resolve_uri(tracking_uri)
+    check_server(uri)
     client = mlflow.MlflowClient(tracking_uri=uri)
     if RUN_ID.match(target):
         try:

@@ -54,6 +54,25 @@ def experiment_name(configured: str | None = None) -> str:
     return os.environ.get("MLFLOW_EXPERIMENT_NAME") or configured or EXPERIMENT
 
 
+def check_server(uri: str, timeout: float = 5.0) -> None:
+    """An http(s) tracking server must answer now: MLflow's own client retries for minutes before it says so."""
+    import urllib.error
+    import urllib.request
+
+    from registry import ConfigError
+
+    if not uri.startswith(("http://", "https://")):
+        return
+    try:
+        urllib.request.urlopen(f"{uri.rstrip('/')}/health", timeout=timeout).close()
+    except urllib.error.HTTPError:  # it answered (a proxy or an older server without /health): reachable
+        return
+    except (urllib.error.URLError, OSError) as err:
+        reason = getattr(err, "reason", err)
+        raise ConfigError(f"the MLflow tracking server {uri} does not answer ({reason}); start it (`mlflow server "
+                          "...`) or fix --tracking-uri / MLFLOW_TRACKING_URI") from None
+
+
 def init_store(uri: str, experiment: str | None = None) -> str:
     """Create the store and experiment once, under a file lock (concurrent migrations of a new SQLite file race).
     A new SQLite store is built under a temporary name and renamed into place, so a kill during MLflow's migrations
@@ -67,6 +86,7 @@ def init_store(uri: str, experiment: str | None = None) -> str:
 
     for name in ("mlflow.store.db.utils", "alembic"):  # "Creating initial MLflow database tables..." is noise
         logging.getLogger(name).setLevel(logging.WARNING)
+    check_server(uri)
     experiment = experiment_name(experiment)
     lock = None
     if uri.startswith("sqlite:///"):
@@ -270,6 +290,7 @@ def fetch_checkpoint(run_id: str, uri: str | None) -> Path:
     from zoo import cache_dir, checkpoint
 
     uri = resolve_uri(uri)
+    check_server(uri)
     client = mlflow.MlflowClient(tracking_uri=uri)
     try:
         run = client.get_run(run_id)
