@@ -77,7 +77,7 @@ REPORT = {"table": "utilization", "metrics": ["util/U@15"],
           "claims": ["at > adaln on util/U@15", "at > add on util/U@15"]}
 
 
-def test_table_shows_the_paper_column_and_verdicts(fake_sweep, capsys):
+def test_table_and_report_show_the_paper_column_and_verdicts(fake_sweep, capsys, tmp_path):
     uri, _, _ = fake_sweep("claimed", TRIALS, REPORT)
     assert zoo(["table", "claimed", "--tracking-uri", uri]) == 0
     out = capsys.readouterr().out
@@ -85,6 +85,10 @@ def test_table_shows_the_paper_column_and_verdicts(fake_sweep, capsys):
     assert "| at | 41.000 ± 1.000 | 46.3 |" in out and "| add | **42.000 ± 1.000** | – |" in out
     assert "| at > adaln on util/U@15 | **holds** | Δ = +10, d = 10.00" in out
     assert "| at > add on util/U@15 | **inconclusive** |" in out
+    page = tmp_path / "claimed.html"
+    assert zoo(["report", "claimed", "--tracking-uri", uri, "--out", str(page)]) == 0
+    assert "<th>util/U@15 (paper)</th>" in page.read_text() and "<b>holds</b>" in page.read_text()
+    assert "claim at > adaln on util/U@15: holds (Δ = +10" in capsys.readouterr().out
 
 
 def test_zoo_results_writes_every_sweep_and_logs_a_copy(fake_sweep, tmp_path, capsys):

@@ -86,7 +86,8 @@ def test_sections_say_what_is_missing(fake_sweep, tmp_path):
     out = tmp_path / "bare.html"
     assert zoo(["report", "bare", "--tracking-uri", uri, "--out", str(out)]) == 0
     page = out.read_text()
-    assert page.count('class="missing"') == 5 and "Add spectrum to eval.metrics" in page
+    assert page.count('class="missing"') == 6 and "Add spectrum to eval.metrics" in page
+    assert "This sweep states no claims" in page
     assert "Not enough data to test the paper's claim" not in page  # no pairs at all: the missing note says why
 
 
