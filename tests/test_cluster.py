@@ -2,6 +2,7 @@
 killed once on the worker; then its model is reloaded from the server alone, from a third state root."""
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -61,6 +62,8 @@ def test_sweep_on_two_nodes_and_a_server_then_eval_from_a_fresh_root(tmp_path):
     ray_port, mlflow_port = free_port(), free_port()
     address, url = f"127.0.0.1:{ray_port}", f"http://127.0.0.1:{mlflow_port}"
     base = {k: v for k, v in os.environ.items() if not k.startswith(("RAY_", "ZOO_", "MLFLOW_"))}
+    # Token auth with a token of our own, so the nodes and the driver agree on a fresh machine too.
+    base.update(RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(32))
     logs = {name: tmp_path / f"{name}.log" for name in ("mlflow", "head", "worker")}
     server = start([str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(mlflow_port),
                     "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",

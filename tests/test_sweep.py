@@ -81,6 +81,8 @@ def test_a_failed_trial_does_not_stop_the_others(tmp_path, capsys):
     assert "train.lr=1e+30" in err and "Traceback" not in out + err  # one line per failed trial, and its error file
     line = next(x for x in out.splitlines() if x.startswith("[sweep] trial train.lr=1e+30 failed"))
     assert "TrainingDiverged" in line or "loss is" in line
+    frames = out[out.index(line):].splitlines()[1:4]  # then the innermost frames of its traceback
+    assert frames and all(f.startswith("    ") for f in frames) and 'File "' in frames[0], frames
 
 
 @pytest.mark.parametrize("spec,message", [
