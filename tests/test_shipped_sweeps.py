@@ -37,6 +37,9 @@ def _cut(body: dict) -> dict:
     body.setdefault("base", {})["overrides"] = list(body["base"].get("overrides", [])) + FEW_STEPS
     if body.get("pretrain"):
         body["pretrain"]["overrides"] = list(body["pretrain"].get("overrides", [])) + FEW_STEPS
+    # the paper's rows and claims name rows the cut grid no longer has (the dry run above checks them in full)
+    body.get("report", {}).pop("paper", None)
+    body.get("report", {}).pop("claims", None)
     return body
 
 

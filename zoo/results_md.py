@@ -64,6 +64,8 @@ def run_facts(sweep: SweepRuns, name: str) -> list[str]:
         + (f"seeds per row: {seeds.min()}" + (f"–{seeds.max()}" if seeds.max() != seeds.min() else "")
            if seeds is not None else "no trials"),
     ]
+    if sweep.parent.data.tags.get("zoo.error"):
+        facts.append(f"Not complete: {sweep.parent.data.tags['zoo.error']}")
     now = spec_hash(load(name))
     logged = sweep.parent.data.tags.get("zoo.spec_hash")
     if logged and logged != now:

@@ -27,18 +27,22 @@ class PatchEncoder(nn.Module):
         self.image_size = dims.grid * cfg.patch_size
         pixels = 3 * cfg.patch_size**2
         gen = torch.Generator().manual_seed(cfg.seed)
-        # Orthogonal columns keep distances between patches (up to the truncated dims), unlike plain Gaussian. In
-        # float64, rounded to float32: a float32 QR depends on the thread count, so two processes (a worker node and
-        # `zoo eval` elsewhere) would build slightly different encoders and cache different features under one key.
+        # Orthogonal columns keep distances between patches (up to the truncated dims), unlike plain Gaussian. On one
+        # thread: a multi-threaded QR sums in another order, so two processes (a worker node and `zoo eval` elsewhere)
+        # would build slightly different encoders and cache different features under one key.
         n = max(pixels, dims.feat)
-        basis, _ = torch.linalg.qr(torch.randn(n, n, generator=gen, dtype=torch.float64))
-        proj = basis[:pixels, : dims.feat] * (n / dims.feat) ** 0.5
-        self.register_buffer("proj", proj.float().contiguous(), persistent=False)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            basis, _ = torch.linalg.qr(torch.randn(n, n, generator=gen))
+        finally:
+            torch.set_num_threads(threads)
+        self.register_buffer("proj", basis[:pixels, : dims.feat].contiguous() * (n / dims.feat) ** 0.5,
+                             persistent=False)
         self.requires_grad_(False)
 
     def cache_key(self) -> str:
-        spec = {"encoder": "patch", **dataclasses.asdict(self.cfg), "feat": self.dims.feat, "grid": self.dims.grid,
-                "basis": "float64 qr"}
+        spec = {"encoder": "patch", **dataclasses.asdict(self.cfg), "feat": self.dims.feat, "grid": self.dims.grid}
         return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
     @torch.no_grad()
