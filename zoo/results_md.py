@@ -55,14 +55,15 @@ def run_facts(sweep: SweepRuns, name: str) -> list[str]:
     wall = _minutes(info.end_time - info.start_time) if info.end_time else "still running"
     commit = _tag(sweep, "mlflow.source.git.commit") or "unknown"
     base = sweep.spec.get("base") or {}
-    seeds = sweep.runs.groupby("config").size() if len(sweep.runs) else None
+    done = sweep.runs[sweep.runs["status"] == "FINISHED"]
+    seeds = done.groupby("config").size() if len(done) else None
     facts = [
         f"Reproduce: `{sweep.parent.data.tags.get('zoo.command', f'zoo sweep {name}')}`",
         (f"Run: parent `{sweep.parent_id}`, {info.status.lower()}, {finished} of {len(sweep.runs)} trials finished, "
         f"started {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime(info.start_time / 1000))}, wall time {wall}"),
         f"Commit `{commit[:12]}`, scale `{base.get('scale', '?')}`, data `{base.get('data', '?')}`, "
-        + (f"seeds per row: {seeds.min()}" + (f"–{seeds.max()}" if seeds.max() != seeds.min() else "")
-           if seeds is not None else "no trials"),
+        + (f"finished seeds per row: {seeds.min()}" + (f"–{seeds.max()}" if seeds.max() != seeds.min() else "")
+           if seeds is not None else "no finished trials"),
     ]
     if sweep.parent.data.tags.get("zoo.error"):
         facts.append(f"Not complete: {sweep.parent.data.tags['zoo.error']}")
