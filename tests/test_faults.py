@@ -76,7 +76,13 @@ def test_ctrl_c_then_resume_is_one_run_each_step_once(tmp_path):
     cmd = [sys.executable, "-m", "zoo.cli", "train", "scale=tiny", "train.steps=400", "train.val_every=20",
            "train.ckpt_every=20", "eval.metrics=[util]", "--tracking-uri", uri]
     env = {**os.environ, "ZOO_HOME": str(tmp_path)}
-    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # The child must see SIGINT as a terminal's Ctrl-C delivers it, even when this test runs in the background,
+    # which ignores SIGINT: a handled signal is reset to its default at exec, an ignored one stays ignored.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     deadline = time.time() + 120
     while not list((tmp_path / ".cache" / "runs").glob("*/step-0000040")):
         assert time.time() < deadline and proc.poll() is None, "no checkpoint in time"
