@@ -49,7 +49,8 @@ def _minutes(ms: int) -> str:
     return f"{ms / 60000:.1f} min"
 
 
-def run_facts(sweep: SweepRuns, name: str) -> list[str]:
+def run_facts(sweep: SweepRuns, name: str, spec) -> list[str]:
+    """`spec`: the sweep file as it is now (load(name)), to tell whether it changed since the run."""
     info = sweep.parent.info
     finished = int((sweep.runs["status"] == "FINISHED").sum())
     wall = _minutes(info.end_time - info.start_time) if info.end_time else "still running"
@@ -67,7 +68,7 @@ def run_facts(sweep: SweepRuns, name: str) -> list[str]:
     ]
     if sweep.parent.data.tags.get("zoo.error"):
         facts.append(f"Not complete: {sweep.parent.data.tags['zoo.error']}")
-    now = spec_hash(load(name))
+    now = spec_hash(spec)
     logged = sweep.parent.data.tags.get("zoo.spec_hash")
     if logged and logged != now:
         facts.append(f"The sweep file changed after this run (spec hash {logged} then, {now} now): the run's own "
@@ -111,7 +112,8 @@ def section(name: str, uri: str) -> Section:
     counts = {v: sum(x.verdict == v for x in verdicts) for v in (HOLDS, FAILS, INCONCLUSIVE)}
     paper = sweep.report.get("paper") or {}
     table = sweep.report.get("table")
-    parts = [f'<a id="{name}"></a>\n\n## {name}' + (f": {table}" if table else ""), spec.description, "\n".join(f"- {f}" for f in run_facts(sweep, name))]
+    facts = "\n".join(f"- {f}" for f in run_facts(sweep, name, spec))
+    parts = [f'<a id="{name}"></a>\n\n## {name}' + (f": {table}" if table else ""), spec.description, facts]
     if sweep.report.get("note"):
         parts.append(f"Setting: {sweep.report['note']}")
     if paper.get("source"):
