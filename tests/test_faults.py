@@ -103,6 +103,53 @@ def test_ctrl_c_then_resume_is_one_run_each_step_once(tmp_path):
     assert len(client.get_metric_history(runs[0].info.run_id, "train/loss")) == 40  # every 10th of 400 steps, once
 
 
+@pytest.mark.slow
+def test_ctrl_c_of_a_sweep_is_killed_with_the_resume_command_then_resume_finishes_it(tmp_path):
+    sweep = tmp_path / "t_int.yaml"
+    sweep.write_text(yaml.safe_dump({
+        "name": "t_int", "base": {"preset": "act_lam", "scale": "tiny", "overrides": [
+            "eval.metrics=[util]", "train.steps=300", "train.val_every=20", "train.ckpt_every=20"]},
+        "grid": {"seed": [0, 1, 2]}, "max_concurrent": 2}))
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    cmd = [sys.executable, "-m", "zoo.cli", "sweep", str(sweep), "--tracking-uri", uri]
+    env = {**os.environ, "ZOO_HOME": str(tmp_path)}
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # see the train test above
+    try:  # its own process group, which Ctrl-C in a terminal signals as a whole (Ray's processes too)
+        driver = subprocess.Popen(cmd, cwd=tmp_path, env=env, start_new_session=True, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    try:
+        deadline = time.time() + 180
+        while True:  # until a trial has logged its first losses
+            assert time.time() < deadline and driver.poll() is None, "no trial logged in time"
+            if (tmp_path / "mlflow.db").exists() and any(
+                    "train/loss" in r.data.metrics for r in _all_runs(uri)[1]):
+                break
+            time.sleep(1)
+        os.killpg(driver.pid, signal.SIGINT)
+        _, err = driver.communicate(timeout=120)
+    finally:
+        try:
+            os.killpg(driver.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert driver.returncode == 130, err[-3000:]
+    assert err.strip().splitlines()[-1].startswith("zoo: interrupted (sweep); --resume"), err[-3000:]
+    client, runs = _all_runs(uri)
+    parent = next(r for r in runs if r.data.tags.get("zoo.role") == "parent")
+    assert parent.info.status == "KILLED"
+    assert "zoo sweep t_int --resume" in parent.data.tags["zoo.error"]
+    assert not [r for r in runs if r.info.status == "RUNNING"], [r.info.run_name for r in runs]
+    again = subprocess.run(cmd + ["--resume"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
+                           check=False)
+    assert again.returncode == 0, again.stdout[-2000:] + again.stderr[-3000:]
+    client, runs = _all_runs(uri)
+    assert sorted(r.data.tags.get("zoo.role") for r in runs) == ["parent", "trial", "trial", "trial"]
+    for run in runs:
+        _history_ok(client, run)
+
+
 # ---------------------------------------------------------------- checkpoints
 
 

@@ -13,7 +13,7 @@ from ray.tune import Callback
 
 from zoo.config import load_config
 from zoo.faults import fault
-from zoo.sweep.spec import trial_overrides, trials
+from zoo.sweep.spec import trial_count, trial_overrides
 from zoo.table import higher_is_better
 from zoo.tracking import (
     CHECKPOINT_ARTIFACT,
@@ -48,7 +48,7 @@ class MlflowSweepCallback(Callback):
         self.started = time.time()
         self.best: tuple[float, str] | None = None
         self.shown = None
-        self.total = spec.search.num_samples if spec.search else len(trials(spec))
+        self.total = trial_count(spec)
 
     def setup(self, **info):
         self.started = time.time()  # also on resume, where Tune restores this callback from its pickle

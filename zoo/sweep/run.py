@@ -19,6 +19,7 @@ from zoo.sweep.spec import (
     base_overrides,
     load_trials,
     spec_hash,
+    trial_count,
     trial_overrides,
     trial_steps,
     trials,
@@ -357,6 +358,8 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             state_file.write_text(json.dumps({"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri,
                                               "storage": storage}))
         client.update_run(parent_id, status="RUNNING")
+        if resume and client.get_run(parent_id).data.tags.get("zoo.error"):
+            client.delete_tag(parent_id, "zoo.error")  # the interruption it recorded is over
         extra = _pretrain(spec, parent_id, uri, resources, device, concurrency) if spec.pretrain else []
         trainable = tune.with_resources(trial_fn, resources)
         name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
@@ -373,8 +376,16 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
                                    checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
                                    # a retried trial (a preempted node) resumes from its checkpoint, same MLflow run
                                    failure_config=tune.FailureConfig(max_failures=spec.max_failures)))
-        with _one_line_trial_errors():
-            results = tuner.fit()
+        try:
+            with _one_line_trial_errors():
+                results = tuner.fit()  # Ctrl-C: Tune saves its state and returns with trials unfinished
+        except KeyboardInterrupt:  # a second Ctrl-C
+            _record_interruption(client, parent_id, spec, ended=None)
+            raise
+        ended = results.num_terminated + results.num_errors
+        if ended < trial_count(spec):
+            _record_interruption(client, parent_id, spec, ended)
+            raise KeyboardInterrupt
         failed = [(r.config and trial_name(r.config), r.error, Path(r.path) / "error.txt") for r in results if r.error]
         client.set_terminated(parent_id, status="FAILED" if failed else "FINISHED")
     finally:
@@ -396,6 +407,21 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             print(f"  {name}: {line}" + (f" (traceback: {where})" if where.exists() else ""), file=sys.stderr)
         return 1
     return 0
+
+
+def _record_interruption(client, parent_id: str, spec: SweepSpec, ended: int | None) -> None:
+    """An interrupted sweep is KILLED, parent and unfinished trials, with the command that continues it."""
+    from mlflow.entities import ViewType
+
+    children = client.search_runs([client.get_run(parent_id).info.experiment_id],
+                                  f"tags.`mlflow.parentRunId` = '{parent_id}' and attributes.status = 'RUNNING'",
+                                  run_view_type=ViewType.ACTIVE_ONLY, max_results=10000)
+    for child in children:
+        client.set_tag(child.info.run_id, "zoo.error", "interrupted with its sweep")
+        client.set_terminated(child.info.run_id, status="KILLED")
+    done = "" if ended is None else f" after {ended} of {trial_count(spec)} trials"
+    client.set_tag(parent_id, "zoo.error", f"interrupted{done}; `zoo sweep {spec.name} --resume` continues it")
+    client.set_terminated(parent_id, status="KILLED")
 
 
 @contextlib.contextmanager

@@ -163,6 +163,10 @@ def _value(v: Any) -> str:
     return json.dumps(v) if isinstance(v, (list, dict)) else str(v)
 
 
+def trial_count(spec: SweepSpec) -> int:
+    return spec.search.num_samples if spec.search else len(trials(spec))
+
+
 def trials(spec: SweepSpec) -> list[Trial]:
     """The grid's cartesian product (one trial when there is no grid); search trials are sampled by Optuna.
 
