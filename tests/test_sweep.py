@@ -167,3 +167,23 @@ def test_resume_after_the_driver_is_killed(tmp_path):
     for r in after:
         steps = [m.step for m in client.get_metric_history(r.info.run_id, "train/loss")]
         assert sorted(steps) == list(range(10, 61, 10)), (r.info.run_name, steps)  # each step once, none lost
+
+
+def test_the_eta_of_a_resumed_sweep_counts_only_the_trials_it_ended(tmp_path, capsys, monkeypatch):
+    from types import SimpleNamespace
+
+    from zoo.sweep.callback import MlflowSweepCallback
+
+    spec = load(str(_sweep(tmp_path, "t_eta", grid={"seed": list(range(10))})))
+    callback = MlflowSweepCallback("sqlite://", "0", "parent", spec, str)
+    clock = [1000.0]
+    monkeypatch.setattr("zoo.sweep.callback.time.time", lambda: clock[0])
+    callback.setup()
+    status = ["TERMINATED"] * 6 + ["RUNNING"] * 2 + ["PENDING"] * 2  # 6 ended before this session
+    callback._progress([SimpleNamespace(status=s) for s in status])
+    clock[0] += 120  # one more trial ends two minutes later: three are left, at two minutes each
+    status[6] = "TERMINATED"
+    callback._progress([SimpleNamespace(status=s) for s in status])
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0].endswith("ETA ?") and lines[1].startswith("[sweep] 7/10 done, 1 running"), lines
+    assert lines[1].endswith("ETA 6.0 min"), lines

@@ -48,10 +48,12 @@ class MlflowSweepCallback(Callback):
         self.started = time.time()
         self.best: tuple[float, str] | None = None
         self.shown = None
+        self.ended_before: int | None = None
         self.total = trial_count(spec)
 
     def setup(self, **info):
         self.started = time.time()  # also on resume, where Tune restores this callback from its pickle
+        self.ended_before = None  # trials a resumed sweep found ended: the ETA counts this session's pace only
         self.runs, self.logged = {}, {}  # a pickle may predate the last points logged: re-read them from the store
 
     def __getstate__(self):  # Tune pickles its run config; the client is rebuilt on demand
@@ -173,8 +175,10 @@ class MlflowSweepCallback(Callback):
         failed = sum(t.status == "ERROR" for t in trials)
         running = sum(t.status == "RUNNING" for t in trials)
         total = self.total
-        elapsed = time.time() - self.started
-        eta = f"{elapsed / (done + failed) * (total - done - failed) / 60:.1f} min" if done + failed else "?"
+        if self.ended_before is None:
+            self.ended_before = done + failed
+        elapsed, ended_now = time.time() - self.started, done + failed - self.ended_before
+        eta = f"{elapsed / ended_now * (total - done - failed) / 60:.1f} min" if ended_now else "?"
         best = f" | best {self._best_metric()} {self.best[0]:.4g} ({self.best[1]})" if self.best else ""
         state = (done, running, failed, best)
         if state != self.shown:
