@@ -108,6 +108,16 @@ def test_zoo_results_writes_every_sweep_and_logs_a_copy(fake_sweep, tmp_path, ca
     assert zoo(["results", "nope", "--tracking-uri", uri, "--out", str(out)]) == 2
 
 
+def test_zoo_results_gives_a_resumed_sweep_the_time_it_ran_not_its_pauses(fake_sweep, tmp_path):
+    uri, parent, _ = fake_sweep("fdm_conditioning", TRIALS, REPORT)
+    client = mlflow.MlflowClient(uri)
+    for step, minutes in enumerate([30.0, 12.5]):  # what `zoo sweep` and `--resume` log
+        client.log_metric(parent, "sweep/session_min", minutes, step=step)
+    out = tmp_path / "RESULTS.md"
+    assert zoo(["results", "fdm_conditioning", "--tracking-uri", uri, "--out", str(out)]) == 0
+    assert "wall time 42.5 min in 2 sessions" in out.read_text()
+
+
 @pytest.mark.parametrize("claim, problem", [
     ("fdm_at > adaln on util/U@1", "unknown row 'fdm_at'"),
     ("at > adaln on planning/success", "no trial logs 'planning/success'"),

@@ -146,6 +146,7 @@ def test_ctrl_c_of_a_sweep_is_killed_with_the_resume_command_then_resume_finishe
     assert again.returncode == 0, again.stdout[-2000:] + again.stderr[-3000:]
     client, runs = _all_runs(uri)
     assert sorted(r.data.tags.get("zoo.role") for r in runs) == ["parent", "trial", "trial", "trial"]
+    assert len(client.get_metric_history(parent.info.run_id, "sweep/session_min")) == 2  # its time, not its pause
     for run in runs:
         _history_ok(client, run)
 

@@ -20,7 +20,7 @@ from zoo.report import REC, mismatch
 from zoo.results import SweepRuns, open_sweep
 from zoo.sweep.spec import load, spec_hash, sweep_names
 from zoo.table import format_claims, sweep_table
-from zoo.tracking import init_store, resolve_uri
+from zoo.tracking import SESSION_METRIC, init_store, resolve_uri
 
 
 def paper_sweeps() -> list[str]:
@@ -54,6 +54,9 @@ def run_facts(sweep: SweepRuns, name: str, spec) -> list[str]:
     info = sweep.parent.info
     finished = int((sweep.runs["status"] == "FINISHED").sum())
     wall = _minutes(info.end_time - info.start_time) if info.end_time else "still running"
+    sessions = mlflow.MlflowClient(sweep.uri).get_metric_history(sweep.parent_id, SESSION_METRIC)
+    if len(sessions) > 1:  # resumed: the time it ran, not the pauses between
+        wall = f"{sum(m.value for m in sessions):.1f} min in {len(sessions)} sessions"
     commit = _tag(sweep, "mlflow.source.git.commit") or "unknown"
     base = sweep.spec.get("base") or {}
     done = sweep.runs[sweep.runs["status"] == "FINISHED"]

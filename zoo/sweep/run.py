@@ -24,7 +24,7 @@ from zoo.sweep.spec import (
     trial_steps,
     trials,
 )
-from zoo.tracking import init_store, resolve_uri
+from zoo.tracking import SESSION_METRIC, init_store, resolve_uri
 
 
 class TuneReporter:
@@ -358,6 +358,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             state_file.write_text(json.dumps({"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri,
                                               "storage": storage}))
         client.update_run(parent_id, status="RUNNING")
+        session_started = time.time()
         if resume and client.get_run(parent_id).data.tags.get("zoo.error"):
             client.delete_tag(parent_id, "zoo.error")  # the interruption it recorded is over
         extra = _pretrain(spec, parent_id, uri, resources, device, concurrency) if spec.pretrain else []
@@ -380,8 +381,10 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             with _one_line_trial_errors():
                 results = tuner.fit()  # Ctrl-C: Tune saves its state and returns with trials unfinished
         except KeyboardInterrupt:  # a second Ctrl-C
+            _log_session(client, parent_id, session_started)
             _record_interruption(client, parent_id, spec, ended=None)
             raise
+        _log_session(client, parent_id, session_started)
         ended = results.num_terminated + results.num_errors
         if ended < trial_count(spec):
             _record_interruption(client, parent_id, spec, ended)
@@ -407,6 +410,12 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             print(f"  {name}: {line}" + (f" (traceback: {where})" if where.exists() else ""), file=sys.stderr)
         return 1
     return 0
+
+
+def _log_session(client, parent_id: str, started: float) -> None:
+    """Minutes this `zoo sweep` ran, one point per session: a resumed sweep's time without its pauses."""
+    step = len(client.get_metric_history(parent_id, SESSION_METRIC))
+    client.log_metric(parent_id, SESSION_METRIC, (time.time() - started) / 60, step=step)
 
 
 def _record_interruption(client, parent_id: str, spec: SweepSpec, ended: int | None) -> None:
