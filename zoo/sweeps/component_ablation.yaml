@@ -4,7 +4,8 @@ description: PlainLAM, PlainLAM w/o STT, Baseline, Baseline w/ AQ-IDM, Baseline 
 base:
   scale: cpu
   data: shapes
-  # Tab. B.1 is a probe table; 400 steps keep 18 trials near 40 minutes on 2 cores
+  # Tab. B.1 is a probe table. 400 steps: 18 trials took 69 minutes on 2 cores (measured), over the 40 we aimed at;
+  # fewer steps leave DeepConv at chance (it is at chance at 400 and 600 already), so the size stays
   overrides: ["eval.metrics=[probe]", train.steps=400, train.val_every=200, train.ckpt_every=200]
 grid:
   variant:
