@@ -377,16 +377,16 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
                                    checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
                                    # a retried trial (a preempted node) resumes from its checkpoint, same MLflow run
                                    failure_config=tune.FailureConfig(max_failures=spec.max_failures)))
+        results = None
         try:
             with _one_line_trial_errors():
                 results = tuner.fit()  # Ctrl-C: Tune saves its state and returns with trials unfinished
         except KeyboardInterrupt:  # a second Ctrl-C
+            pass
+        finally:
             _log_session(client, parent_id, session_started)
-            _record_interruption(client, parent_id, spec, ended=None)
-            raise
-        _log_session(client, parent_id, session_started)
-        ended = results.num_terminated + results.num_errors
-        if ended < trial_count(spec):
+        ended = None if results is None else results.num_terminated + results.num_errors
+        if results is None or ended < trial_count(spec):
             _record_interruption(client, parent_id, spec, ended)
             raise KeyboardInterrupt
         failed = [(r.config and trial_name(r.config), r.error, Path(r.path) / "error.txt") for r in results if r.error]
