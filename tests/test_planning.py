@@ -11,8 +11,8 @@ from zoo.planning.adapter import ActionAdapter, AdapterConfig, fit_adapter
 from zoo.planning.finetune import FinetuneConfig, finetune
 from zoo.planning.model import LatentWorldModel, pyramid_distance
 from zoo.planning.mppi import MPPI, MPPIConfig
-from zoo.planning.run import PlanConfig, plan_config, play, simulator_episodes
-from zoo.planning.tasks import REACH_TOL, ShapesReach, make_task
+from zoo.planning.run import PlanConfig, plan_config, play, random_episodes, simulator_episodes
+from zoo.planning.tasks import ShapesReach, make_task
 
 SHAPES = OmegaConf.create({"image_size": 32, "variant": "clean", "action_mode": "continuous", "knobs": {}})
 
@@ -57,15 +57,8 @@ def test_simulator_mppi_succeeds_on_at_least_90_percent_of_reach_episodes():
     for mppi in (MPPIConfig(), MPPIConfig(samples=32)):  # the paper's settings and the cpu scale's
         results = [play(task, e, MPPI(mppi, 2, seed=e), lambda f, d, a: task.sim_cost(a), 15) for e in range(20)]
         assert np.mean([r["success"] for r in results]) >= 0.9
-    # and a random policy mostly does not: the success check is not trivially true
-    rng = np.random.default_rng(0)
-    random_hits = []
-    for e in range(20):
-        task.reset(e)
-        for _ in range(15):
-            task.step(rng.uniform(-1, 1, 2))
-        random_hits.append(np.linalg.norm(task.world.agent - task.goal_agent) < REACH_TOL)
-    assert np.mean(random_hits) < 0.3
+    # and the random-action reference mostly does not: the success check is not trivially true
+    assert np.mean([r["success"] for r in random_episodes(task, PlanConfig(), 20)]) < 0.3
 
 
 def test_push_goal_image_shows_the_block_at_its_goal():
@@ -152,12 +145,14 @@ def test_bad_planning_config_is_a_one_line_error(tiny):
     assert isinstance(plan_config(cfg), PlanConfig) and plan_config(cfg).episodes == 2  # the tiny scale's
 
 
-def test_simulator_baseline_is_cached(tiny, monkeypatch):
+def test_simulator_and_random_action_references_are_cached(tiny, monkeypatch):
     pc = PlanConfig(episodes=2, steps=2, mppi=MPPIConfig(horizon=2, samples=4, temperature=0.123))
     task = make_task("shapes-push", SHAPES, 1000)
-    first = simulator_episodes(task, pc, 2)
+    first, chance = simulator_episodes(task, pc, 2), random_episodes(task, pc, 2)
+    assert len(chance) == 2 and all(r["success"] in (0.0, 1.0) for r in chance)
     monkeypatch.setattr(task, "sim_cost", lambda a: pytest.fail("the cached baseline was recomputed"))
-    assert simulator_episodes(task, pc, 2) == first
+    monkeypatch.setattr(task, "step", lambda a: pytest.fail("the cached random episodes were replayed"))
+    assert simulator_episodes(task, pc, 2) == first and random_episodes(task, pc, 2) == chance
 
 
 def test_pusht_task_steps_scores_coverage_and_clones_the_simulator():
@@ -186,7 +181,8 @@ def test_tiny_end_to_end_planning_logs_planning_success_to_mlflow(tiny, tmp_path
     result = train(cfg, MlflowTracker(store), progress=False)
     metrics = mlflow.MlflowClient(store).get_run(result.run_id).data.metrics
     for key in ("planning/success", "planning/success_shapes-reach", "planning/success_shapes-push",
-                "planning/sim_success_shapes-reach", "planning/adapter_mse_shapes"):
+                "planning/sim_success_shapes-reach", "planning/success_shapes-reach_random_actions",
+                "planning/aggregate_norm_random_actions", "planning/adapter_mse_shapes"):
         assert key in metrics, key
     assert 0 <= metrics["planning/success"] <= 100
     # `zoo plan RUN_ID` reloads the run from MLflow and logs into it

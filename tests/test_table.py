@@ -120,6 +120,19 @@ def test_probe_columns_come_with_their_references(fake_sweep, capsys):
     assert "| add | **0.100** | **0.900** | 0.300 | 0.800 |" in out  # references are never bold
 
 
+def test_planning_columns_come_with_random_action_and_simulator_references(fake_sweep, capsys):
+    plan = {"planning/success_shapes-reach": 20.0, "planning/success_shapes-reach_random_actions": 10.0,
+            "planning/sim_success_shapes-reach": 100.0, "planning/aggregate_norm": 20.0,
+            "planning/aggregate_norm_random_actions": 10.0}
+    uri, _, _ = fake_sweep("plan", {"preset=a seed=0": plan, "preset=b seed=0": {**plan, "planning/aggregate_norm": 5.0}},
+                           {"metrics": ["planning/success_shapes-reach", "planning/aggregate_norm"]})
+    out = _table(capsys, "plan", "--tracking-uri", uri)
+    assert ("| preset | planning/success_shapes-reach ↑ | planning/success_shapes-reach_random_actions (ref) | "
+            "planning/sim_success_shapes-reach (ref) | planning/aggregate_norm ↑ | "
+            "planning/aggregate_norm_random_actions (ref) |") in out
+    assert "| a | **20.000** | 10.000 | 100.000 | **20.000** | 10.000 |" in out
+
+
 def test_row_labels_drop_the_seed_and_keep_spaced_values():
     assert row_label("fdm=at seed=1") == "fdm=at"
     assert row_label('eval.metrics=["util", "probe"] seed=0 loss.lambda_v=0.1') == \

@@ -20,11 +20,13 @@ from zoo.tracking import metric_key
 HIGHER_IS_BETTER = ("util/U_", "spectrum/rankme", "eff/frames_per_s", "planning/success", "planning/coverage",
                     "planning/aggregate")
 FORMATS = {"md": ".md", "latex": ".tex", "csv": ".csv", "html": ".html"}
-# A model's number and the references that give it meaning: chance (a re-initialised IDM) and what the features
-# hold (a linear readout of raw Δf). Reference columns follow their metric and are never bold.
+# A model's number and the references that give it meaning: chance (a re-initialised IDM, random actions) and the
+# ceiling (a linear readout of raw Δf, planning on the true simulator). Reference columns follow their metric and
+# are never bold.
 REFERENCES = {"probe/r2": ("probe/r2_random_idm", "probe/r2_delta_f"),
-              "spectrum/rankme": ("spectrum/rankme_random_idm",)}
-REFERENCE_SUFFIXES = ("_random_idm", "_delta_f")
+              "spectrum/rankme": ("spectrum/rankme_random_idm",),
+              "planning/aggregate_norm": ("planning/aggregate_norm_random_actions",)}
+REFERENCE_SUFFIXES = ("_random_idm", "_delta_f", "_random_actions")
 
 
 def higher_is_better(metric: str) -> bool:
@@ -33,7 +35,7 @@ def higher_is_better(metric: str) -> bool:
 
 
 def is_reference(metric: str) -> bool:
-    return metric.endswith(REFERENCE_SUFFIXES)
+    return metric.endswith(REFERENCE_SUFFIXES) or metric.startswith("planning/sim_")
 
 
 def with_references(metrics: list[str], logged) -> list[str]:
@@ -44,6 +46,8 @@ def with_references(metrics: list[str], logged) -> list[str]:
         refs = REFERENCES.get(m, ())
         if prefix is not None:  # probe/mse, probe/<data>/mse
             refs = (f"{prefix}r2", *(r.replace("probe/", prefix, 1) for r in REFERENCES["probe/r2"]))
+        if m.startswith("planning/success_") and not is_reference(m):  # a task's success: random actions, Simulator
+            refs = (f"{m}_random_actions", m.replace("planning/", "planning/sim_", 1))
         out += [m, *(r for r in refs if r not in metrics and metric_key(r) in logged)]
     return list(dict.fromkeys(out))
 

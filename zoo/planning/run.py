@@ -2,10 +2,12 @@
 
 Per environment (shapes, pusht): fit the action adapter to the frozen IDM's latents on ~100 trajectories, jointly
 finetune adapter and FDM (a copy: the trained model is untouched), then run MPPI episodes on each task with that
-world model and, once per task and episode set (cached under .cache/planning), with the true simulator.
+world model and, once per task and episode set (cached under .cache/planning), with the true simulator and with
+uniformly random actions (the chance reference: what success needs no planning).
 
-Logged: planning/success_<task> and planning/sim_success_<task> (% of episodes), planning/coverage_pusht,
-planning/success (mean over tasks, %), planning/aggregate_norm (that mean over the Simulator's, %),
+Logged: planning/success_<task>, planning/sim_success_<task> and planning/success_<task>_random_actions (% of
+episodes), planning/coverage_pusht, planning/success (mean over tasks, %), planning/aggregate_norm (that mean over the
+Simulator's, %) and planning/aggregate_norm_random_actions (the random policy's, over the Simulator's),
 planning/adapter_mse_<env>, planning/finetune_rec_<env>.
 """
 from __future__ import annotations
@@ -15,6 +17,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import os
 import time
 
 import numpy as np
@@ -35,6 +38,7 @@ from zoo.planning.tasks import TASKS, make_task
 
 log = logging.getLogger("zoo.planning")
 SIM_CACHE_VERSION = 1
+RANDOM = "_random_actions"  # suffix of the random policy's reference metrics
 
 
 @dataclasses.dataclass
@@ -141,26 +145,43 @@ def model_episodes(task, wm: LatentWorldModel, pc: PlanConfig, episodes: int, se
     return results
 
 
-def simulator_episodes(task, pc: PlanConfig, episodes: int) -> list[dict]:
-    """The same MPPI on the true simulator (true-state costs); model-independent, so cached on disk."""
+def _cached(kind: str, task, pc: PlanConfig, episodes: int, compute) -> list[dict]:
+    """Model-independent episodes (the Simulator's, the random policy's), cached on disk per task and settings."""
     key = json.dumps({"v": SIM_CACHE_VERSION, "task": task.key(), "episodes": episodes, "steps": pc.steps,
                       "mppi": dataclasses.asdict(pc.mppi)}, sort_keys=True, default=str)
-    path = cache_dir("planning") / f"sim-{task.name}-{hashlib.sha256(key.encode()).hexdigest()[:12]}.json"
+    path = cache_dir("planning") / f"{kind}-{task.name}-{hashlib.sha256(key.encode()).hexdigest()[:12]}.json"
     if path.exists():
         return json.loads(path.read_text())["results"]
-    results = [play(task, e, MPPI(pc.mppi, task.action_dim, seed=e), lambda f, d, a: task.sim_cost(a), pc.steps)
-               for e in range(episodes)]
+    results = [compute(e) for e in range(episodes)]
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
     tmp.write_text(json.dumps({"key": json.loads(key), "results": results}))
     tmp.replace(path)  # atomic: concurrent trials may compute the same baseline
     return results
 
 
+def simulator_episodes(task, pc: PlanConfig, episodes: int) -> list[dict]:
+    """The same MPPI on the true simulator (true-state costs): the ceiling the aggregate is normalised by."""
+    return _cached("sim", task, pc, episodes, lambda e: play(task, e, MPPI(pc.mppi, task.action_dim, seed=e),
+                                                             lambda f, d, a: task.sim_cost(a), pc.steps))
+
+
+def random_episodes(task, pc: PlanConfig, episodes: int) -> list[dict]:
+    """Actions drawn uniformly from [-1, 1] each step: the chance reference for every success rate."""
+    def episode(e: int) -> dict:
+        rng = np.random.default_rng([task.seed, e])
+        task.reset(e)
+        for _ in range(pc.steps):
+            task.step(rng.uniform(-1, 1, task.action_dim))
+        return task.result()
+
+    return _cached("random", task, pc, episodes, episode)
+
+
 def planning_metrics(lam: LAM, cfg: DictConfig, device, pc: PlanConfig) -> dict[str, float]:
     """The whole protocol on a trained LAM whose run config is `cfg`: planning/*."""
     values: dict[str, float] = {}
-    successes, sim_successes = [], []
+    successes, sim_successes, random_successes = [], [], []
     models: dict[str, LatentWorldModel] = {}
     for name in pc.tasks:
         task = make_task(name, cfg.data, pc.episode_seed)
@@ -170,20 +191,24 @@ def planning_metrics(lam: LAM, cfg: DictConfig, device, pc: PlanConfig) -> dict[
         start = time.time()
         res = model_episodes(task, models[task.source], pc, pc.episodes, int(cfg.seed), device)
         sim = simulator_episodes(task, pc, pc.episodes)
-        success = 100 * float(np.mean([r["success"] for r in res]))
-        sim_success = 100 * float(np.mean([r["success"] for r in sim]))
+        rand = random_episodes(task, pc, pc.episodes)
+        success, sim_success, random_success = (100 * float(np.mean([r["success"] for r in episodes]))
+                                                for episodes in (res, sim, rand))
         values[f"planning/success_{name}"] = success
         values[f"planning/sim_success_{name}"] = sim_success
+        values[f"planning/success_{name}{RANDOM}"] = random_success
         if "coverage" in res[0]:
             values[f"planning/coverage_{name}"] = 100 * float(np.mean([r["coverage"] for r in res]))
             values[f"planning/sim_coverage_{name}"] = 100 * float(np.mean([r["coverage"] for r in sim]))
         successes.append(success)
         sim_successes.append(sim_success)
-        log.info("planning %s: success %.1f%% (simulator %.1f%%) over %d episodes in %.0f s", name, success,
-                 sim_success, pc.episodes, time.time() - start)
+        random_successes.append(random_success)
+        log.info("planning %s: success %.1f%% (simulator %.1f%%, random actions %.1f%%) over %d episodes in %.0f s",
+                 name, success, sim_success, random_success, pc.episodes, time.time() - start)
     values["planning/success"] = float(np.mean(successes))
     sim_mean = float(np.mean(sim_successes))  # undefined (NaN) when the simulator itself never succeeds
-    values["planning/aggregate_norm"] = 100 * float(np.mean(successes)) / sim_mean if sim_mean > 0 else float("nan")
+    for key, rates in (("planning/aggregate_norm", successes), (f"planning/aggregate_norm{RANDOM}", random_successes)):
+        values[key] = 100 * float(np.mean(rates)) / sim_mean if sim_mean > 0 else float("nan")
     return values
 
 
