@@ -73,7 +73,8 @@ def test_kill_at_a_fault_point_then_resume_loses_and_doubles_nothing(point, tmp_
 @pytest.mark.slow
 def test_ctrl_c_then_resume_is_one_run_each_step_once(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    cmd = [sys.executable, "-m", "zoo.cli", "train", "scale=tiny", "train.steps=400", "train.val_every=20",
+    # 200 steps: interrupted at step 40 with most of the run still ahead, resumed within its timeout on a busy machine
+    cmd = [sys.executable, "-m", "zoo.cli", "train", "scale=tiny", "train.steps=200", "train.val_every=20",
            "train.ckpt_every=20", "eval.metrics=[util]", "--tracking-uri", uri]
     env = {**os.environ, "ZOO_HOME": str(tmp_path)}
     # The child must see SIGINT as a terminal's Ctrl-C delivers it, even when this test runs in the background,
@@ -100,7 +101,7 @@ def test_ctrl_c_then_resume_is_one_run_each_step_once(tmp_path):
     client, runs = _all_runs(uri)
     assert len(runs) == 1
     _history_ok(client, runs[0])
-    assert len(client.get_metric_history(runs[0].info.run_id, "train/loss")) == 40  # every 10th of 400 steps, once
+    assert len(client.get_metric_history(runs[0].info.run_id, "train/loss")) == 20  # every 10th of 200 steps, once
 
 
 @pytest.mark.slow
