@@ -105,3 +105,24 @@ def test_shared_pretrain_figures_stand_in_for_the_trials(fake_sweep, tmp_path):
     assert zoo(["report", "frozen_idm", "--tracking-uri", uri, "--out", str(out)]) == 0
     spectra = re.search('<section id="spectra">(.*?)</section>', out.read_text(), re.DOTALL).group(1)
     assert "pretrain stage (shared by every trial)" in spectra and 'class="missing"' not in spectra
+
+
+def test_probes_at_chance_on_every_trial_are_not_counted_as_a_weak_correlation(fake_sweep):
+    # the probe beats its random IDM on no trial: its ranks are noise, whatever they correlate with
+    trials = {n: {"val/rec_loss": r, "probe/mse": 0.24 + o / 100, "probe/r2": -o / 10, "probe/r2_random_idm": -o / 10,
+                  "rollout/mse_4": o} for n, r, o in zip(NAMES, REC, ROLLOUT4)}
+    uri, _, _ = fake_sweep("chance_demo", trials, {"metrics": ["val/rec_loss", "probe/mse"]})
+    table = mismatch(open_sweep("chance_demo", uri).runs).set_index("metric")
+    assert table.loc["probe/mse", "verdict"].startswith("at chance")
+    assert table.loc["probe/r2", "verdict"].startswith("at chance")
+    assert table.loc["rollout/mse_4", "verdict"].startswith("weak")
+    text = conclusion(table.reset_index())
+    assert text.startswith("The paper's claim holds on this sweep: for all 1 action metrics")
+    assert "at chance on every trial: probe/mse, probe/r2" in text
+    # the same probes one trial above chance are counted again
+    trials[NAMES[0]]["probe/r2"] = 0.5
+    uri, _, _ = fake_sweep("learned_demo", trials, {"metrics": ["val/rec_loss", "probe/mse"]})
+    table = mismatch(open_sweep("learned_demo", uri).runs).set_index("metric")
+    assert not table["at_chance"].any() and not table.loc["probe/mse", "verdict"].startswith("at chance")
+    only_probes = table.drop(index="rollout/mse_4").assign(at_chance=True).reset_index()
+    assert conclusion(only_probes).startswith("Not tested: every probe is at chance")

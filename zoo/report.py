@@ -32,6 +32,21 @@ CURVES = ("val/rec_loss", "val/grid_loss", "val/action_loss")
 ACTION_METRIC = re.compile(r"^(probe/(\w+/)?(mse|r2)|util/U_\d+|rollout/mse_([2-9]|\d\d+)"
                            r"|planning/(success|aggregate|coverage)\S*)$")
 ALIGNED, INVERTED, MIN_TRIALS = 0.5, -0.5, 4
+PROBE = re.compile(r"^probe/(\w+/)?(mse|r2)$")
+CHANCE_MARGIN = 0.1  # probe R² above the random IDM's that counts as an action learned
+
+
+def probes_at_chance(runs: pd.DataFrame, metric: str) -> bool:
+    """True for a probe metric when no trial's R² beats its random IDM's by CHANCE_MARGIN: it then ranks noise."""
+    match = PROBE.match(metric)
+    if not match:
+        return False
+    prefix = f"probe/{match.group(1) or ''}"
+    r2, chance = f"{prefix}r2", f"{prefix}r2_random_idm"
+    if r2 not in runs or chance not in runs:
+        return False
+    gap = (runs[r2] - runs[chance]).dropna()
+    return len(gap) > 0 and bool((gap < CHANCE_MARGIN).all())
 
 
 def mismatch(runs: pd.DataFrame) -> pd.DataFrame:
@@ -51,12 +66,17 @@ def mismatch(runs: pd.DataFrame) -> pd.DataFrame:
         rho, p_rho = stats.spearmanr(pair[REC], pair[metric])
         tau, p_tau = stats.kendalltau(pair[REC], pair[metric])
         alignment = -rho if higher_is_better(metric) else rho
+        chance = probes_at_chance(runs, metric)
         rows.append({"metric": metric, "n": n, "spearman": rho, "spearman_p": p_rho, "kendall": tau,
-                     "kendall_p": p_tau, "alignment": alignment, "verdict": verdict(alignment, n)})
+                     "kendall_p": p_tau, "alignment": alignment, "at_chance": chance,
+                     "verdict": verdict(alignment, n, chance)})
     return pd.DataFrame(rows)
 
 
-def verdict(alignment: float, n: int) -> str:
+def verdict(alignment: float, n: int, at_chance: bool = False) -> str:
+    if at_chance:
+        return (f"at chance: no trial's probe R² beats its random IDM's by {CHANCE_MARGIN}, so no correlation is "
+                "expected (not counted)")
     if n < MIN_TRIALS:
         return "too few trials to tell"
     if alignment >= ALIGNED:
@@ -67,12 +87,18 @@ def verdict(alignment: float, n: int) -> str:
 
 
 def conclusion(table: pd.DataFrame) -> str:
-    decided = table[table["n"] >= MIN_TRIALS] if len(table) else table
+    decided = table[(table["n"] >= MIN_TRIALS) & ~table["at_chance"]] if len(table) else table
     if not len(decided):
+        if len(table) and table["at_chance"].any():
+            return ("Not tested: every probe is at chance on every trial (R² within "
+                    f"{CHANCE_MARGIN} of a random IDM's) and no other action metric was logged on {MIN_TRIALS}+ "
+                    "trials; a model that learns no action cannot show whether reconstruction predicts it.")
         return (f"Not enough data to test the paper's claim: it needs val/rec_loss and at least one action metric on "
                 f"{MIN_TRIALS} or more trials.")
     holds = decided[decided["alignment"] < ALIGNED]
     few = " With fewer than 10 trials, read these as indicative." if decided["n"].max() < 10 else ""
+    if table["at_chance"].any():
+        few += f" Not counted, at chance on every trial: {', '.join(table.loc[table['at_chance'], 'metric'])}."
     if len(holds) == len(decided):
         return (f"The paper's claim holds on this sweep: for all {len(decided)} action metrics, a lower "
                 f"reconstruction loss does not reliably mean better actions (Spearman alignment < {ALIGNED}).{few}")

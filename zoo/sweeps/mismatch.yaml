@@ -5,8 +5,8 @@ description: Reconstruction against action quality across presets and seeds.
 base:
   scale: cpu
   data: shapes_nuisance
-  # 400 steps and 300 test windows (spread over the test episodes): about 70 minutes for 18 trials on 2 cores,
-  # estimated from component_ablation's measured 69 minutes at 400 steps (same presets, util and rollouts added)
+  # 400 steps and 300 test windows (spread over the test episodes): 99 minutes measured for 18 trials on 2 cores
+  # (its first 70 minutes beside a low-priority CI run; alone, the last trials took about 7 minutes a pair)
   overrides: ["eval.metrics=[probe,util,rollout]", eval.windows=300, train.steps=400, train.val_every=200,
               train.ckpt_every=200]
 grid:
