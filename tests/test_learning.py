@@ -4,7 +4,8 @@ The tiny scale with enough data to learn from: 64 px frames on an 8x8 patch grid
 step count. The study measured probe R² 0.68 (seed 0) and 0.76 (seed 1) against a random IDM's -0.03 and -0.09
 (gaps 0.71 and 0.85). With L_act's gradient let into the IDM (the collapse of issue 4) the same run reached 0.46
 against -0.03 (gap 0.48): standardised z cannot collapse to a constant, but the latent loses a third of what it
-carries. The margin asserted (0.55) lies between the two.
+carries. The margin asserted (0.55) lies between the two. The negative control separates on seed 0 only: on seeds 1
+and 2 the same patched run reaches gaps of 0.81 and 0.56 (docs/learning.md, "The regression test").
 """
 import pytest
 
