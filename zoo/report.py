@@ -23,7 +23,7 @@ from zoo import state_root
 from zoo.claims import judge_report
 from zoo.metrics.common import figure_png, new_figure
 from zoo.results import SweepRuns, open_sweep
-from zoo.table import FORMATS, claims_table, higher_is_better, sweep_table, title
+from zoo.table import FORMATS, REFERENCES, claims_table, higher_is_better, sweep_table, title
 
 REC = "val/rec_loss"
 CURVES = ("val/rec_loss", "val/grid_loss", "val/action_loss")
@@ -42,7 +42,7 @@ def probes_at_chance(runs: pd.DataFrame, metric: str) -> bool:
     if not match:
         return False
     prefix = f"probe/{match.group(1) or ''}"
-    r2, chance = f"{prefix}r2", f"{prefix}r2_random_idm"
+    r2, chance = f"{prefix}r2", REFERENCES["probe/r2"][0].replace("probe/", prefix, 1)
     if r2 not in runs or chance not in runs:
         return False
     gap = (runs[r2] - runs[chance]).dropna()

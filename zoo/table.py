@@ -26,7 +26,8 @@ FORMATS = {"md": ".md", "latex": ".tex", "csv": ".csv", "html": ".html"}
 REFERENCES = {"probe/r2": ("probe/r2_random_idm", "probe/r2_delta_f"),
               "spectrum/rankme": ("spectrum/rankme_random_idm",),
               "planning/aggregate_norm": ("planning/aggregate_norm_random_actions",)}
-REFERENCE_SUFFIXES = ("_random_idm", "_delta_f", "_random_actions")
+RANDOM_ACTIONS = "_random_actions"  # zoo/planning/run.py's random-policy references
+REFERENCE_SUFFIXES = ("_random_idm", "_delta_f", RANDOM_ACTIONS)
 
 
 def higher_is_better(metric: str) -> bool:
@@ -47,7 +48,7 @@ def with_references(metrics: list[str], logged) -> list[str]:
         if prefix is not None:  # probe/mse, probe/<data>/mse
             refs = (f"{prefix}r2", *(r.replace("probe/", prefix, 1) for r in REFERENCES["probe/r2"]))
         if m.startswith("planning/success_") and not is_reference(m):  # a task's success: random actions, Simulator
-            refs = (f"{m}_random_actions", m.replace("planning/", "planning/sim_", 1))
+            refs = (f"{m}{RANDOM_ACTIONS}", m.replace("planning/", "planning/sim_", 1))
         out += [m, *(r for r in refs if r not in metrics and metric_key(r) in logged)]
     return list(dict.fromkeys(out))
 

@@ -145,10 +145,11 @@ def model_episodes(task, wm: LatentWorldModel, pc: PlanConfig, episodes: int, se
     return results
 
 
-def _cached(kind: str, task, pc: PlanConfig, episodes: int, compute) -> list[dict]:
-    """Model-independent episodes (the Simulator's, the random policy's), cached on disk per task and settings."""
+def _cached(kind: str, task, pc: PlanConfig, episodes: int, compute, **settings) -> list[dict]:
+    """Model-independent episodes (the Simulator's, the random policy's), cached on disk per task and the settings
+    they depend on."""
     key = json.dumps({"v": SIM_CACHE_VERSION, "task": task.key(), "episodes": episodes, "steps": pc.steps,
-                      "mppi": dataclasses.asdict(pc.mppi)}, sort_keys=True, default=str)
+                      **settings}, sort_keys=True, default=str)
     path = cache_dir("planning") / f"{kind}-{task.name}-{hashlib.sha256(key.encode()).hexdigest()[:12]}.json"
     if path.exists():
         return json.loads(path.read_text())["results"]
@@ -163,7 +164,8 @@ def _cached(kind: str, task, pc: PlanConfig, episodes: int, compute) -> list[dic
 def simulator_episodes(task, pc: PlanConfig, episodes: int) -> list[dict]:
     """The same MPPI on the true simulator (true-state costs): the ceiling the aggregate is normalised by."""
     return _cached("sim", task, pc, episodes, lambda e: play(task, e, MPPI(pc.mppi, task.action_dim, seed=e),
-                                                             lambda f, d, a: task.sim_cost(a), pc.steps))
+                                                             lambda f, d, a: task.sim_cost(a), pc.steps),
+                   mppi=dataclasses.asdict(pc.mppi))
 
 
 def random_episodes(task, pc: PlanConfig, episodes: int) -> list[dict]:
