@@ -222,6 +222,8 @@ def test_the_run_id_is_stored_when_the_run_is_created(tmp_path, tiny):
     from zoo.train import train
 
     class Tracker:
+        uri = None  # a tracker without a store
+
         def start(self, cfg, name, run_id=None):
             return run_id or "run-abc"
 
@@ -230,8 +232,7 @@ def test_the_run_id_is_stored_when_the_run_is_created(tmp_path, tiny):
 
     cfg = tiny("train.steps=2", "eval.metrics=[]", f"train.run_dir={tmp_path}")
     train(cfg, Tracker(), progress=False)
-    assert checkpoint.stored_run_id(tmp_path) == "run-abc"
-    assert Path(tmp_path / "run_id").read_text() == "run-abc"
+    assert checkpoint.owner(tmp_path) == {"run_id": "run-abc", "store": None}
 
 
 def test_a_new_store_appears_whole_or_not_at_all(tmp_path):

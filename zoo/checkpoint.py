@@ -5,8 +5,9 @@ A run directory holds `step-XXXXXXX/` folders and a `latest` file naming the new
   optim.safetensors   optimizer tensors, keyed `<param index>.<name>`
   state.json          step, optimizer param groups, the resolved config, the MLflow run id
 `latest(run_dir)` is the newest checkpoint that is intact (all three files whole), whatever `latest` says, and
-retention never deletes an intact checkpoint while a newer one is broken. `run_id` holds the MLflow run id from the
-moment the run is created, so a kill before the first checkpoint still resumes into the same run.
+retention never deletes an intact checkpoint while a newer one is broken. `owner.json` holds the MLflow run id and
+store from the moment the run is created, so a kill before the first checkpoint still resumes into the same run, and
+a run dir left by another store (or a deleted one) is recognised as not this run's.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ from zoo.faults import fault
 
 log = logging.getLogger("zoo.checkpoint")
 FILES = ("model.safetensors", "optim.safetensors", "state.json")
+OWNER = "owner.json"  # the MLflow run and store a run dir caches
 
 
 class CheckpointError(ValueError):
@@ -119,18 +121,29 @@ def latest(run_dir: Path) -> Path | None:
     return None
 
 
-def stored_run_id(run_dir: Path) -> str | None:
+def owner(run_dir: Path) -> dict:
+    """The run a run dir belongs to: {"run_id", "store"} (the MLflow store's URI; None when it was not recorded)."""
     try:
-        return (Path(run_dir) / "run_id").read_text().strip() or None
-    except OSError:
-        return None
+        found = json.loads((Path(run_dir) / OWNER).read_text())
+        return {"run_id": found.get("run_id"), "store": found.get("store")}
+    except (OSError, ValueError, AttributeError):
+        return {"run_id": None, "store": None}
 
 
-def store_run_id(run_dir: Path, run_id: str) -> None:
+def set_owner(run_dir: Path, run_id: str, store: str | None) -> None:
+    """Record that run_dir caches `run_id` of `store`: its checkpoints resume that run and no other."""
     Path(run_dir).mkdir(parents=True, exist_ok=True)
-    tmp = Path(run_dir) / f".run_id-{os.getpid()}"
-    tmp.write_text(run_id)
-    os.replace(tmp, Path(run_dir) / "run_id")
+    tmp = Path(run_dir) / f".{OWNER}-{os.getpid()}"
+    tmp.write_text(json.dumps({"run_id": run_id, "store": store}))
+    os.replace(tmp, Path(run_dir) / OWNER)
+
+
+def clear(run_dir: Path) -> None:
+    """Forget what a run dir caches (checkpoints, owner), keeping its lock: the next run starts afresh in it."""
+    for path in Path(run_dir).glob("step-*"):
+        shutil.rmtree(path, ignore_errors=True)
+    for name in ("latest", OWNER):
+        (Path(run_dir) / name).unlink(missing_ok=True)
 
 
 def lock(run_dir: Path) -> FileLock:

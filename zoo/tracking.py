@@ -43,6 +43,13 @@ def resolve_uri(uri: str | None) -> str:
     return uri
 
 
+def store_id(uri: str) -> str:
+    """A short name for a store, for the local caches that belong to one store (run dirs, sweep state)."""
+    import hashlib
+
+    return hashlib.sha256(resolve_uri(uri).encode()).hexdigest()[:8]
+
+
 def artifact_root(uri: str) -> str | None:
     """Artifacts of a local SQLite store sit beside it (MLflow's default is relative to the CWD)."""
     if uri.startswith("sqlite:///"):
@@ -102,6 +109,7 @@ def init_store(uri: str, experiment: str | None = None) -> str:
                 mlflow.MlflowClient(tracking_uri=f"sqlite:///{building}").create_experiment(
                     experiment, artifact_location=artifact_root(uri))
                 os.replace(building, db)
+                _forget_stores(f"sqlite:///{building}", uri)
             client = mlflow.MlflowClient(tracking_uri=uri)
             found = client.get_experiment_by_name(experiment)
             if found is not None:
@@ -112,6 +120,20 @@ def init_store(uri: str, experiment: str | None = None) -> str:
         raise ConfigError(f"the MLflow store {uri} cannot be opened ({first}); it may be a half-made store from a "
                           "process killed while creating it (older zoo versions): move it aside to start a new "
                           "one") from None
+
+
+def _forget_stores(*uris: str) -> None:
+    """A store deleted and made anew within one process (a notebook, a test): MLflow caches each URI's store object
+    and SQLAlchemy engine, whose pooled connection still reads the deleted file. Private MLflow state, so best effort."""
+    from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
+    from mlflow.tracking._tracking_service import utils
+
+    with contextlib.suppress(AttributeError):
+        type(utils._tracking_store_registry)._get_store_with_resolved_uri.cache_clear()
+    for uri in uris:
+        engine = getattr(SqlAlchemyStore, "_engine_map", {}).pop(uri, None)
+        if engine is not None:
+            engine.dispose()
 
 
 def flatten(cfg: DictConfig) -> dict[str, str]:
@@ -225,6 +247,8 @@ class MlflowTracker:
         once, on creation."""
         from mlflow.entities import Param
 
+        if run_id and not self.holds(run_id):
+            run_id = None  # a run of another (or a deleted) store: this store gets a new one
         if run_id:  # resumed: the steps between its last checkpoint and the interruption are already logged
             self.client.update_run(run_id, status="RUNNING")
             if self.client.get_run(run_id).data.tags.get("zoo.error"):
@@ -240,6 +264,15 @@ class MlflowTracker:
             self.client.log_batch(self.run_id, params=params[i:i + 100])
         self.client.log_text(self.run_id, OmegaConf.to_yaml(cfg), "config.yaml")
         return self.run_id
+
+    def holds(self, run_id: str) -> bool:
+        from mlflow.exceptions import MlflowException
+
+        try:
+            self.client.get_run(run_id)
+            return True
+        except MlflowException:
+            return False
 
     def attach(self, run_id: str) -> None:
         """Log into an existing run without changing its status (zoo eval)."""

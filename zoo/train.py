@@ -24,7 +24,7 @@ from registry import ConfigError
 from zoo import cache_dir, checkpoint
 from zoo.config import build_lam, load_config, loss_config
 from zoo.data.feature_data import FeatureData
-from zoo.tracking import run_reference
+from zoo.tracking import run_reference, store_id
 
 log = logging.getLogger("zoo.train")
 VAL_KEYS = ("rec_loss", "grid_loss", "action_loss")
@@ -40,6 +40,7 @@ class RunResult:
     run_dir: Path
     step: int
     metrics: dict[str, float] = field(default_factory=dict)
+    note: str | None = None  # one line when a cached run dir was not resumed (it belonged to another run)
 
 
 def run_key(cfg: DictConfig) -> str:
@@ -110,7 +111,8 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
     if t.threads:
         torch.set_num_threads(int(t.threads))
     device = pick_device(cfg.device)
-    run_dir = Path(t.run_dir) if t.run_dir else cache_dir("runs", run_key(cfg))
+    store = getattr(tracker, "uri", None)  # one run dir per config and store: stores never share a cache
+    run_dir = Path(t.run_dir) if t.run_dir else cache_dir("runs", run_key(cfg) + (f"-{store_id(store)}" if store else ""))
     seed_everything(cfg.seed)
     lam, opt = _prepare(cfg, device)
     data = FeatureData(cfg, lam.encoder)
@@ -123,20 +125,35 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
 
 def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss_cfg) -> RunResult:
     t = cfg.train
-    step, run_id = 0, checkpoint.stored_run_id(run_dir) if resume else None
     last = checkpoint.resolve(resume) if isinstance(resume, Path) else checkpoint.latest(run_dir) if resume else None
-    if last is not None:
-        state = checkpoint.load(last, lam, opt)
-        step, run_id = state["step"], state.get("run_id") or run_id
-        log.info("resuming %s from step %d", run_dir, step)
+    # The run these checkpoints belong to: the checkpoint's record, else the run dir's (killed before the first one).
+    previous = (last and checkpoint.read_state(last).get("run_id")) or (
+        checkpoint.owner(run_dir)["run_id"] if resume is True else None)
+    run_id, note = previous, None
     if tracker is not None:
-        run_id = tracker.start(cfg, f"{cfg.get('preset', 'custom')} seed={cfg.seed}", run_id)
+        run_id = tracker.start(cfg, f"{cfg.get('preset', 'custom')} seed={cfg.seed}", previous)
+        if resume is True and previous and run_id != previous:
+            # The store is the record and a run dir only its cache: this one caches a run the store does not hold
+            # (the store was deleted or is another one, or the run is another sweep's), so it is not resumed.
+            note = (f"{run_dir} caches run {previous} of {checkpoint.owner(run_dir)['store'] or 'another store'}, "
+                    f"not this store's run {run_id}: training afresh")
+            log.warning(note)
+            last = None
+    if last is None:
+        checkpoint.clear(run_dir)  # a fresh run: older checkpoints here (newer by step) must not shadow its own
+    if tracker is not None:
         if run_id:
-            checkpoint.store_run_id(run_dir, run_id)  # now, so a kill before the first checkpoint resumes this run
+            checkpoint.set_owner(run_dir, run_id, getattr(tracker, "uri", None))  # now, so a kill resumes this run
         tracker.tag("zoo.run_dir", str(run_dir))
         store = data.splits.store
         if hasattr(tracker, "dataset"):
             tracker.dataset(store.name, store.content_hash, str(store.path))
+    step = 0
+    if last is not None:
+        step = checkpoint.load(last, lam, opt)["step"]
+        log.info("resuming %s from step %d", run_dir, step)
+    if tracker is not None and last is not None and step >= t.steps:
+        tracker.checkpointed(last, step)  # finished before it was logged: its artifact still goes to the run
 
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(t.bf16) and device.type == "cuda")
     forward = torch.compile(lam) if t.compile else lam  # shares lam's weights; checkpoints still save lam
@@ -192,7 +209,7 @@ def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss
         raise
     if tracker is not None:
         tracker.finish("FINISHED")
-    return RunResult(run_id, run_dir, step, metrics)
+    return RunResult(run_id, run_dir, step, metrics, note)
 
 
 def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device, tracker) -> dict[str, float]:

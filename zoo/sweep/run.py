@@ -24,7 +24,7 @@ from zoo.sweep.spec import (
     trial_steps,
     trials,
 )
-from zoo.tracking import SESSION_METRIC, init_store, resolve_uri
+from zoo.tracking import SESSION_METRIC, init_store, resolve_uri, store_id
 
 
 class TuneReporter:
@@ -136,14 +136,28 @@ def _pretrain(spec: SweepSpec, parent_id: str, uri: str, resources: dict, device
                "sweep": spec.name, "uri": uri, "home": str(state_root()), "key": key, "device": device,
                "threads": max(1, int(cpus))}
         try:
-            run_id = ray.get(task.remote(job))
+            run_id, note = ray.get(task.remote(job))
         except ray.exceptions.RayError as err:
             cause = getattr(err, "cause", None) or err
             raise ConfigError(f"the pretrain stage failed: {str(cause).strip().splitlines()[-1]}; its run is a "
                               f"child of {parent_id} (zoo ui), `zoo sweep {spec.name} --resume` continues it") from None
+        if note:
+            print(f"[sweep] {note}", flush=True)
+    _check_checkpoint(uri, run_id)
     parts = list(spec.pretrain.freeze)  # loaded from the pretrained checkpoint and kept fixed in every trial
     return [f"train.init_from=runs:/{run_id}", f"tracking.uri='{uri}'", f"train.init_parts=[{','.join(parts)}]",
             f"train.freeze=[{','.join(parts)}]"]
+
+
+def _check_checkpoint(uri: str, run_id: str) -> None:
+    """Every trial loads the pretrained parts from this run's artifact: it must be there before any trial starts."""
+    import mlflow
+
+    from zoo.tracking import CHECKPOINT_ARTIFACT
+
+    if not mlflow.MlflowClient(tracking_uri=uri).list_artifacts(run_id, CHECKPOINT_ARTIFACT):
+        raise ConfigError(f"the pretrain run {run_id} has no {CHECKPOINT_ARTIFACT} artifact in {uri}, so no trial could "
+                          "load it; delete that run (zoo ui) and run the sweep again to pretrain afresh")
 
 
 def _alive_nodes() -> list[dict]:
@@ -168,8 +182,9 @@ def cached_pretrain(uri: str, key: str) -> str | None:
     return None
 
 
-def pretrain_task(job: dict) -> str:
-    """The pretrain stage in a Ray worker: train into this node's cache, log to the store; -> its run id."""
+def pretrain_task(job: dict) -> tuple[str, str | None]:
+    """The pretrain stage in a Ray worker: train into this node's cache, log to the store; -> its run id and a
+    line to print when the node's cache held another store's run (not resumed)."""
     import torch
 
     from zoo.tracking import MlflowTracker
@@ -178,10 +193,11 @@ def pretrain_task(job: dict) -> str:
     torch.set_num_threads(job["threads"])
     os.environ.setdefault("ZOO_HOME", job["home"])  # as in trial_fn: the node's own state root when it set one
     cfg = load_config(job["overrides"] + [f"device={job['device']}"])
-    cfg.train.run_dir = str(cache_dir("pretrain", job["key"]))
+    cfg.train.run_dir = str(cache_dir("pretrain", f"{job['key']}-{store_id(job['uri'])}"))  # one per store
     tracker = _ChildTracker(MlflowTracker(job["uri"], cfg.tracking.experiment), job["parent_id"], job["sweep"],
                             job["key"])
-    return train(cfg, tracker, resume=True, progress=False).run_id
+    result = train(cfg, tracker, resume=True, progress=False)
+    return result.run_id, result.note
 
 
 class _ChildTracker:
@@ -327,14 +343,13 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     from zoo.sweep.callback import MlflowSweepCallback, find_or_create_parent
 
     ray_dir = cache_dir("ray")
-    state_file = ray_dir / f"{spec.name}.json"
-    previous = json.loads(state_file.read_text()) if state_file.exists() else None
-    if resume and previous is None:
-        raise ConfigError(f"--resume: sweep '{spec.name}' has no earlier run here ({state_file}); run it without --resume")
-    uri = resolve_uri(tracking_uri or (previous["uri"] if resume else None))
+    previous = _previous_session(ray_dir, spec.name, tracking_uri) if resume else None
+    uri = previous["uri"] if resume else resolve_uri(tracking_uri)
     storage = _storage(storage_path or (previous.get("storage") if resume else None) or str(ray_dir))
     experiment_id = init_store(uri)  # once, before any trial, so no two processes migrate a fresh store
     client = mlflow.MlflowClient(tracking_uri=uri)
+    if resume:
+        _check_parent(client, previous["parent_run_id"], spec.name, uri)
 
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # our own progress line replaces Tune's tables
@@ -354,9 +369,8 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             exp_dir = f"{storage.rstrip('/')}/{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
             command = shlex.join(["zoo", "sweep", file, *overrides])
             parent_id = find_or_create_parent(client, experiment_id, spec, spec_hash(spec), command)
-            ray_dir.mkdir(parents=True, exist_ok=True)
-            state_file.write_text(json.dumps({"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri,
-                                              "storage": storage}))
+            _save_session(ray_dir, spec.name, {"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri,
+                                               "storage": storage})
         client.update_run(parent_id, status="RUNNING")
         session_started = time.time()
         if resume and client.get_run(parent_id).data.tags.get("zoo.error"):
@@ -410,6 +424,52 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             print(f"  {name}: {line}" + (f" (traceback: {where})" if where.exists() else ""), file=sys.stderr)
         return 1
     return 0
+
+
+def _sessions(ray_dir: Path, name: str) -> dict[Path, dict]:
+    """This sweep's last session on each store it ran on: `<name>-<store id>.json` (`<name>.json`: older zoo)."""
+    found = {}
+    for path in sorted(ray_dir.glob(f"{name}*.json")):
+        if path.stem == name or (path.stem.startswith(f"{name}-") and len(path.stem) == len(name) + 9):
+            with contextlib.suppress(OSError, ValueError):
+                found[path] = json.loads(path.read_text())
+    return found
+
+
+def _save_session(ray_dir: Path, name: str, session: dict) -> None:
+    """Kept per store, so a sweep run on another store since is still resumed on this one."""
+    ray_dir.mkdir(parents=True, exist_ok=True)
+    for path, old in _sessions(ray_dir, name).items():
+        if old.get("uri") == session["uri"]:
+            path.unlink()
+    (ray_dir / f"{name}-{store_id(session['uri'])}.json").write_text(json.dumps(session))
+
+
+def _previous_session(ray_dir: Path, name: str, tracking_uri: str | None) -> dict:
+    """--resume: the sweep's last session on the store named (--tracking-uri or $MLFLOW_TRACKING_URI), else on the
+    one store it ran on."""
+    sessions = list(_sessions(ray_dir, name).values())
+    stores = sorted({s.get("uri") for s in sessions})
+    if tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or len(stores) > 1:
+        wanted = resolve_uri(tracking_uri)
+        sessions = [s for s in sessions if s.get("uri") == wanted]
+        if not sessions:
+            ran = f" (it ran on {', '.join(stores)}: pass that as --tracking-uri)" if stores else ""
+            raise ConfigError(f"--resume: sweep '{name}' has no earlier run on {wanted}{ran}; to start it there, run "
+                              "it without --resume")
+    if not sessions:
+        raise ConfigError(f"--resume: sweep '{name}' has no earlier run here ({ray_dir}); run it without --resume")
+    return sessions[0]
+
+
+def _check_parent(client, parent_id: str, name: str, uri: str) -> None:
+    from mlflow.exceptions import MlflowException
+
+    try:
+        client.get_run(parent_id)
+    except MlflowException:
+        raise ConfigError(f"--resume: the parent run {parent_id} of sweep '{name}' is not in {uri} (the store was "
+                          "deleted or replaced since); run the sweep without --resume") from None
 
 
 def _log_session(client, parent_id: str, started: float) -> None:

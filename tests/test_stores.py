@@ -1,0 +1,114 @@
+"""The MLflow store is the record; local folders (run dirs, the pretrain cache, sweep state) are caches of it.
+
+A new store, a deleted one, or a switch between two live stores never leaves a run without what its trials ask for.
+"""
+import shutil
+
+import mlflow
+import pytest
+import yaml
+
+from registry import ConfigError
+from zoo import checkpoint
+from zoo.sweep.run import run
+from zoo.tracking import CHECKPOINT_ARTIFACT, MlflowTracker
+from zoo.train import train
+
+FEW = ["train.steps=4", "train.val_every=2", "train.ckpt_every=2"]
+
+
+def _runs(uri):
+    client = mlflow.MlflowClient(uri)
+    runs = client.search_runs([client.get_experiment_by_name("lam-zoo").experiment_id], max_results=100)
+    return client, {r.data.tags.get("zoo.role"): r for r in runs if r.data.tags.get("zoo.role") != "trial"}, \
+        [r for r in runs if r.data.tags.get("zoo.role") == "trial"]
+
+
+def _points(client, run):
+    """Every (metric key, step) of a run: what a store holds of it."""
+    return {(key, m.step) for key in run.data.metrics for m in client.get_metric_history(run.info.run_id, key)}
+
+
+def _sweep_ok(uri):
+    client, by_role, trials = _runs(uri)
+    pretrain = by_role["pretrain"]
+    assert pretrain.info.status == "FINISHED" and [r.info.status for r in trials] == ["FINISHED"]
+    assert client.list_artifacts(pretrain.info.run_id, CHECKPOINT_ARTIFACT), "the pretrain run has no checkpoint"
+    return _points(client, pretrain), _points(client, trials[0])
+
+
+@pytest.mark.slow
+def test_a_sweep_on_a_new_store_a_deleted_one_and_a_switch_between_two(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("ZOO_HOME", str(tmp_path / "home"))  # the caches these runs share, and nothing else
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    sweep = tmp_path / "t_stores.yaml"
+    sweep.write_text(yaml.safe_dump({
+        "name": "t_stores", "base": {"preset": "act_lam", "scale": "tiny", "overrides": ["eval.metrics=[util]", *FEW]},
+        "pretrain": {"overrides": ["eval.metrics=[probe]", *FEW], "freeze": ["adapter", "idm"]},
+        "grid": {"fdm": ["add"]}}))
+    store_a, store_b = tmp_path / "a", tmp_path / "b"
+    uri_a, uri_b = f"sqlite:///{store_a / 'mlflow.db'}", f"sqlite:///{store_b / 'mlflow.db'}"
+    assert run(str(sweep), tracking_uri=uri_a) == 0
+    first = _sweep_ok(uri_a)
+
+    shutil.rmtree(store_a)  # `rm -rf mlruns`: the same URI, a new store; the pretrain cache is still on disk
+    assert run(str(sweep), tracking_uri=uri_a) == 0
+    assert "training afresh" in capsys.readouterr().out
+    assert _sweep_ok(uri_a) == first  # every metric point again, none skipped as "already done"
+
+    assert run(str(sweep), tracking_uri=uri_b) == 0  # a second live store
+    assert _sweep_ok(uri_b) == first
+    assert run(str(sweep), tracking_uri=uri_a) == 0  # and back: A's own pretrain run is reused from A
+    assert "reusing the pretrained stage" in capsys.readouterr().out
+    client = mlflow.MlflowClient(uri_a)
+    pretrains = client.search_runs([client.get_experiment_by_name("lam-zoo").experiment_id],
+                                   "tags.`zoo.role` = 'pretrain'")
+    assert len(pretrains) == 1
+
+    # --resume after the switch: each store resumes its own last session; a store it never ran on is one line
+    assert run(str(sweep), tracking_uri=uri_b, resume=True) == 0
+    with pytest.raises(ConfigError, match=r"no earlier run on .*default\.db.*it ran on .*a/mlflow\.db"):
+        run(str(sweep), tracking_uri=f"sqlite:///{tmp_path / 'default.db'}", resume=True)
+    with pytest.raises(ConfigError, match="pass that as --tracking-uri"):
+        run(str(sweep), resume=True)  # two stores and none named: which one is not guessed
+    shutil.rmtree(store_b)
+    with pytest.raises(ConfigError, match="is not in .*b/mlflow.db .*the store was deleted"):
+        run(str(sweep), tracking_uri=uri_b, resume=True)
+
+
+def test_zoo_train_resume_on_a_new_store_trains_afresh_and_logs_its_checkpoint(tmp_path, tiny, monkeypatch):
+    monkeypatch.setenv("ZOO_HOME", str(tmp_path))
+    cfg = tiny("train.steps=4", "train.ckpt_every=2", "eval.metrics=[]")
+    uri = f"sqlite:///{tmp_path / 'store' / 'mlflow.db'}"
+    first = train(cfg, MlflowTracker(uri), progress=False)
+    assert checkpoint.owner(first.run_dir) == {"run_id": first.run_id, "store": uri}
+
+    shutil.rmtree(tmp_path / "store")
+    second = train(cfg, MlflowTracker(uri), resume=True, progress=False)
+    assert second.run_dir == first.run_dir and second.run_id != first.run_id
+    assert second.note and "training afresh" in second.note
+    client = mlflow.MlflowClient(uri)
+    assert client.list_artifacts(second.run_id, CHECKPOINT_ARTIFACT)
+    assert len(client.get_metric_history(second.run_id, "train/loss")) == 1  # trained again, step 4 logged
+
+    third = train(cfg, MlflowTracker(uri), resume=True, progress=False)  # its own run: resumed, nothing to train
+    assert third.run_id == second.run_id and third.note is None
+
+
+def test_a_finished_run_resumed_before_its_artifact_was_logged_still_gets_it(tmp_path, tiny, monkeypatch):
+    """Killed between its last checkpoint and the artifact upload: --resume trains nothing and logs the artifact."""
+    monkeypatch.setenv("ZOO_HOME", str(tmp_path))
+    cfg = tiny("train.steps=4", "train.ckpt_every=2", "eval.metrics=[]")
+    tracker = MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    tracker.finish = lambda *a, **k: None  # the kill: the run never finishes, nothing is uploaded
+    result = train(cfg, tracker, progress=False)
+    assert not tracker.client.list_artifacts(result.run_id, CHECKPOINT_ARTIFACT)
+    resumed = train(cfg, MlflowTracker(tracker.uri), resume=True, progress=False)
+    assert resumed.run_id == result.run_id
+    assert tracker.client.list_artifacts(result.run_id, CHECKPOINT_ARTIFACT)
+
+
+def test_a_fresh_run_in_a_used_run_dir_is_not_shadowed_by_older_checkpoints(tmp_path, tiny):
+    train(tiny("train.steps=6", "train.ckpt_every=2", "eval.metrics=[]", f"train.run_dir={tmp_path}"), progress=False)
+    train(tiny("train.steps=4", "train.ckpt_every=2", "eval.metrics=[]", f"train.run_dir={tmp_path}"), progress=False)
+    assert checkpoint.latest(tmp_path).name == "step-0000004"
