@@ -146,12 +146,39 @@ def load_trials(file: str, overrides: list[str] = ()) -> tuple[SweepSpec, list]:
         raise ConfigError(f"{path}: a sweep file is a mapping (name:, base:, grid: ...), not a "
                           f"{'list' if isinstance(node, ListConfig) else type(node).__name__}")
     if overrides:
+        named = _named_values(node)
         try:
             node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
         except OmegaConfBaseException as err:
             raise ConfigError(f"sweep overrides {' '.join(overrides)}: {str(err).splitlines()[0]}") from None
+        _select_named(node, named)
     spec = typed_config(SweepSpec, node, "sweep")
     return spec, validate(spec)
+
+
+def _named_values(node: DictConfig) -> dict[str, dict[str, Any]]:
+    """The file's named mapping values per grid axis: {axis: {name: mapping}}."""
+    grid = node.get("grid") or {}
+    return {axis: {str(v["name"]): v for v in values if isinstance(v, DictConfig) and "name" in v}
+            for axis, values in grid.items() if isinstance(values, ListConfig)}
+
+
+def _select_named(node: DictConfig, named: dict[str, dict[str, Any]]) -> None:
+    """`"grid.rung=[minimal,+aq_idm]"` on an axis of named mappings picks those of the file by name."""
+    for axis, by_name in named.items():
+        values = (node.get("grid") or {}).get(axis)
+        if not by_name or not isinstance(values, ListConfig):
+            continue
+        picked = []
+        for value in values:
+            if isinstance(value, DictConfig):
+                picked.append(value)
+            elif str(value) in by_name:
+                picked.append(by_name[str(value)])
+            else:
+                raise ConfigError(f"sweep.grid.{axis}: no value named '{value}' in the file; "
+                                  f"{closest(str(value), list(by_name))}")
+        node.grid[axis] = picked
 
 
 def base_overrides(spec: SweepSpec) -> list[str]:
