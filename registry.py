@@ -49,6 +49,8 @@ class Entry:
     config: type
     doc: str
     keys: tuple[str, ...] = ()  # metric families: the keys they log, as wildcards (e.g. "util/U@*")
+    deterministic: tuple[str, ...] = ()  # metric families: keys equal on every seed by construction (params, FLOPs)
+    chance: Callable | None = None  # metric families: key -> its chance reference (zoo.metrics.family.Chance) or None
 
 
 def require(module: str, extra: str, purpose: str):
@@ -91,12 +93,14 @@ class Registry:
         self.slot = slot
         self._entries: dict[str, Entry] = {}
 
-    def register(self, name: str, config: type, keys: tuple[str, ...] = ()):
+    def register(self, name: str, config: type, keys: tuple[str, ...] = (), deterministic: tuple[str, ...] = (),
+                 chance: Callable | None = None):
         def wrap(cls):
             if name in self._entries:
                 raise KeyError(f"{self.slot} '{name}' is already registered by {self._entries[name].cls.__qualname__}")
             doc = (cls.__doc__ or "").strip().splitlines()
-            self._entries[name] = Entry(name, cls, config, doc[0] if doc else "", tuple(keys))
+            self._entries[name] = Entry(name, cls, config, doc[0] if doc else "", tuple(keys), tuple(deterministic),
+                                        chance)
             return cls
 
         return wrap

@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from registry import ConfigError
-from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, judge, parse
+from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, judge, judge_report, parse
 from zoo.cli import main as zoo
 
 
@@ -62,7 +62,7 @@ def test_lower_is_better_chain_and_deterministic_metrics():
     runs = _runs({"a": [1.0, 1.0, 1.0], "b": [2.0, 2.0, 2.0], "c": [3.0, 3.0, 3.0]}, "eff/gflops_per_frame")
     assert judge(parse("a < b < c on eff/gflops_per_frame"), runs).verdict == HOLDS
     assert judge(parse("c < a on eff/gflops_per_frame"), runs).verdict == FAILS
-    assert judge(parse("a < a2 on eff/gflops_per_frame"), runs).verdict == INCONCLUSIVE  # a row with no trial
+    assert judge(parse("a < a2 on eff/gflops_per_frame"), runs).verdict == NOT_TESTED  # a row with no trial
 
 
 def test_claim_on_a_metric_no_trial_logged_is_inconclusive():
@@ -96,12 +96,12 @@ def test_zoo_results_writes_every_sweep_and_logs_a_copy(fake_sweep, tmp_path, ca
     out = tmp_path / "RESULTS.md"
     assert zoo(["results", "fdm_conditioning", "mismatch", "--tracking-uri", uri, "--out", str(out)]) == 0
     text = out.read_text()
-    assert "| [fdm_conditioning](#fdm_conditioning) | 2 | 1 | 0 | 1 |" in text
+    assert "| [fdm_conditioning](#fdm_conditioning) | 2 | 1 | 0 | 1 | 0 |" in text
     assert "| mismatch | not run yet: `zoo sweep mismatch` |" in text
     assert f"Run: parent `{parent}`, finished, 9 of 9 trials finished" in text
     assert "Paper column: Tab. B.10." in text and "| at > adaln on util/U@15 | **holds** |" in text
-    assert "One-sided Welch t-test" in text
-    assert "1 of 2 sweeps measured, 1 claims hold, 0 do not, 1 inconclusive" in capsys.readouterr().out
+    assert "one-sided Welch t-test" in text and "closes at least 10% of the way" in text
+    assert "1 of 2 sweeps measured, 1 claims hold, 0 do not, 1 inconclusive, 0 not tested" in capsys.readouterr().out
     client = mlflow.MlflowClient(uri)
     logged = client.search_runs([e.experiment_id for e in client.search_experiments()], "tags.`zoo.role` = 'results'")
     assert logged and client.download_artifacts(logged[0].info.run_id, "RESULTS.md", str(tmp_path / "dl"))

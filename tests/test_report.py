@@ -16,7 +16,7 @@ from zoo.results import open_sweep
 
 REC = [1.0, 1.2, 1.5, 1.9, 2.4, 3.0]
 PROBE = [0.10, 0.12, 0.11, 0.20, 0.22, 0.30]        # rises with rec_loss: aligned (lower rec, better probe)
-UTIL8 = [1.0, 2.0, 4.0, 3.0, 6.0, 8.0]             # higher-is-better, rises with rec_loss: inverted
+UTIL8 = [10.0, 20.0, 40.0, 30.0, 60.0, 80.0]      # higher-is-better, rises with rec_loss: inverted
 ROLLOUT4 = [0.5, 0.1, 0.4, 0.2, 0.45, 0.15]         # unrelated: weak
 NAMES = [f"fdm={f} seed={s}" for f in ("add", "concat", "at") for s in (0, 1)]
 
@@ -38,23 +38,22 @@ def sweep_store(fake_sweep):
 
 def test_correlations_match_scipy(sweep_store):
     uri, _, _ = sweep_store
-    table = mismatch(open_sweep("mismatch_demo", uri).runs).set_index("metric")
-    # A one-step rollout is the reconstruction itself: not an action metric.
-    assert sorted(table.index) == ["probe/mse", "rollout/mse_4", "util/U_1", "util/U_8"]
+    runs = open_sweep("mismatch_demo", uri).runs
+    table = mismatch(runs).set_index("metric")
+    # one metric per action family (the longest utilization horizon unless the table names one), rollouts apart; a
+    # one-step rollout is the reconstruction itself
+    assert sorted(table.index) == ["probe/mse", "rollout/mse_4", "util/U_8"]
+    assert list(mismatch(runs, ["val/rec_loss", "util/U@1"])["metric"]) == ["probe/mse", "util/U_1", "rollout/mse_4"]
     for metric, values in {"probe/mse": PROBE, "util/U_8": UTIL8, "rollout/mse_4": ROLLOUT4}.items():
-        rho, p_rho = stats.spearmanr(REC, values)
-        tau, p_tau = stats.kendalltau(REC, values)
         row = table.loc[metric]
-        assert row.spearman == pytest.approx(rho) and row.spearman_p == pytest.approx(p_rho)
-        assert row.kendall == pytest.approx(tau) and row.kendall_p == pytest.approx(p_tau)
-        assert row.n == len(REC)
+        assert row.spearman == pytest.approx(stats.spearmanr(REC, values)[0])
+        assert row.n == len(REC) and row.presets == 3 and row.low <= row.high
     assert table.loc["probe/mse", "alignment"] == pytest.approx(stats.spearmanr(REC, PROBE)[0])
     assert table.loc["util/U_8", "alignment"] == pytest.approx(-stats.spearmanr(REC, UTIL8)[0])
-    assert table.loc["probe/mse", "verdict"].startswith("aligned")
-    assert table.loc["util/U_8", "verdict"].startswith("inverted")
-    assert table.loc["rollout/mse_4", "verdict"].startswith("weak")
-    text = conclusion(table.reset_index())
-    assert text.startswith("The paper's claim holds for 3 of 4 action metrics") and "probe/mse" not in text
+    assert table.loc["rollout/mse_4", "verdict"] == "not counted" and not table.loc["rollout/mse_4", "counted"]
+    for metric in ("probe/mse", "util/U_8"):  # 3 presets: however strong, too few independent models to tell
+        assert table.loc[metric, "verdict"] == "inconclusive" and "too few presets" in table.loc[metric, "reason"]
+    assert conclusion(table.reset_index()) == "The paper's claim is inconclusive on probe/mse, util/U_8."
 
 
 def test_report_has_every_section_and_valid_pngs(sweep_store, tmp_path, capsys):
@@ -74,7 +73,8 @@ def test_report_has_every_section_and_valid_pngs(sweep_store, tmp_path, capsys):
         with Image.open(io.BytesIO(png)) as img:
             img.verify()
     assert "<b>1.100 ± 0.141</b>" in page  # the table: add's val/rec_loss is the best (lowest) mean
-    assert "claim holds for 3 of 4" in page and "claim holds for 3 of 4" in capsys.readouterr().out
+    assert "is inconclusive on probe/mse, util/U_8" in page
+    assert "is inconclusive on probe/mse, util/U_8" in capsys.readouterr().out
     import mlflow
 
     logged = [a.path for a in mlflow.MlflowClient(uri).list_artifacts(parent, "report")]
@@ -113,16 +113,13 @@ def test_probes_at_chance_on_every_trial_are_not_counted_as_a_weak_correlation(f
                   "rollout/mse_4": o} for n, r, o in zip(NAMES, REC, ROLLOUT4)}
     uri, _, _ = fake_sweep("chance_demo", trials, {"metrics": ["val/rec_loss", "probe/mse"]})
     table = mismatch(open_sweep("chance_demo", uri).runs).set_index("metric")
-    assert table.loc["probe/mse", "verdict"].startswith("at chance")
-    assert table.loc["probe/r2", "verdict"].startswith("at chance")
-    assert table.loc["rollout/mse_4", "verdict"].startswith("weak")
+    assert "probe/r2" not in table.index  # the same ranking as probe/mse: counted once
+    assert table.loc["probe/mse", "verdict"] == "not counted" and table.loc["probe/mse", "at_chance"]
+    assert table.loc["probe/mse", "reason"].startswith("at chance")
     text = conclusion(table.reset_index())
-    assert text.startswith("The paper's claim holds on this sweep: for all 1 action metrics")
-    assert "at chance on every trial: probe/mse, probe/r2" in text
-    # the same probes one trial above chance are counted again
+    assert text.startswith("Not tested: no action metric is off chance") and "every trial: probe/mse" in text
+    # the same probes one trial off chance are counted again
     trials[NAMES[0]]["probe/r2"] = 0.5
     uri, _, _ = fake_sweep("learned_demo", trials, {"metrics": ["val/rec_loss", "probe/mse"]})
     table = mismatch(open_sweep("learned_demo", uri).runs).set_index("metric")
-    assert not table["at_chance"].any() and not table.loc["probe/mse", "verdict"].startswith("at chance")
-    only_probes = table.drop(index="rollout/mse_4").assign(at_chance=True).reset_index()
-    assert conclusion(only_probes).startswith("Not tested: every probe is at chance")
+    assert not table["at_chance"].any() and table.loc["probe/mse", "counted"]

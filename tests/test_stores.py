@@ -112,3 +112,57 @@ def test_a_fresh_run_in_a_used_run_dir_is_not_shadowed_by_older_checkpoints(tmp_
     train(tiny("train.steps=6", "train.ckpt_every=2", "eval.metrics=[]", f"train.run_dir={tmp_path}"), progress=False)
     train(tiny("train.steps=4", "train.ckpt_every=2", "eval.metrics=[]", f"train.run_dir={tmp_path}"), progress=False)
     assert checkpoint.latest(tmp_path).name == "step-0000004"
+
+
+def test_trainers_share_the_cores(tmp_path, monkeypatch):
+    """train.threads=0: each running trainer takes cores // trainers; a killed one's registration is dropped."""
+    import subprocess
+    import sys
+
+    from zoo.cores import CoreShare
+
+    monkeypatch.setenv("ZOO_HOME", str(tmp_path))
+    monkeypatch.setenv("ZOO_CORES", "4")
+    first = CoreShare()
+    assert first.threads() == 4
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        (first.folder / str(other.pid)).touch()  # a second trainer starts
+        assert first.threads() == 2
+    finally:
+        other.kill()
+        other.wait()
+    assert first.threads() == 4 and not (first.folder / str(other.pid)).exists()  # it ended: its share comes back
+    first.release()
+    assert not first.mine.exists()
+
+
+def test_the_pretrain_prints_its_progress(tmp_path, capsys):
+    """The driver reads the pretrain task's train/loss back from the store: step, loss and ETA while it runs."""
+    import time
+
+    import ray
+
+    from zoo.sweep.run import _with_progress
+    from zoo.tracking import init_store
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    client = mlflow.MlflowClient(uri)
+    experiment = init_store(uri)
+    parent = client.create_run(experiment, tags={"zoo.role": "parent"}).info.run_id
+    child = client.create_run(experiment, tags={"zoo.role": "pretrain", "mlflow.parentRunId": parent}).info.run_id
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        @ray.remote
+        def pretrain():
+            for step in (10, 20, 30, 40):
+                mlflow.MlflowClient(uri).log_metric(child, "train/loss", 1.0 / step, step=step)
+                time.sleep(0.6)
+            return "done"
+
+        assert ray.get(_with_progress(pretrain.remote(), uri, parent, steps=40, every=0.2)) == "done"
+    finally:
+        ray.shutdown()
+    out = capsys.readouterr().out
+    assert "[sweep] pretrain: step 10/40, loss 0.1000 | ETA ?" in out
+    assert "[sweep] pretrain: step 30/40" in out and "min" in out.split("step 30/40")[1].splitlines()[0]

@@ -128,7 +128,7 @@ class TrainConfig:
         if len(self.betas) != 2 or not all(0 <= b < 1 for b in self.betas):
             raise ValueError(f"train.betas={self.betas}: two numbers in [0, 1), e.g. [0.9, 0.999]")
         if self.threads < 0:
-            raise ValueError(f"train.threads={self.threads}: 0 (torch's default) or more")
+            raise ValueError(f"train.threads={self.threads}: 0 (a share of the cores) or more")
         for key in ("init_parts", "freeze"):
             unknown = [p for p in getattr(self, key) if p not in PARTS]
             if unknown:

@@ -17,96 +17,23 @@ from pathlib import Path
 
 import pandas as pd
 from mlflow.exceptions import MlflowException
-from scipy import stats
 
 from zoo import state_root
+from zoo.analysis import mismatch as analysis
+from zoo.analysis.mismatch import REC, RULE, conclusion
 from zoo.claims import judge_report
 from zoo.metrics.common import figure_png, new_figure
 from zoo.results import SweepRuns, open_sweep
-from zoo.table import FORMATS, REFERENCES, claims_table, higher_is_better, sweep_table, title
+from zoo.table import FORMATS, claims_table, higher_is_better, sweep_table, title
 
-REC = "val/rec_loss"
 CURVES = ("val/rec_loss", "val/grid_loss", "val/action_loss")
-# Action-quality metrics, as logged (zoo.tracking.metric_key): probes, utilization, rollout beyond one step (a
-# one-step rollout is the reconstruction itself), planning.
-ACTION_METRIC = re.compile(r"^(probe/(\w+/)?(mse|r2)|util/U_\d+|rollout/mse_([2-9]|\d\d+)"
-                           r"|planning/(success|aggregate|coverage)\S*)$")
-ALIGNED, INVERTED, MIN_TRIALS = 0.5, -0.5, 4
-PROBE = re.compile(r"^probe/(\w+/)?(mse|r2)$")
-CHANCE_MARGIN = 0.1  # probe R² above the random IDM's that counts as an action learned
 
 
-def probes_at_chance(runs: pd.DataFrame, metric: str) -> bool:
-    """True for a probe metric when no trial's R² beats its random IDM's by CHANCE_MARGIN: it then ranks noise."""
-    match = PROBE.match(metric)
-    if not match:
-        return False
-    prefix = f"probe/{match.group(1) or ''}"
-    r2, chance = f"{prefix}r2", REFERENCES["probe/r2"][0].replace("probe/", prefix, 1)
-    if r2 not in runs or chance not in runs:
-        return False
-    gap = (runs[r2] - runs[chance]).dropna()
-    return len(gap) > 0 and bool((gap < CHANCE_MARGIN).all())
+def mismatch(runs: pd.DataFrame, named: list[str] = ()) -> pd.DataFrame:
+    """zoo.analysis.mismatch with the metric registry's chance references and the tables' directions."""
+    from zoo.metrics import chance_of
 
-
-def mismatch(runs: pd.DataFrame) -> pd.DataFrame:
-    """Spearman and Kendall rank correlations across trials between val/rec_loss and each action metric.
-
-    `alignment` is the Spearman rho signed so that +1 means better reconstruction always goes with better actions
-    (rec_loss is lower-better; an action metric may be higher-better). The paper claims it is weak or negative.
-    """
-    rows = []
-    if REC not in runs:
-        return pd.DataFrame(rows)
-    for metric in sorted(c for c in runs.columns if ACTION_METRIC.match(c)):
-        pair = runs[[REC, metric]].dropna()
-        n = len(pair)
-        if n < 3 or pair[REC].nunique() < 2 or pair[metric].nunique() < 2:
-            continue
-        rho, p_rho = stats.spearmanr(pair[REC], pair[metric])
-        tau, p_tau = stats.kendalltau(pair[REC], pair[metric])
-        alignment = -rho if higher_is_better(metric) else rho
-        chance = probes_at_chance(runs, metric)
-        rows.append({"metric": metric, "n": n, "spearman": rho, "spearman_p": p_rho, "kendall": tau,
-                     "kendall_p": p_tau, "alignment": alignment, "at_chance": chance,
-                     "verdict": verdict(alignment, n, chance)})
-    return pd.DataFrame(rows)
-
-
-def verdict(alignment: float, n: int, at_chance: bool = False) -> str:
-    if at_chance:
-        return (f"at chance: no trial's probe R² beats its random IDM's by {CHANCE_MARGIN}, so no correlation is "
-                "expected (not counted)")
-    if n < MIN_TRIALS:
-        return "too few trials to tell"
-    if alignment >= ALIGNED:
-        return "aligned: better reconstruction goes with better actions (the claim does not hold)"
-    if alignment <= INVERTED:
-        return "inverted: better reconstruction goes with worse actions (the claim holds)"
-    return "weak: reconstruction says little about action quality (the claim holds)"
-
-
-def conclusion(table: pd.DataFrame) -> str:
-    decided = table[(table["n"] >= MIN_TRIALS) & ~table["at_chance"]] if len(table) else table
-    if not len(decided):
-        if len(table) and table["at_chance"].any():
-            return ("Not tested: every probe is at chance on every trial (R² within "
-                    f"{CHANCE_MARGIN} of a random IDM's) and no other action metric was logged on {MIN_TRIALS}+ "
-                    "trials; a model that learns no action cannot show whether reconstruction predicts it.")
-        return (f"Not enough data to test the paper's claim: it needs val/rec_loss and at least one action metric on "
-                f"{MIN_TRIALS} or more trials.")
-    holds = decided[decided["alignment"] < ALIGNED]
-    few = " With fewer than 10 trials, read these as indicative." if decided["n"].max() < 10 else ""
-    if table["at_chance"].any():
-        few += f" Not counted, at chance on every trial: {', '.join(table.loc[table['at_chance'], 'metric'])}."
-    if len(holds) == len(decided):
-        return (f"The paper's claim holds on this sweep: for all {len(decided)} action metrics, a lower "
-                f"reconstruction loss does not reliably mean better actions (Spearman alignment < {ALIGNED}).{few}")
-    if not len(holds):
-        return (f"The paper's claim does not hold on this sweep: for all {len(decided)} action metrics, better "
-                f"reconstruction goes with better actions (Spearman alignment >= {ALIGNED}).{few}")
-    return (f"The paper's claim holds for {len(holds)} of {len(decided)} action metrics "
-            f"({', '.join(holds['metric'])}) and not for the others.{few}")
+    return analysis.mismatch(runs, chance_of, higher_is_better, named)
 
 
 # ------------------------------------------------------------------------------------------------------------ figures
@@ -126,7 +53,7 @@ def scatter_figure(runs: pd.DataFrame, metrics: list[str], table: pd.DataFrame, 
         for config, group in runs.groupby("config", sort=False):
             ax.scatter(group[REC], group[metric], color=colours[config], label=config, s=22)
         row = table[table["metric"] == metric].iloc[0]
-        ax.set_title(f"{metric}\nSpearman {row.spearman:+.2f}, Kendall {row.kendall:+.2f}", fontsize=9)
+        ax.set_title(f"{metric}\nalignment {row.alignment:+.2f} [{row.low:+.2f}, {row.high:+.2f}]", fontsize=9)
         ax.set_xlabel(REC)
         ax.grid(alpha=0.3)
     fig.axes[0].legend(fontsize=7)
@@ -217,13 +144,12 @@ def _missing(what: str, fix: str) -> str:
 
 def _mismatch_html(table: pd.DataFrame, runs: pd.DataFrame) -> str:
     if not len(table):
-        return _missing(f"{REC} together with an action metric (probe, util, rollout, planning) on 3+ trials",
+        return _missing(f"{REC} together with an action metric (probe, util, planning) on 3+ trials",
                         "Add them to eval.metrics and run more trials.")
-    cols = ["metric", "n", "spearman", "spearman_p", "kendall", "kendall_p", "alignment", "verdict"]
+    cols = ["metric", "n", "presets", "alignment", "low", "high", "verdict", "reason"]
     shown = table[cols].to_html(index=False, float_format=lambda v: f"{v:+.3f}", classes="mismatch", border=0)
     return (f'<p class="verdict"><b>{html.escape(conclusion(table))}</b></p>'
-            f"<p>Each point is one trial (final values). alignment = Spearman rho signed so that +1 means a lower "
-            f"{REC} always goes with better actions; aligned at ≥ {ALIGNED}, inverted at ≤ {INVERTED}.</p>"
+            f"<p>Each point is one trial (final values). {html.escape(RULE)}</p>"
             f"{shown}{_img(scatter_figure(runs, list(table['metric']), table), 'mismatch scatter plots')}")
 
 
@@ -282,7 +208,7 @@ def main(target: str, out: str | None, tracking_uri: str | None) -> int:
 
     sweep = open_sweep(target, tracking_uri)
     client = mlflow.MlflowClient(sweep.uri)
-    table = mismatch(sweep.runs)
+    table = mismatch(sweep.runs, sweep.report.get("metrics") or [])
     page = build(sweep, client, table)
     path = Path(out) if out else state_root() / "reports" / f"{sweep.name}.html"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -293,8 +219,8 @@ def main(target: str, out: str | None, tracking_uri: str | None) -> int:
     for v in judge_report(sweep.report, sweep.runs):
         print(f"claim {v.claim.text}: {v.verdict} ({v.statistic() if v.pairs else v.reason})")
     if len(table):
-        print(table[["metric", "n", "spearman", "kendall", "alignment"]].to_string(index=False,
-                                                                                   float_format="%+.3f"))
+        print(table[["metric", "n", "presets", "alignment", "low", "high", "verdict"]].to_string(
+            index=False, float_format="%+.3f"))
     print(f"logged to parent run {sweep.parent_id} as report/{sweep.name}.html", file=sys.stderr)
     return 0
 

@@ -15,12 +15,13 @@ import mlflow
 
 from registry import ConfigError
 from zoo import state_root
-from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, TEST, judge_report
-from zoo.report import REC, mismatch
+from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, TEST, VERDICTS, judge_report
+from zoo.analysis.mismatch import REC, RULE, conclusion
+from zoo.report import mismatch
 from zoo.results import SweepRuns, open_sweep
 from zoo.sweep.spec import load, spec_hash, sweep_names
 from zoo.table import format_claims, sweep_table
-from zoo.tracking import SESSION_METRIC, init_store, resolve_uri
+from zoo.tracking import SESSION_METRIC, init_store, resolve_uri, shown_uri
 
 
 def paper_sweeps() -> list[str]:
@@ -80,19 +81,18 @@ def run_facts(sweep: SweepRuns, name: str, spec) -> list[str]:
 
 
 def correlations(sweep: SweepRuns) -> str:
-    """The mismatch's rank correlations across trials, when the table has val/rec_loss and an action metric."""
-    if REC not in (sweep.report.get("metrics") or []):
+    """The mismatch across trials, when the table has val/rec_loss and an action metric."""
+    named = sweep.report.get("metrics") or []
+    if REC not in named:
         return ""
-    table = mismatch(sweep.runs)
+    table = mismatch(sweep.runs, named)
     if not len(table):
         return ""
-    from zoo.report import conclusion
-
-    lines = [(f"Rank correlation across all {int(table['n'].max())} trials between {REC} and each action metric "
-             "(alignment: Spearman ρ signed so that +1 means lower reconstruction loss goes with better actions)."),
-             "", "| metric | n | Spearman ρ | p | Kendall τ | p | alignment | verdict |", "|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {r.metric} | {r.n} | {r.spearman:+.2f} | {r.spearman_p:.2g} | {r.kendall:+.2f} | {r.kendall_p:.2g} | "
-              f"{r.alignment:+.2f} | {r.verdict} |" for r in table.itertuples()]
+    lines = [f"Reconstruction against action quality across {int(table['n'].max())} trials of "
+             f"{int(table['presets'].max())} presets. {RULE}", "",
+             "| metric | n | presets | alignment | 95 % interval | verdict |", "|---|---|---|---|---|---|"]
+    lines += [f"| {r.metric} | {r.n} | {r.presets} | {r.alignment:+.2f} | [{r.low:+.2f}, {r.high:+.2f}] | "
+              f"{r.reason} |" for r in table.itertuples()]
     return "\n".join(lines + ["", f"**{conclusion(table)}**"])
 
 
@@ -112,7 +112,7 @@ def section(name: str, uri: str) -> Section:
         text = f'<a id="{name}"></a>\n\n## {name}\n\n{spec.description}\n\nNot run yet: `zoo sweep {name}`.\n'
         return Section(name, text, {}, False)
     verdicts = judge_report(sweep.report, sweep.runs)
-    counts = {v: sum(x.verdict == v for x in verdicts) for v in (HOLDS, FAILS, INCONCLUSIVE)}
+    counts = {v: sum(x.verdict == v for x in verdicts) for v in VERDICTS}
     paper = sweep.report.get("paper") or {}
     table = sweep.report.get("table")
     facts = "\n".join(f"- {f}" for f in run_facts(sweep, name, spec))
@@ -130,17 +130,17 @@ def section(name: str, uri: str) -> Section:
 
 
 def page(sections: list[Section], uri: str) -> str:
-    rows = ["| sweep | claims | holds | does not hold | inconclusive |", "|---|---|---|---|---|"]
+    rows = ["| sweep | claims | holds | does not hold | inconclusive | not tested |", "|---|---|---|---|---|---|"]
     for s in sections:
         if s.ran:
             rows.append(f"| [{s.name}](#{s.name}) | {sum(s.counts.values())} | {s.counts[HOLDS]} | "
-                        f"{s.counts[FAILS]} | {s.counts[INCONCLUSIVE]} |")
+                        f"{s.counts[FAILS]} | {s.counts[INCONCLUSIVE]} | {s.counts[NOT_TESTED]} |")
         else:
-            rows.append(f"| {s.name} | not run yet: `zoo sweep {s.name}` | | | |")
+            rows.append(f"| {s.name} | not run yet: `zoo sweep {s.name}` | | | | |")
     head = [
         "# Results: the paper's claims, measured",
         (f"Written by `zoo results` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} from the MLflow store "
-        f"`{uri}`; each section is the newest run of its sweep. Every number is ours (mean ± sample std over seeds) "
+        f"`{shown_uri(uri)}`; each section is the newest run of its sweep. Every number is ours (mean ± sample std over seeds) "
         "unless its column says paper; the paper's numbers come from its own datasets and scale, so compare "
         "orderings, not values."),
         f"**Verdicts.** {TEST}",
@@ -165,6 +165,7 @@ def main(names: list[str] | None, out: str | None, tracking_uri: str | None) -> 
     print(f"{path}: {ran} of {len(sections)} sweeps measured, "
           f"{sum(s.counts.get(HOLDS, 0) for s in sections)} claims hold, "
           f"{sum(s.counts.get(FAILS, 0) for s in sections)} do not, "
-          f"{sum(s.counts.get(INCONCLUSIVE, 0) for s in sections)} inconclusive")
+          f"{sum(s.counts.get(INCONCLUSIVE, 0) for s in sections)} inconclusive, "
+          f"{sum(s.counts.get(NOT_TESTED, 0) for s in sections)} not tested")
     print(f"logged to run {run.info.run_id} as RESULTS.md", file=sys.stderr)
     return 0

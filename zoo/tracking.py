@@ -43,6 +43,17 @@ def resolve_uri(uri: str | None) -> str:
     return uri
 
 
+def shown_uri(uri: str) -> str:
+    """A store as a report names it: a local one relative to the project folder (`mlruns/mlflow.db`), so a report
+    carries no machine's absolute paths; a server as its URI."""
+    if uri.startswith("sqlite:///"):
+        path = Path(uri[len("sqlite:///"):])
+        with contextlib.suppress(ValueError):
+            return str(path.resolve().relative_to(state_root()))
+        return path.name
+    return uri
+
+
 def store_id(uri: str) -> str:
     """A short name for a store, for the local caches that belong to one store (run dirs, sweep state)."""
     import hashlib

@@ -22,6 +22,7 @@ from components.lam import LAM, PARTS
 from components.losses import lam_loss
 from registry import ConfigError
 from zoo import cache_dir, checkpoint
+from zoo.cores import CoreShare
 from zoo.config import build_lam, load_config, loss_config
 from zoo.data.feature_data import FeatureData
 from zoo.tracking import run_reference, store_id
@@ -44,9 +45,10 @@ class RunResult:
 
 
 def run_key(cfg: DictConfig) -> str:
-    """Identifies a training run: the config without what may change across a resume (steps, eval, tracking)."""
+    """Identifies a training run: the config without what may change across a resume (steps, threads, eval,
+    tracking)."""
     c = OmegaConf.to_container(cfg, resolve=True)
-    for key in ("steps", "run_dir"):
+    for key in ("steps", "run_dir", "threads"):
         c["train"].pop(key, None)
     for key in ("eval", "tracking"):
         c.pop(key, None)
@@ -108,8 +110,8 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
     """Train one model; `tracker` (zoo.tracking.MlflowTracker or a sweep's reporter) receives everything logged.
     `resume`: True continues from the run directory's last checkpoint, a path from that checkpoint."""
     t = cfg.train
-    if t.threads:
-        torch.set_num_threads(int(t.threads))
+    share = None if t.threads else CoreShare()  # 0: this process's share of the cores, among the trainers running
+    torch.set_num_threads(int(t.threads) or share.threads())
     device = pick_device(cfg.device)
     store = getattr(tracker, "uri", None)  # one run dir per config and store: stores never share a cache
     run_dir = Path(t.run_dir) if t.run_dir else cache_dir("runs", run_key(cfg) + (f"-{store_id(store)}" if store else ""))
@@ -118,12 +120,14 @@ def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: 
     data = FeatureData(cfg, lam.encoder)
     held = checkpoint.lock(run_dir)  # one process per run dir, or their checkpoints overwrite each other
     try:
-        return _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss_config(cfg))
+        return _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss_config(cfg), share)
     finally:
         held.release()
+        if share is not None:
+            share.release()
 
 
-def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss_cfg) -> RunResult:
+def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss_cfg, share=None) -> RunResult:
     t = cfg.train
     last = checkpoint.resolve(resume) if isinstance(resume, Path) else checkpoint.latest(run_dir) if resume else None
     # The run these checkpoints belong to: the checkpoint's record, else the run dir's (killed before the first one).
@@ -164,6 +168,8 @@ def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss
         while step < t.steps:
             # Batches and dropout are a function of (seed, step), so a resumed run repeats an uninterrupted one.
             rng = np.random.default_rng([cfg.seed, step])
+            if share is not None and step % 25 == 0:
+                torch.set_num_threads(share.threads())  # trainers started or ended beside this one
             torch.manual_seed(cfg.seed * 1_000_003 + step)
             idx = np.sort(rng.choice(data.size("train"), size=min(t.batch_size, data.size("train")), replace=False))
             with autocast:

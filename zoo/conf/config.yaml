@@ -30,7 +30,7 @@ train:
   ckpt_every: 200
   bf16: false          # autocast on CUDA
   compile: false       # torch.compile the LAM for training (first steps compile)
-  threads: 0           # torch intra-op threads; 0 = torch's default
+  threads: 0           # torch intra-op threads; 0 = the cores divided among the trainers running (zoo/cores.py)
   run_dir: null        # checkpoints; null = .cache/runs/<config hash> under the project root
   init_from: null      # a checkpoint (or run dir) to initialise parts from
   init_parts: []       # e.g. [adapter, idm]

@@ -33,7 +33,7 @@ from zoo.metrics.family import EvalInputs, FamilyResult, infer_latents
 
 EXTERNAL_FAMILIES = ("zoo.planning.run",)  # families registered outside this package
 
-__all__ = ["EvalInputs", "FamilyResult", "evaluate", "family_config", "infer_latents", "load_families", "produces"]
+__all__ = ["EvalInputs", "FamilyResult", "chance_of", "evaluate", "family_config", "infer_latents", "is_deterministic", "load_families", "produces"]
 
 
 def load_families() -> list[str]:
@@ -62,6 +62,25 @@ def produces(families: Sequence[str], key: str) -> bool:
     load_families()
     return any(fnmatch.fnmatch(key, pattern) or fnmatch.fnmatch(key, pattern.replace("@", "_"))
                for name in families if name in METRICS for pattern in METRICS.get(name).keys)
+
+
+def chance_of(key: str):
+    """The chance reference of a metric (`util/U@8` or `util/U_8`), from its family's registry entry; None if none."""
+    load_families()
+    key = key.replace("@", "_")
+    for name in METRICS.names():
+        rule = METRICS.get(name).chance
+        found = rule(key) if rule is not None else None
+        if found is not None:
+            return found
+    return None
+
+
+def is_deterministic(key: str) -> bool:
+    """Whether a metric is equal on every seed by construction (its family declares it: params, FLOPs)."""
+    load_families()
+    key = key.replace("@", "_")
+    return any(fnmatch.fnmatch(key, pattern) for name in METRICS.names() for pattern in METRICS.get(name).deterministic)
 
 
 def evaluate(lam, feats_train, feats_test, actions_test=None, labels_test=None,

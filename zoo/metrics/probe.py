@@ -18,12 +18,14 @@ Wide inputs (Δf) get `ridge="cv"`: the ridge picked on a held-out fifth of the 
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Sequence
 
 import numpy as np
 import torch
 
 from registry import METRICS
+from zoo.analysis.chance import Chance
 from zoo.metrics.common import to_numpy
 from zoo.metrics.family import EvalInputs, FamilyResult, infer_latents
 
@@ -180,7 +182,19 @@ class ProbeConfig:
             raise ValueError("eval.probe.seeds is empty: list at least one seed")
 
 
-@METRICS.register("probe", config=ProbeConfig, keys=("probe/*",))
+PROBED = re.compile(r"^probe/(\w+/)?(mse|r2)$")
+
+
+def probe_chance(key: str) -> Chance | None:
+    """probe/mse and probe/r2 (and probe/<data>/...) are at chance when R² is no better than a re-initialised IDM's."""
+    match = PROBED.match(key)
+    if not match:
+        return None
+    prefix = f"probe/{match.group(1) or ''}"
+    return Chance(f"{prefix}r2", f"{prefix}r2_random_idm", 1.0)
+
+
+@METRICS.register("probe", config=ProbeConfig, keys=("probe/*",), chance=probe_chance)
 def probe_family(inputs: EvalInputs, cfg: ProbeConfig) -> FamilyResult:
     """Linear probe z -> true action (MSE, R²), beside a re-initialised IDM's R² and raw Δf's."""
     if inputs.actions_test is None:

@@ -6,9 +6,10 @@ world model and, once per task and episode set (cached under .cache/planning), w
 uniformly random actions (the chance reference: what success needs no planning).
 
 Logged: planning/success_<task>, planning/sim_success_<task> and planning/success_<task>_random_actions (% of
-episodes), planning/coverage_pusht, planning/success (mean over tasks, %), planning/aggregate_norm (that mean over the
-Simulator's, %) and planning/aggregate_norm_random_actions (the random policy's, over the Simulator's),
-planning/adapter_mse_<env>, planning/finetune_rec_<env>.
+episodes), planning/coverage_pusht, planning/success (mean over tasks, %), planning/aggregate_norm (the mean over tasks
+of success / the Simulator's success, %: the paper's Tab. 5 aggregate) and planning/aggregate_norm_random_actions (the
+random policy's, the same way), planning/adapter_mse_<env>, planning/finetune_rec_<env>. A task on which the Simulator
+never succeeds has no ratio and is left out of both aggregates.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 from components.lam import LAM
 from registry import METRICS, ConfigError, typed_config
 from zoo import cache_dir
+from zoo.analysis.chance import Chance
 from zoo.config import load_config, loss_config
 from zoo.data.feature_data import FeatureData
 from zoo.metrics.family import EvalInputs, FamilyResult
@@ -208,13 +210,24 @@ def planning_metrics(lam: LAM, cfg: DictConfig, device, pc: PlanConfig) -> dict[
         log.info("planning %s: success %.1f%% (simulator %.1f%%, random actions %.1f%%) over %d episodes in %.0f s",
                  name, success, sim_success, random_success, pc.episodes, time.time() - start)
     values["planning/success"] = float(np.mean(successes))
-    sim_mean = float(np.mean(sim_successes))  # undefined (NaN) when the simulator itself never succeeds
+    solvable = [i for i, sim in enumerate(sim_successes) if sim > 0]  # NaN when the Simulator solves no task
     for key, rates in (("planning/aggregate_norm", successes), (f"planning/aggregate_norm{RANDOM}", random_successes)):
-        values[key] = 100 * float(np.mean(rates)) / sim_mean if sim_mean > 0 else float("nan")
+        ratios = [rates[i] / sim_successes[i] for i in solvable]
+        values[key] = 100 * float(np.mean(ratios)) if ratios else float("nan")
     return values
 
 
-@METRICS.register("planning", config=PlanConfig, keys=("planning/*",))
+def planning_chance(key: str) -> Chance | None:
+    """A task's success against the random policy's, up to the Simulator's; the aggregate against the random one's."""
+    if key == "planning/aggregate_norm":
+        return Chance(key, f"{key}{RANDOM}", 100.0)
+    task = key.removeprefix("planning/success_")
+    if task != key and not key.endswith(RANDOM):
+        return Chance(key, f"{key}{RANDOM}", f"planning/sim_success_{task}")
+    return None
+
+
+@METRICS.register("planning", config=PlanConfig, keys=("planning/*",), chance=planning_chance)
 @torch.enable_grad()  # it fits the adapter and finetunes a copy of the model
 def planning_family(inputs: EvalInputs, pc: PlanConfig) -> FamilyResult:
     """Visual planning: MPPI with the model on shapes/Push-T tasks, success normalised by the Simulator's."""

@@ -101,7 +101,8 @@ def trial_fn(config: dict) -> None:
     os.environ.setdefault("ZOO_HOME", config["home"])
     overrides = trial_overrides(config)
     trial_dir = Path(tune.get_context().get_trial_dir())
-    cfg = load_config(overrides + [f"train.run_dir='{trial_dir / 'checkpoints'}'", f"device={config['device']}"])
+    cfg = load_config(overrides + [f"train.run_dir='{trial_dir / 'checkpoints'}'", f"device={config['device']}",
+                                   f"train.threads={max(1, int(config['threads']))}"])  # Tune's CPUs for this trial
     ckpt = tune.get_checkpoint()
     with ckpt.as_directory() if ckpt else contextlib.nullcontext(None) as restored:
         # Tune's checkpoint when it has one; else our own in the trial dir (Tune may not have recorded the newest
@@ -136,7 +137,7 @@ def _pretrain(spec: SweepSpec, parent_id: str, uri: str, resources: dict, device
                "sweep": spec.name, "uri": uri, "home": str(state_root()), "key": key, "device": device,
                "threads": max(1, int(cpus))}
         try:
-            run_id, note = ray.get(task.remote(job))
+            run_id, note = ray.get(_with_progress(task.remote(job), uri, parent_id, int(cfg.train.steps)))
         except ray.exceptions.RayError as err:
             cause = getattr(err, "cause", None) or err
             raise ConfigError(f"the pretrain stage failed: {str(cause).strip().splitlines()[-1]}; its run is a "
@@ -147,6 +148,32 @@ def _pretrain(spec: SweepSpec, parent_id: str, uri: str, resources: dict, device
     parts = list(spec.pretrain.freeze)  # loaded from the pretrained checkpoint and kept fixed in every trial
     return [f"train.init_from=runs:/{run_id}", f"tracking.uri='{uri}'", f"train.init_parts=[{','.join(parts)}]",
             f"train.freeze=[{','.join(parts)}]"]
+
+
+def _with_progress(ref, uri: str, parent_id: str, steps: int, every: float = 15.0, share: float = 0.05):
+    """Wait for the pretrain task, printing its step, loss and ETA (read back from its run in the store, so it works
+    wherever the task runs) each time it has gone `share` of its steps further; -> `ref`."""
+    import mlflow
+    import ray
+
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    experiments = [e.experiment_id for e in client.search_experiments()]
+    first, shown = None, -1.0
+    while not ray.wait([ref], timeout=every)[0]:
+        found = client.search_runs(experiments, f"tags.`mlflow.parentRunId` = '{parent_id}' and "
+                                                "tags.`zoo.role` = 'pretrain'", max_results=1)
+        history = client.get_metric_history(found[0].info.run_id, "train/loss") if found else []
+        if not history:
+            continue
+        step, loss, now = history[-1].step, history[-1].value, time.time()
+        first = first or (now, step)
+        if step - shown < share * steps:
+            continue
+        shown = step
+        pace = (now - first[0]) / (step - first[1]) if step > first[1] else None
+        eta = f"{(steps - step) * pace / 60:.1f} min" if pace else "?"
+        print(f"[sweep] pretrain: step {step}/{steps}, loss {loss:.4f} | ETA {eta}", flush=True)
+    return ref
 
 
 def _check_checkpoint(uri: str, run_id: str) -> None:
@@ -194,6 +221,7 @@ def pretrain_task(job: dict) -> tuple[str, str | None]:
     os.environ.setdefault("ZOO_HOME", job["home"])  # as in trial_fn: the node's own state root when it set one
     cfg = load_config(job["overrides"] + [f"device={job['device']}"])
     cfg.train.run_dir = str(cache_dir("pretrain", f"{job['key']}-{store_id(job['uri'])}"))  # one per store
+    cfg.train.threads = job["threads"]
     tracker = _ChildTracker(MlflowTracker(job["uri"], cfg.tracking.experiment), job["parent_id"], job["sweep"],
                             job["key"])
     result = train(cfg, tracker, resume=True, progress=False)

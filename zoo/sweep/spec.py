@@ -1,10 +1,12 @@
 """The sweep file: schema, validation with one-line errors, and expansion into trials."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import itertools
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -145,15 +147,18 @@ def load_trials(file: str, overrides: list[str] = ()) -> tuple[SweepSpec, list]:
     if not isinstance(node, DictConfig):
         raise ConfigError(f"{path}: a sweep file is a mapping (name:, base:, grid: ...), not a "
                           f"{'list' if isinstance(node, ListConfig) else type(node).__name__}")
+    file_rows = None  # the rows of the file as written: a cut grid may leave some out, but not invent any
     if overrides:
         named = _named_values(node)
+        with contextlib.suppress(ConfigError):
+            file_rows = row_names(report_rows(typed_config(SweepSpec, node, "sweep")))
         try:
             node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
         except OmegaConfBaseException as err:
             raise ConfigError(f"sweep overrides {' '.join(overrides)}: {str(err).splitlines()[0]}") from None
         _select_named(node, named)
     spec = typed_config(SweepSpec, node, "sweep")
-    return spec, validate(spec)
+    return spec, validate(spec, file_rows)
 
 
 def _named_values(node: DictConfig) -> dict[str, dict[str, Any]]:
@@ -224,7 +229,7 @@ def trial_overrides(config: dict) -> list[str]:
     return list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()]
 
 
-def validate(spec: SweepSpec) -> list:
+def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
     if spec.name in ("", "???"):
         raise ConfigError("sweep.name is missing: give the sweep a name")
     for key, values in spec.grid.items():
@@ -277,12 +282,13 @@ def validate(spec: SweepSpec) -> list:
             build_lam(cfg)
     if spec.search is not None:
         _check_search(spec.search, configs[0])
-    _check_report(spec, configs)
+    _check_report(spec, configs, file_rows)
     return configs
 
 
-def _check_report(spec: SweepSpec, configs: list) -> None:
-    """A table column that no trial logs would stay empty: name it now."""
+def _check_report(spec: SweepSpec, configs: list, file_rows: dict[str, str] | None = None) -> None:
+    """A table column that no trial logs would stay empty: name it now. A row of the paper block or a claim must be
+    one of the grid's; a cut grid (`"grid.fdm=[add,at]"`) skips those of the file's rows it left out, in one line."""
     from zoo.metrics import produces
 
     families = sorted({str(f) for cfg in configs for f in cfg.eval.metrics})
@@ -292,20 +298,31 @@ def _check_report(spec: SweepSpec, configs: list) -> None:
             raise ConfigError(f"{where}: no trial logs '{key}' (their eval.metrics: {', '.join(families) or 'none'}); "
                               "fix the key or add its family (`zoo list metrics`)")
 
+    names = row_names(report_rows(spec))
+    skipped: list[str] = []
+
+    def row(name: str, where: str) -> None:
+        if name not in names and file_rows is not None and name in file_rows:
+            skipped.append(name)  # in the file, not in this cut of its grid
+            return
+        resolve(name, names, where)
+
     for key in spec.report.metrics:
         check(key, "sweep.report.metrics")
-    names = row_names(report_rows(spec))
     if spec.report.paper is not None:
-        for row, values in spec.report.paper.values.items():
-            resolve(row, names, "sweep.report.paper.values")
+        for name, values in spec.report.paper.values.items():
+            row(name, "sweep.report.paper.values")
             for key in values:
-                check(key, f"sweep.report.paper.values.{row}")
+                check(key, f"sweep.report.paper.values.{name}")
     for i, text in enumerate(spec.report.claims):
         where = f"sweep.report.claims[{i}]"
         claim = parse(text, where)
         check(claim.metric, where)
-        for row in (r for g in claim.groups for r in g):
-            resolve(row, names, where)
+        for name in (r for g in claim.groups for r in g):
+            row(name, where)
+    if skipped:
+        print(f"[sweep] not in this grid, so their paper values and claims are skipped: "
+              f"{', '.join(dict.fromkeys(skipped))}", file=sys.stderr)
 
 
 def report_rows(spec: SweepSpec) -> list[str]:

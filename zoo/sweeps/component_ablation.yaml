@@ -1,10 +1,10 @@
-# Paper Tab. B.1 rows: from PlainLAM to ACT-LAM one component at a time.
+# Paper Tab. 8 (App. B.1) rows: from PlainLAM to ACT-LAM one component at a time.
 name: component_ablation
 description: PlainLAM, PlainLAM w/o STT, Baseline, Baseline w/ AQ-IDM, Baseline w/ AT-FDM, ACT-LAM w/o L_var.
 base:
   scale: cpu
   data: shapes
-  # Tab. B.1 is a probe table. 400 steps: 18 trials took 69 minutes on 2 cores (measured), over the 40 we aimed at;
+  # Tab. 8 is a probe table. 400 steps: 18 trials took 69 minutes on 2 cores (measured), over the 40 we aimed at;
   # fewer steps leave DeepConv at chance (it is at chance at 400 and 600 already), so the size stays
   overrides: ["eval.metrics=[probe]", train.steps=400, train.val_every=200, train.ckpt_every=200]
 grid:
@@ -17,10 +17,12 @@ grid:
     - {name: act_lam_no_var, preset: act_lam, loss.lambda_v: 0.0}
   seed: [0, 1, 2]
 report:
-  table: component ablation (paper Tab. B.1)
+  table: component ablation (paper Tab. 8, App. B.1)
   metrics: [probe/mse, val/rec_loss]
   paper:
-    source: Tab. B.1, Block Pushing (4 seeds)
+    source: >-
+      Tab. 8 (App. B.1), Block Pushing; its ± is over 4 probe seeds on one trained model each, not over training
+      seeds like ours
     values:
       plain_lam:        {probe/mse: 0.103}
       plain_lam_no_stt: {probe/mse: 0.104}
@@ -28,11 +30,11 @@ report:
       baseline_aq:      {probe/mse: 0.035}
       baseline_at:      {probe/mse: 0.050}
       act_lam_no_var:   {probe/mse: 0.033}
-  claims:   # the paper's losses help; each module helps; together they help most
-    - baseline < plain_lam_no_stt on probe/mse
-    - baseline_aq < baseline on probe/mse
-    - baseline_at < baseline on probe/mse
-    - act_lam_no_var < baseline_aq, baseline_at on probe/mse
+  claims:   # the orderings of Tab. 8's Block Pushing column (the paper states no sentence about them beyond the table)
+    - baseline < plain_lam_no_stt on probe/mse              # Baseline 0.061 < PlainLAM w/o STT 0.104
+    - baseline_aq < baseline on probe/mse                   # Baseline w/ AQ-IDM 0.035 < Baseline 0.061
+    - baseline_at < baseline on probe/mse                   # Baseline w/ AT-FDM 0.050 < Baseline 0.061
+    - act_lam_no_var < baseline_aq, baseline_at on probe/mse  # ACT-LAM w/o L_var 0.033 < 0.035, 0.050 (bold)
   note: >-
     The paper trains each row 50k steps on real video and probes on Block Pushing; here each row trains the cpu
     scale's widths for 400 steps on the built-in shapes world and is probed on its held-out episodes.

@@ -7,7 +7,7 @@ base:
   data: shapes
   overrides: ["eval.metrics=[eff]", train.steps=10]
 grid:
-  preset:   # Tab. 15's AQ-IDM only / AT-FDM only are ACT-LAM with one of its modules: Tab. B.1's baseline_aq / _at
+  preset:   # Tab. 15's AQ-IDM only / AT-FDM only are ACT-LAM with one of its modules: Tab. 8's baseline_aq / _at
     - plain_lam
     - plain_lam_no_stt
     - mformer
@@ -20,7 +20,7 @@ report:
   table: efficiency (paper Tab. 15)
   metrics: [eff/params_trainable, eff/gflops_per_frame, eff/peak_mem_mb, eff/frames_per_s]
   paper:
-    source: Tab. 15, paper scale on one A6000 (its params and GiB written as counts and MB)
+    source: Tab. 15 (App. C), paper scale on one A6000, one measurement a row (its params and GiB written as counts and MB)
     values:
       plain_lam:        {eff/params_trainable: 118400000.0, eff/peak_mem_mb: 9626.0, eff/gflops_per_frame: 162.4, eff/frames_per_s: 45.8}
       plain_lam_no_stt: {eff/params_trainable: 67300000.0, eff/peak_mem_mb: 5837.0, eff/gflops_per_frame: 70.1, eff/frames_per_s: 79.6}
@@ -28,10 +28,10 @@ report:
       aq_idm_only:      {eff/params_trainable: 44700000.0, eff/peak_mem_mb: 4096.0, eff/gflops_per_frame: 64.3, eff/frames_per_s: 118.1}
       at_fdm_only:      {eff/params_trainable: 78700000.0, eff/peak_mem_mb: 3379.0, eff/gflops_per_frame: 50.6, eff/frames_per_s: 155.9}
       act_lam:          {eff/params_trainable: 54600000.0, eff/peak_mem_mb: 3789.0, eff/gflops_per_frame: 68.2, eff/frames_per_s: 124.7}
-  claims:   # ACT-LAM is lighter and faster than the PlainLAM family and MFormer
-    - act_lam < plain_lam, plain_lam_no_stt, mformer on eff/gflops_per_frame
-    - act_lam > plain_lam, plain_lam_no_stt, mformer on eff/frames_per_s
-    - act_lam < plain_lam, plain_lam_no_stt, mformer on eff/peak_mem_mb
+  claims:   # App. C and Tab. 15: ACT-LAM is lighter and faster than the PlainLAM family and MFormer
+    - act_lam < plain_lam, plain_lam_no_stt, mformer on eff/gflops_per_frame   # 68.2 < 162.4, 70.1, 109.3
+    - act_lam > plain_lam, plain_lam_no_stt, mformer on eff/frames_per_s       # 124.7 > 45.8, 79.6, 68.9
+    - act_lam < plain_lam, plain_lam_no_stt, mformer on eff/peak_mem_mb        # 3.7 < 9.4, 5.7, 5.6 GiB
   note: >-
     The cpu scale's widths, one CPU thread, not the paper's GPU: ratios between rows carry over at best roughly,
     since FLOPs per frame scale with the widths and a CPU has no GPU's parallelism. `zoo bench efficiency --scale

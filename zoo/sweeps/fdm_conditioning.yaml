@@ -1,4 +1,4 @@
-# Paper App. B.8 (utilization table, Tab. B.10): pretrain act_lam, freeze its encoder, adapter, IDM (and decoder),
+# Paper App. B.8 (utilization, Tab. 14): pretrain act_lam, freeze its encoder, adapter, IDM (and decoder),
 # then train the five FDMs x seeds on the same frozen states and latents and report
 # U(h) = (E_constant - E_action) / E_constant * 100 at h = 1, 4, 8, 15. U is a state-space error, so each FDM is
 # trained on the state-space objective (our reading: the paper does not name the FDMs' loss in this protocol).
@@ -23,21 +23,22 @@ grid:
 resources: {cpu: 1, gpu: auto}
 max_concurrent: 2
 report:
-  table: utilization (paper Tab. B.10)
+  table: utilization (paper Tab. 14, App. B.8)
   metrics: [util/U@1, util/U@4, util/U@8, util/U@15]
   paper:
-    source: Tab. B.10, the average over SSv2, RT-1, RECON and LoopNav (4 seeds)
+    source: Tab. 14 (App. B.8), the average over SSv2, RT-1, RECON and LoopNav (4 training seeds, like ours)
     values:
       add:    {util/U@1: 20.4, util/U@4: 24.2, util/U@8: 25.7, util/U@15: 27.5}
       concat: {util/U@1: 20.7, util/U@4: 24.2, util/U@8: 25.5, util/U@15: 25.2}
       xattn:  {util/U@1: 20.2, util/U@4: 23.9, util/U@8: 25.4, util/U@15: 27.1}
       adaln:  {util/U@1: 22.5, util/U@4: 26.4, util/U@8: 27.9, util/U@15: 30.0}
       at:     {util/U@1: 22.8, util/U@4: 30.9, util/U@8: 37.7, util/U@15: 46.3}
-  claims:   # "AT-FDM consistently achieves larger utilization gains than other action-conditioning schemes"
-    - at > add, concat, xattn, adaln on util/U@1
-    - at > add, concat, xattn, adaln on util/U@4
-    - at > add, concat, xattn, adaln on util/U@8
-    - at > add, concat, xattn, adaln on util/U@15
+  # App. B.8: AT-FDM "achieves the highest average at longer horizons". Not claimed at h = 1 and 4: there Tab. 14
+  # has AdaLN above AT on RT-1 (24.6 vs 24.1, 28.9 vs 28.6) and on RECON at h = 1 (32.2 vs 31.1), so the caption
+  # of Fig. 6's "consistently" does not hold per dataset at short horizons.
+  claims:
+    - at > add, concat, xattn, adaln on util/U@8    # average 37.7 against 25.4-27.9, and highest on every dataset
+    - at > add, concat, xattn, adaln on util/U@15   # average 46.3 against 25.2-30.0, and highest on every dataset
   note: >-
     The paper pretrains ACT-LAM for 50k steps on real videos and trains ~18M-parameter FDMs on 8000 clips; here the
     pretrain stage has 450 steps and each FDM 200 steps on the built-in shapes world, at the cpu scale's widths.

@@ -1,4 +1,4 @@
-# Paper Tab. 2 / Tab. B.1 (linear probing): the same DiLA FDM and decoder with each IDM; lower probe MSE means the
+# Paper Tab. 2 / Tab. 8 (linear probing, App. B.1): the same DiLA FDM and decoder with each IDM; lower probe MSE means the
 # latent action holds more of the true action.
 name: idm_extraction
 description: Linear-probe MSE of the DeepConv, M-Former and AQ IDMs with DiLA's FDM.
@@ -11,19 +11,19 @@ grid:
   idm: [deepconv, mformer, aq]
   seed: [0, 1, 2]
 report:
-  table: linear probing (paper Tab. 2)
+  table: linear probing (paper Tab. 2 and Tab. 8)
   metrics: [probe/mse, probe/pusht/mse, spectrum/rankme, val/rec_loss]
   paper:
     source: >-
-      Tab. B.1 (Baseline, Baseline w/ AQ-IDM) and Tab. 2 (MFormer), Block Pushing as probe/mse, Push-T as
-      probe/pusht/mse (4 seeds)
+      Tab. 8 (Baseline, Baseline w/ AQ-IDM) and Tab. 2 (MFormer), Block Pushing as probe/mse, Push-T as
+      probe/pusht/mse; their ± is over 4 probe seeds on one trained model each, not over training seeds like ours
     values:
       deepconv: {probe/mse: 0.061, probe/pusht/mse: 0.018}
       mformer:  {probe/mse: 0.048, probe/pusht/mse: 0.016}
       aq:       {probe/mse: 0.035, probe/pusht/mse: 0.011}
-  claims:   # AQ-IDM extracts the action better than the IDMs it replaces
-    - aq < deepconv, mformer on probe/mse
-    - aq < deepconv, mformer on probe/pusht/mse
+  claims:   # Sec. 4.2: AQ-IDM "extracts more informative and action-relevant transition cues"
+    - aq < deepconv, mformer on probe/mse         # Tab. 8 Block Pushing 0.035 < 0.061; Tab. 2 MFormer 0.048
+    - aq < deepconv, mformer on probe/pusht/mse   # Tab. 8 Push-T 0.011 < 0.018; Tab. 2 MFormer 0.016
   note: >-
     The paper's MFormer row is the MFormer model (its own recipe), not an M-Former IDM in the baseline; here every
     IDM shares the baseline's FDM, decoder and losses, so the rows differ in the IDM alone. Probed on held-out

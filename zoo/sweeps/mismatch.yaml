@@ -15,12 +15,15 @@ grid:
   seed: [0, 1, 2]
 report:
   table: reconstruction-action mismatch (paper Fig. 1)
-  metrics: [val/rec_loss, probe/mse, util/U@8, rollout/mse@8]
-  claims:   # Fig. 1: PlainLAM reconstructs best, yet ACT-LAM acts best
+  metrics: [val/rec_loss, val/grid_loss, val/action_loss, probe/mse, util/U@8, rollout/mse@8]
+  # Fig. 1's caption: "Although PlainLAM achieves the lowest reconstruction loss, ACT-LAM yields substantially lower
+  # grid and action losses and the highest success rate." (success: the planning sweep). Each row's grid and action
+  # losses are in its own state space, as in the paper's figure.
+  claims:
     - plain_lam < act_lam on val/rec_loss
-    - act_lam < plain_lam on probe/mse
-    - act_lam > plain_lam on util/U@8
+    - act_lam < plain_lam on val/grid_loss
+    - act_lam < plain_lam on val/action_loss
   note: >-
-    Fig. 1 shows curves, not a table, so there is no paper column; the claims are its ordering, and the rank
-    correlations below test the mismatch across every trial. The nuisance world adds distractors, camera shake and
-    lighting changes that a reconstructor must model and an action need not.
+    Fig. 1 shows curves, not a table, so there is no paper column; the claims are its caption's ordering, and the
+    rank correlations below test the mismatch across every trial. The nuisance world adds distractors, camera shake
+    and lighting changes that a reconstructor must model and an action need not.
