@@ -149,6 +149,7 @@ def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss
         if run_id:
             checkpoint.set_owner(run_dir, run_id, getattr(tracker, "uri", None))  # now, so a kill resumes this run
         tracker.tag("zoo.run_dir", str(run_dir))
+        tracker.tag("zoo.device", str(device))  # what it trained on (a sweep's params hold what was asked)
         store = data.splits.store
         if hasattr(tracker, "dataset"):
             tracker.dataset(store.name, store.content_hash, str(store.path))

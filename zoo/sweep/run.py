@@ -35,7 +35,7 @@ class TuneReporter:
         self.latest: dict[str, float] = {}  # carried across reports: schedulers read their metric from every one
         self.figures: dict[str, bytes] = {}
         self.texts: dict[str, str] = {}
-        self.tags: dict[str, str] = {"zoo.node_ip": node_ip()}
+        self.tags: dict[str, str] = {"zoo.node_ip": node_ip(), **gpu_tags()}
 
     def start(self, cfg, run_name, run_id=None):
         return run_id
@@ -88,6 +88,27 @@ def node_ip() -> str:
     return next((n["NodeManagerAddress"] for n in ray.nodes() if n["NodeID"] == node), ray.util.get_node_ip_address())
 
 
+def gpu_tags() -> dict[str, str]:
+    """The GPUs Ray gave this worker, as run tags: Ray's ids and the CUDA_VISIBLE_DEVICES it set (none on CPU)."""
+    import ray
+
+    ids = ray.get_gpu_ids()
+    if not ids:
+        return {}
+    return {"zoo.gpu_ids": ",".join(str(i) for i in ids), "zoo.cuda_visible_devices":
+            os.environ.get("CUDA_VISIBLE_DEVICES", "")}
+
+
+def worker_device(requested: str) -> str:
+    """The device a worker trains on. ZOO_FAKE_GPUS=1 on a node (tests: a cluster that declares GPUs it does not
+    have) trains on the CPU what Ray scheduled on a GPU share, so the scheduling is exercised without a GPU."""
+    import torch
+
+    if requested == "cuda" and os.environ.get("ZOO_FAKE_GPUS") == "1" and not torch.cuda.is_available():
+        return "cpu"
+    return requested
+
+
 def trial_fn(config: dict) -> None:
     """One Tune trial: compose its config, resume from Tune's last checkpoint if any, train, report."""
     import torch
@@ -101,7 +122,8 @@ def trial_fn(config: dict) -> None:
     os.environ.setdefault("ZOO_HOME", config["home"])
     overrides = trial_overrides(config)
     trial_dir = Path(tune.get_context().get_trial_dir())
-    cfg = load_config(overrides + [f"train.run_dir='{trial_dir / 'checkpoints'}'", f"device={config['device']}",
+    cfg = load_config(overrides + [f"train.run_dir='{trial_dir / 'checkpoints'}'",
+                                   f"device={worker_device(config['device'])}",
                                    f"train.threads={max(1, int(config['threads']))}"])  # Tune's CPUs for this trial
     ckpt = tune.get_checkpoint()
     with ckpt.as_directory() if ckpt else contextlib.nullcontext(None) as restored:
@@ -219,7 +241,7 @@ def pretrain_task(job: dict) -> tuple[str, str | None]:
 
     torch.set_num_threads(job["threads"])
     os.environ.setdefault("ZOO_HOME", job["home"])  # as in trial_fn: the node's own state root when it set one
-    cfg = load_config(job["overrides"] + [f"device={job['device']}"])
+    cfg = load_config(job["overrides"] + [f"device={worker_device(job['device'])}"])
     cfg.train.run_dir = str(cache_dir("pretrain", f"{job['key']}-{store_id(job['uri'])}"))  # one per store
     cfg.train.threads = job["threads"]
     tracker = _ChildTracker(MlflowTracker(job["uri"], cfg.tracking.experiment), job["parent_id"], job["sweep"],
@@ -245,7 +267,8 @@ class _ChildTracker:
                 f"tags.`mlflow.parentRunId` = '{self.parent_id}' and tags.`zoo.role` = 'pretrain'", max_results=1)
             run_id = found[0].info.run_id if found else None
         run_id = self.tracker.start(cfg, "pretrain", run_id, tags=tags)  # tagged from its first moment
-        self.tracker.tag("zoo.node_ip", node_ip())
+        for key, value in {"zoo.node_ip": node_ip(), **gpu_tags()}.items():
+            self.tracker.tag(key, value)
         fault("pretrain_before_checkpoint")
         return run_id
 

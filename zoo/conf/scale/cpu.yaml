@@ -5,6 +5,9 @@ defaults:
 scale: cpu
 dims: {feat: 128, state: 32, latent: 32, grid: 8, frames: 16}   # 16 frames: rollouts to h=15
 train: {steps: 600, batch_size: 8, lr: 1.0e-3, val_every: 200, ckpt_every: 200}
+# L_rec per frame, not per patch token, for every row: per-token L2 holds the DeepConv rows at chance in this budget
+# (Baseline 0.004 against its random IDM's 0.018; with frame_l2 0.465 against 0.003: docs/learning.md)
+loss: {rec: frame_l2}
 data: {image_size: 64, episodes: 400, length: 32, split: [0.7, 0.1, 0.2], windows: {train: 4000, val: 500, test: 1000}}
 eval:
   windows: 1000   # test windows for the probe, utilization and rollouts, from 80 held-out episodes
