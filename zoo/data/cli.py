@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from zoo.data.errors import DataError
+from zoo.data.world import VARIANTS
 
 KNOBS = ("distractors", "texture", "color_drift", "flicker", "jitter")
 
@@ -23,7 +24,7 @@ def _parser() -> argparse.ArgumentParser:
     make.add_argument("--name", help="dataset name (default: the source, e.g. shapes-nuisance)")
     make.add_argument("--force", action="store_true", help="replace --out if it exists")
     world = make.add_argument_group("shapes world")
-    world.add_argument("--variant", default="clean", choices=["clean", "nuisance"])
+    world.add_argument("--variant", default="clean", choices=list(VARIANTS))
     world.add_argument("--action-mode", default="continuous", choices=["continuous", "discrete"])
     for knob in KNOBS:
         world.add_argument(f"--{knob.replace('_', '-')}", type=int if knob == "distractors" else float,

@@ -53,7 +53,7 @@ class DataConfig:
     episodes: int = 300  # generators
     length: int = 32  # generators: frames per episode
     image_size: int | None = 64  # square frames; null keeps a reader's native size
-    variant: str = "clean"  # shapes: clean | nuisance
+    variant: str = "clean"  # shapes: clean | mild | medium | strong | nuisance
     knobs: KnobsConfig = dataclasses.field(default_factory=KnobsConfig)
     action_mode: str = "continuous"  # shapes: continuous | discrete
     action: str | None = None  # which action space the windows expose (pusht: absolute | delta); null = default

@@ -31,9 +31,15 @@ BLOCK = np.array([0.14, 0.34, 0.86], np.float32)
 _TABLE = 4096  # length of the per-episode flicker / jitter tables (indexed by t mod _TABLE)
 _MAX_DISTRACTORS = 8
 
+# The nuisance levels, mild to hard (docs/learning.md measures each one's raw-Δf ceiling and the minimal LAM's probe):
+# local nuisances first (sprites, texture, jitter), then the global ones (flicker, colour drift) that change every
+# patch at once and, at full strength, erase the action from the features.
 VARIANTS: dict[str, dict] = {
     "clean": {"distractors": 0, "texture": 0.0, "color_drift": 0.0, "flicker": 0.0, "jitter": 0.0},
-    "nuisance": {"distractors": 3, "texture": 0.5, "color_drift": 0.5, "flicker": 0.15, "jitter": 0.02},
+    "mild": {"distractors": 1, "texture": 0.25, "color_drift": 0.0, "flicker": 0.0, "jitter": 0.01},
+    "medium": {"distractors": 3, "texture": 0.5, "color_drift": 0.0, "flicker": 0.0, "jitter": 0.02},
+    "strong": {"distractors": 3, "texture": 0.5, "color_drift": 0.15, "flicker": 0.05, "jitter": 0.02},
+    "nuisance": {"distractors": 3, "texture": 0.5, "color_drift": 0.5, "flicker": 0.15, "jitter": 0.02},  # hard
 }
 
 

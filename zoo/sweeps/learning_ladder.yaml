@@ -1,7 +1,7 @@
 # The learning ladder (docs/learning.md): start from a LAM that must learn, add the paper's parts back one at a time,
 # see which breaks learning, and check the fix. Every rung is probed on held-out episodes with its references
 # (probe/r2_random_idm: the same model with a re-initialised IDM; probe/r2_delta_f: a linear readout of raw Δf).
-#   zoo sweep learning_ladder            # 28 rungs x 2 seeds, ~150 min on 2 cores
+#   zoo sweep learning_ladder            # 29 rungs x 2 seeds, ~150 min on 2 cores
 #   zoo sweep learning_ladder "grid.rung=[minimal,+deepconv_idm]" "grid.seed=[0]"   # some rungs, by name
 name: learning_ladder
 description: From DESIGN.md section 3's minimal LAM to act_lam, one factor per rung, on the clean shapes world.
@@ -38,19 +38,20 @@ grid:
     - {<<: *deepconv, name: +deepconv_idm+dila_fdm, fdm: dila}
     - {<<: *deepconv, name: +deepconv_idm+norm_z, bottleneck: norm}
     - {<<: *deepconv, name: +deepconv_idm+rec_token_l2, loss.rec: l2}
-    # every row of component_ablation and idm_extraction with frame_l2 (measured on the Baseline, DESIGN.md section 3)
+    # every row of component_ablation and idm_extraction under the cpu default (frame_l2), and the Baseline as it was
+    - {name: baseline+rec_token_l2, preset: baseline, loss.rec: l2}
     - {name: baseline, preset: baseline}
-    - {name: baseline+frame_l2, preset: baseline, loss.rec: frame_l2}
-    - {name: baseline+mformer_idm+frame_l2, preset: baseline, idm: mformer, loss.rec: frame_l2}
-    - {name: baseline_at+frame_l2, preset: baseline_at, loss.rec: frame_l2}
-    - {name: baseline_aq+frame_l2, preset: baseline_aq, loss.rec: frame_l2}
-    - {name: plain_lam+frame_l2, preset: plain_lam, loss.rec: frame_l2}
-    - {name: plain_lam_no_stt+frame_l2, preset: plain_lam_no_stt, loss.rec: frame_l2}
-    # the paper's model: as the paper specifies it, and with the fix (the cpu default)
-    - {name: act_lam_paper_form, bottleneck: none}
-    - {name: act_lam_paper_form+frame_l2, bottleneck: none, loss.rec: frame_l2}
-    - {name: act_lam, bottleneck: norm}
-    - {name: act_lam+frame_l2, bottleneck: norm, loss.rec: frame_l2}
+    - {name: baseline+mformer_idm, preset: baseline, idm: mformer}
+    - {name: baseline+mformer_idm+difference, preset: baseline, idm: mformer, idm.input: difference}
+    - {name: baseline_at, preset: baseline_at}
+    - {name: baseline_aq, preset: baseline_aq}
+    - {name: plain_lam, preset: plain_lam}
+    - {name: plain_lam_no_stt, preset: plain_lam_no_stt}
+    # the paper's model: as the paper specifies it, with each fix, and the cpu default (standardised z, frame_l2)
+    - {name: act_lam_paper_form, bottleneck: none, loss.rec: l2}
+    - {name: act_lam_paper_form+frame_l2, bottleneck: none}
+    - {name: act_lam+rec_token_l2, bottleneck: norm, loss.rec: l2}
+    - {name: act_lam}
   seed: [0, 1]
 resources: {cpu: 1, gpu: auto}
 max_concurrent: 2

@@ -9,7 +9,7 @@ seed: 0                      # the dataset's content; the same for every trial
 episodes: 300
 length: 32                   # frames per episode
 image_size: 64
-variant: clean               # clean | nuisance
+variant: clean               # clean | mild | medium | strong | nuisance (the levels: zoo/data/world.py)
 knobs: {distractors: null, texture: null, color_drift: null, flicker: null, jitter: null}   # null = the variant's
 action_mode: continuous      # continuous | discrete (4 directions)
 action: null                 # the action space windows expose (shapes: velocity)
