@@ -6,7 +6,8 @@ import pytest
 
 from registry import ConfigError
 from zoo.cli import main as zoo
-from zoo.results import open_sweep, row_label
+from zoo.results import open_sweep
+from zoo.sweep.names import row_label
 
 TRIALS = {
     "fdm=add seed=0": {"util/U_1": 10.0, "util/U_8": 1.0, "probe/mse": 0.3, "val/rec_loss": 2.0},

@@ -26,6 +26,7 @@ from scipy import stats
 from registry import ConfigError
 from zoo.analysis.chance import RULE, at_chance
 from zoo.analysis.power import POWER, detectable_d, holm
+from zoo.sweep.names import trial_params
 from zoo.tracking import metric_key
 
 ALPHA, MIN_SEEDS = 0.05, 3
@@ -77,8 +78,6 @@ def parse(text: str, where: str = "claim") -> Claim:
 def row_names(labels: list[str]) -> dict[str, str]:
     """What a claim or the paper block may call each table row: its label ('fdm=at') and, when its grid point has one
     key, that key's value ('at'); -> the label."""
-    from zoo.results import trial_params
-
     names = {}
     for label in labels:
         names[label] = label

@@ -18,12 +18,12 @@ from mlflow.exceptions import MlflowException
 from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest
+from zoo.sweep.names import row_label
 from zoo.sweep.spec import sweep_names
 from zoo.tracking import check_server, resolve_uri
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # no tqdm bars per downloaded file
 RUN_ID = re.compile(r"^[0-9a-f]{32}$")
-PARAM = re.compile(r"(\S+?)=(.+?)(?=\s+\S+?=|$)")  # "fdm=at loss.lambda_v=0.1 seed=1" -> key/value pairs
 
 
 @dataclasses.dataclass
@@ -44,17 +44,6 @@ class SweepRuns:
     @property
     def report(self) -> dict:
         return self.spec.get("report") or {}
-
-
-def trial_params(name: str) -> dict[str, str]:
-    """The grid point a trial's run name spells out, seed included."""
-    return dict(PARAM.findall(name))
-
-
-def row_label(name: str, keys: list[str] | None = None) -> str:
-    """A trial's configuration without its seed: 'fdm=at seed=1' -> 'fdm=at' (only `keys`, when given)."""
-    params = {k: v for k, v in trial_params(name).items() if k != "seed" and (not keys or k in keys)}
-    return " ".join(f"{k}={v}" for k, v in params.items()) or "(base)"
 
 
 def child_runs(client, parent_id: str, row_keys: list[str] | None = None) -> pd.DataFrame:

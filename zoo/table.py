@@ -14,7 +14,8 @@ import pandas as pd
 
 from registry import ConfigError
 from zoo.claims import TEST, Verdict, judge_report, row_names
-from zoo.results import SweepRuns, child_runs, open_sweep, trial_params
+from zoo.results import SweepRuns, child_runs, open_sweep
+from zoo.sweep.names import trial_params
 from zoo.tracking import metric_key
 
 HIGHER_IS_BETTER = ("util/U_", "spectrum/rankme", "eff/frames_per_s", "planning/success", "planning/coverage",

@@ -17,7 +17,8 @@ import time
 import urllib.parse
 import urllib.request
 
-from zoo.results import child_runs, logged_spec, sweep_parents, trial_params
+from zoo.results import child_runs, logged_spec, sweep_parents
+from zoo.sweep.names import trial_params
 from zoo.tracking import artifact_root, init_store, metric_key, resolve_uri
 
 VIEW_TAG = "mlflow.sharedViewState."

@@ -13,6 +13,7 @@ from registry import ConfigError
 from zoo import cache_dir, state_root
 from zoo.config import build_lam, load_config
 from zoo.faults import fault
+from zoo.sweep.names import search_name
 from zoo.sweep.spec import (
     SweepSpec,
     Trial,
@@ -322,8 +323,7 @@ def _param_space(spec: SweepSpec, extra: list[str], threads: float, device: str)
 def trial_name(config: dict) -> str:
     if "trial" in config:
         return config["trial"]["name"]
-    return " ".join(f"{k.split('.')[-1]}={v:.4g}" if isinstance(v, float) else f"{k.split('.')[-1]}={v}"
-                    for k, v in config.get("search", {}).items())
+    return search_name(config.get("search", {}))
 
 
 def tune_objects(spec: SweepSpec, concurrency: int, extra: list[str], threads: float, device: str):

@@ -17,6 +17,7 @@ from omegaconf.errors import OmegaConfBaseException
 from registry import ConfigError, closest, typed_config
 from zoo import SHIPPED_SWEEPS
 from zoo.claims import parse, resolve, row_names
+from zoo.sweep.names import grid_name, row_label, value_text
 from zoo.config import build_lam, load_config
 
 
@@ -191,10 +192,6 @@ def base_overrides(spec: SweepSpec) -> list[str]:
     return [f"preset={b.preset}", f"scale={b.scale}", f"data={b.data}", *b.overrides]
 
 
-def _value(v: Any) -> str:
-    return json.dumps(v) if isinstance(v, (list, dict)) else str(v)
-
-
 def trial_count(spec: SweepSpec) -> int:
     return spec.search.num_samples if spec.search else len(trials(spec))
 
@@ -208,18 +205,18 @@ def trials(spec: SweepSpec) -> list[Trial]:
     out = []
     for values in itertools.product(*(spec.grid[k] for k in keys)):
         params: dict[str, Any] = {}
-        labels: list[str] = []
+        labels: list[tuple[str, Any]] = []
         for key, value in zip(keys, values):
             if isinstance(value, dict):
                 value = dict(value)
                 label = value.pop("name", None)
-                labels += [f"{key}={label}"] if label is not None else [f"{k}={_value(v)}" for k, v in value.items()]
+                labels += [(key, label)] if label is not None else list(value.items())
                 params.update(value)
             else:
-                labels.append(f"{key}={_value(value)}")
+                labels.append((key, value))
                 params[key] = value
-        overrides = [f"{k}={_value(v)}" for k, v in params.items()]
-        out.append(Trial(" ".join(labels) or spec.name, overrides, params))
+        overrides = [f"{k}={value_text(v)}" for k, v in params.items()]
+        out.append(Trial(grid_name(labels) or spec.name, overrides, params))
     return out
 
 
@@ -327,8 +324,6 @@ def _check_report(spec: SweepSpec, configs: list, file_rows: dict[str, str] | No
 
 def report_rows(spec: SweepSpec) -> list[str]:
     """The table's row labels, in trial order (search trials are one row each, named only once they run)."""
-    from zoo.results import row_label
-
     return list(dict.fromkeys(row_label(t.name, spec.report.rows or None) for t in trials(spec)))
 
 
@@ -373,7 +368,7 @@ def _search_probe(spec: SweepSpec) -> list[str]:
     out = []
     for key, p in spec.search.space.items():
         v = p.values[0] if p.type == "choice" else (int(p.low) if p.type == "int" else p.low)
-        out.append(f"{key}={_value(v)}")
+        out.append(f"{key}={value_text(v)}")
     return out
 
 
