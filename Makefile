@@ -5,7 +5,7 @@ VENV ?= .venv
 TORCH_SPEC ?= torch==2.13.0
 BIN := $(VENV)/bin
 
-.PHONY: setup run test test-fast lock
+.PHONY: setup run test test-fast lint lock
 setup: $(VENV)/.installed
 
 # Every extra and the test tools, at the versions requirements.lock pins (the set CI tests).
@@ -31,6 +31,9 @@ run: setup
 
 test: setup
 	$(BIN)/pytest -q
+
+lint: setup
+	$(BIN)/ruff check zoo components registry.py tests benchmarks
 
 test-fast: setup
 	$(BIN)/pytest -q -m "not slow"

@@ -7,9 +7,9 @@ from scipy import stats
 
 from zoo.analysis.mismatch import FAILS, HOLDS, INCONCLUSIVE, interval, mismatch, verdict
 from zoo.analysis.power import detectable_d, holm
+from zoo.claims import HOLDS as CLAIM_HOLDS
 from zoo.claims import INCONCLUSIVE as CLAIM_INCONCLUSIVE
 from zoo.claims import NOT_TESTED, judge, judge_report, parse
-from zoo.claims import HOLDS as CLAIM_HOLDS
 from zoo.metrics import chance_of, is_deterministic
 
 

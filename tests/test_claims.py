@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from registry import ConfigError
-from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, judge, judge_report, parse
+from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, judge, parse
 from zoo.cli import main as zoo
 
 

@@ -12,7 +12,7 @@ import yaml
 from registry import ConfigError
 from zoo import SHIPPED_SWEEPS
 from zoo.sweep.run import run
-from zoo.sweep.spec import load
+from zoo.sweep.spec import load, trials
 
 
 def _sweep(tmp_path, name, **spec):
@@ -127,8 +127,22 @@ def test_named_grid_values_label_the_trial_and_expand_to_their_overrides(tmp_pat
 
 
 def test_paper_sweeps_validate():
-    for path in sorted(SHIPPED_SWEEPS.glob("*.yaml")):
+    paths = sorted(SHIPPED_SWEEPS.glob("*.yaml"))
+    assert len(paths) >= 6, f"the shipped sweeps are missing from {SHIPPED_SWEEPS}"
+    for path in paths:
         load(str(path))
+
+
+def test_a_cut_grid_runs_its_rows_and_skips_the_others_claims(capsys):
+    spec = load("fdm_conditioning", ["grid.fdm=[add,at]", "base.scale=tiny"])
+    assert spec.grid["fdm"] == ["add", "at"]
+    assert "skipped: concat, xattn, adaln" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match="unknown row 'att'"):  # a typo in the file's own rows stays an error
+        load("fdm_conditioning", ["grid.fdm=[add,at]", "report.claims=[att > add on util/U@8]"])
+    with pytest.raises(ConfigError, match="no value named 'minimall'.*did you mean 'minimal'"):
+        load("learning_ladder", ["grid.rung=[minimall]"])
+    assert [t.name for t in trials(load("learning_ladder", ["grid.rung=[minimal,+aq_idm]", "grid.seed=[0]"]))] == [
+        "rung=minimal seed=0", "rung=+aq_idm seed=0"]
 
 
 @pytest.mark.slow

@@ -15,8 +15,8 @@ import mlflow
 
 from registry import ConfigError
 from zoo import state_root
-from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, TEST, VERDICTS, judge_report
 from zoo.analysis.mismatch import REC, RULE, conclusion
+from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, TEST, VERDICTS, judge_report
 from zoo.report import mismatch
 from zoo.results import SweepRuns, open_sweep
 from zoo.sweep.spec import load, spec_hash, sweep_names
@@ -88,8 +88,8 @@ def correlations(sweep: SweepRuns) -> str:
     table = mismatch(sweep.runs, named)
     if not len(table):
         return ""
-    lines = [f"Reconstruction against action quality across {int(table['n'].max())} trials of "
-             f"{int(table['presets'].max())} presets. {RULE}", "",
+    lines = [(f"Reconstruction against action quality across {int(table['n'].max())} trials of "
+              f"{int(table['presets'].max())} presets. {RULE}"), "",
              "| metric | n | presets | alignment | 95 % interval | verdict |", "|---|---|---|---|---|---|"]
     lines += [f"| {r.metric} | {r.n} | {r.presets} | {r.alignment:+.2f} | [{r.low:+.2f}, {r.high:+.2f}] | "
               f"{r.reason} |" for r in table.itertuples()]

@@ -22,8 +22,8 @@ from components.lam import LAM, PARTS
 from components.losses import lam_loss
 from registry import ConfigError
 from zoo import cache_dir, checkpoint
-from zoo.cores import CoreShare
 from zoo.config import build_lam, load_config, loss_config
+from zoo.cores import CoreShare
 from zoo.data.feature_data import FeatureData
 from zoo.tracking import run_reference, store_id
 

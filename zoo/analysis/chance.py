@@ -33,7 +33,7 @@ class Chance:
 
 def _column(runs: pd.DataFrame, ref: str | float) -> pd.Series | None:
     if isinstance(ref, str):
-        return runs[ref] if ref in runs else None
+        return runs.get(ref)
     return pd.Series(float(ref), index=runs.index)
 
 

@@ -17,8 +17,8 @@ from omegaconf.errors import OmegaConfBaseException
 from registry import ConfigError, closest, typed_config
 from zoo import SHIPPED_SWEEPS
 from zoo.claims import parse, resolve, row_names
-from zoo.sweep.names import grid_name, row_label, value_text
 from zoo.config import build_lam, load_config
+from zoo.sweep.names import grid_name, row_label, value_text
 
 
 @dataclasses.dataclass
