@@ -27,7 +27,7 @@ CASES = [
     ("multirun glob", TRAIN + ["seed=glob(*)"], None, "zoo sweep"),
     ("unknown component", TRAIN + ["fdm=att"], None, "unknown fdm 'att': did you mean 'at'"),
     ("unknown preset", TRAIN + ["preset=act_lamm"], None, "unknown preset 'act_lamm'"),
-    ("unknown scale", TRAIN + ["scale=huge"], None, "unknown scale 'huge'"),
+    ("unknown scale", ["train", "scale=huge"], None, "unknown scale 'huge'"),
     ("unknown data", TRAIN + ["data=shape"], None, "unknown data 'shape'"),
     ("unknown key", TRAIN + ["train.lrr=1"], None, "unknown config key 'train.lrr': did you mean 'lr'"),
     ("unknown top key", TRAIN + ["sed=1"], None, "unknown config key 'sed'"),
@@ -115,11 +115,18 @@ CASES = [
     ("eval metric", ["eval", "{tmp}/nowhere", "--metrics", "prob"], None, "did you mean 'probe'"),
     ("plan target", ["plan", "{tmp}/nowhere"], None, "nowhere"),
     ("plan episodes", ["plan", "x", "--episodes", "0"], None, "--episodes"),
-    ("table unknown sweep", ["table", "no_such_sweep"], None, "no_such_sweep"),
+    ("table unknown sweep", ["table", "no_such_sweep"], None, "no MLflow store at"),
     ("ui port range", ["ui", "--port", "70000"], None, "port '70000'"),
     ("ui port negative", ["ui", "--port", "-1"], None, "port '-1'"),
     ("ui port in use", ["ui", "--port", "{port}"], None, "is in use"),
     ("unknown command", ["trian"], None, "invalid choice: 'trian'"),
+    # a newcomer's first tries
+    ("sweep without a file", ["sweep"], None, "give a sweep file or name"),
+    ("sweep without a file, a flag", ["sweep", "--dry-run"], None, "give a sweep file or name"),
+    ("train multirun flag", ["train", "-m", "fdm=at,add"], None, "zoo train -m: zoo runs many configs with `zoo sweep"),
+    ("train key twice", TRAIN + ["seed=1", "seed=2"], None, "'seed' is set twice"),
+    ("sweep key twice", ["sweep", S, "grid.seed=[0]", "grid.seed=[1]"], sweep_file(), "'grid.seed' is set twice"),
+    ("results without a store", ["results"], None, "no MLflow store at"),
     # clusters: a tracking server that does not answer, a storage folder that cannot be written, data behind a URI
     ("server down train", TRAIN + ["--tracking-uri", "http://127.0.0.1:{dead}"], None, "does not answer"),
     ("server down sweep", ["sweep", S, "--tracking-uri", "http://127.0.0.1:{dead}"], sweep_file(), "does not answer"),
@@ -170,6 +177,8 @@ def test_bad_input_is_one_line_and_leaves_nothing(argv, content, expected, tmp_p
     created = {p.relative_to(tmp_path).as_posix() for p in set(tmp_path.rglob("*")) - before}
     assert not [p for p in created if p.startswith((".cache/ray/", ".cache/runs/", ".cache/pretrain/"))], created
     db = tmp_path / "mlruns" / "mlflow.db"
+    if argv[0] in ("table", "results", "report") and content is None:
+        assert not db.exists(), "a command that reads a store created one"
     if db.exists() and content != "brokendb":
         client = mlflow.MlflowClient(f"sqlite:///{db}")
         experiments = [e.experiment_id for e in client.search_experiments()]

@@ -13,7 +13,8 @@ class Parser(argparse.ArgumentParser):
     """argparse with a one-line error (its default prints the whole usage first)."""
 
     def error(self, message):
-        self.exit(2, f"zoo: error: {self.prog}: {message} (see {self.prog} --help)\n")
+        where = "" if self.prog == "zoo" else f"{self.prog}: "  # `zoo: error: zoo: ...` says zoo twice
+        self.exit(2, f"zoo: error: {where}{message} (see {self.prog} --help)\n")
 
 
 def port(text: str) -> int:
@@ -31,6 +32,7 @@ def positive(text: str) -> int:
 
 def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
     parser = Parser(prog="zoo", description="Run and compare latent action model ablations.")
+    parser.add_argument("--version", action="version", version=f"zoo (lam-zoo) {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     ls = sub.add_parser("list", help="registered components and presets with parameter counts")
@@ -45,6 +47,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     train.add_argument("--resume", action="store_true", help="continue from the run directory's last checkpoint")
     train.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
     train.add_argument("--cfg", choices=["job"], help="print the composed config and exit (Hydra's --cfg job)")
+    train.add_argument("-m", "--multirun", action="store_true", help=argparse.SUPPRESS)  # Hydra's: points to sweep
 
     ev = sub.add_parser("eval", help="the paper's metrics on a trained model: zoo eval RUN_ID_OR_CHECKPOINT")
     ev.add_argument("target", help="an MLflow run id, a run directory or a checkpoint directory")
@@ -94,10 +97,34 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     return parser, sub.choices
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("lam-zoo")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def _no_repeated_keys(command: str, overrides: list[str]) -> None:
+    """`seed=1 seed=2` on one command line would keep one of them silently."""
+    seen = {}
+    for text in overrides:
+        key = text.split("=", 1)[0].lstrip("+~")
+        if key in seen and "=" in text:
+            raise ConfigError(f"zoo {command}: '{key}' is set twice ({seen[key]} and {text}); give each key once")
+        seen[key] = text
+
+
 def parse(argv: list[str]) -> argparse.Namespace:
     """Flags and overrides in any order (`zoo sweep NAME --dry-run base.scale=tiny`): argparse cannot intermix
     positionals and flags across subcommands, so the subcommand's own parser reads its arguments."""
     parser, commands = _parser()
+    if argv[:1] == ["sweep"] and not [a for a in argv[1:] if not a.startswith("-")]:
+        from zoo.sweep.spec import sweep_names
+
+        commands["sweep"].error(f"give a sweep file or name, e.g. zoo sweep fdm_conditioning (shipped and in "
+                                f"./sweeps: {', '.join(sweep_names())})")
     if argv and argv[0] in commands:
         args = commands[argv[0]].parse_intermixed_args(argv[1:])
         args.command = argv[0]
@@ -121,8 +148,15 @@ def main(argv: list[str] | None = None) -> int:
             from zoo.listing import main as list_main
 
             return list_main(args.slot, args.scale, args.json, args.pattern)
+        if args.command in ("train", "sweep"):
+            _no_repeated_keys(args.command, args.overrides)
         if args.command == "train":
             from zoo.train import main as train_main
+
+            if args.multirun:
+                raise ConfigError("zoo train -m: zoo runs many configs with `zoo sweep FILE`, where Ray Tune schedules "
+                                  "them and MLflow groups them; put the axes in the file's grid: (e.g. grid: {fdm: "
+                                  "[at, add], seed: [0, 1]})")
 
             return train_main(args.overrides, resume=args.resume, tracking_uri=args.tracking_uri, print_cfg=args.cfg)
         if args.command == "eval":

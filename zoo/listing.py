@@ -44,7 +44,10 @@ def render(data: dict, scale: str) -> str:
         lines += [f"  {name:<22} {entry['doc']}" for name, entry in names.items()]
     if data["metrics"]:
         lines.append("metrics (families for eval.metrics, each configured by eval.<family>):")
-        lines += [f"  {name:<22} {entry['doc']}" for name, entry in data["metrics"].items()]
+        for name, entry in data["metrics"].items():
+            lines.append(f"  {name:<22} {entry['doc']}")
+            if entry["keys"]:  # what sweep files name in report.metrics, claims and search.metric
+                lines.append(f"  {'':<22} keys: {', '.join(entry['keys'])}")
     if data["presets"]:
         lines.append(f"\npresets (trainable params at scale={scale}):")
         lines.append(f"  {'preset':<18} {'total':>9} " + " ".join(f"{p:>10}" for p in PARTS))

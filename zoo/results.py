@@ -20,7 +20,7 @@ from omegaconf.errors import OmegaConfBaseException
 from registry import ConfigError, closest
 from zoo.sweep.names import row_label
 from zoo.sweep.spec import sweep_names
-from zoo.tracking import check_server, resolve_uri
+from zoo.tracking import check_server, require_store, resolve_uri
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # no tqdm bars per downloaded file
 RUN_ID = re.compile(r"^[0-9a-f]{32}$")
@@ -94,6 +94,7 @@ def open_sweep(target: str, tracking_uri: str | None = None) -> SweepRuns:
 
     uri = resolve_uri(tracking_uri)
     check_server(uri)
+    require_store(uri)
     client = mlflow.MlflowClient(tracking_uri=uri)
     if RUN_ID.match(target):
         try:

@@ -21,7 +21,7 @@ from zoo.report import mismatch
 from zoo.results import SweepRuns, open_sweep
 from zoo.sweep.spec import load, spec_hash, sweep_names
 from zoo.table import format_claims, sweep_table
-from zoo.tracking import SESSION_METRIC, init_store, resolve_uri, shown_uri
+from zoo.tracking import SESSION_METRIC, init_store, require_store, resolve_uri, shown_uri
 
 
 def paper_sweeps() -> list[str]:
@@ -151,6 +151,7 @@ def page(sections: list[Section], uri: str) -> str:
 
 def main(names: list[str] | None, out: str | None, tracking_uri: str | None) -> int:
     uri = resolve_uri(tracking_uri)
+    require_store(uri)
     for name in names or []:
         load(name)  # an unknown sweep fails here, in one line
     sections = [section(name, uri) for name in (names or paper_sweeps())]

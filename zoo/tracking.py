@@ -54,6 +54,15 @@ def shown_uri(uri: str) -> str:
     return uri
 
 
+def require_store(uri: str) -> None:
+    """Commands that read a store (table, report, results) fail on a missing local one, without creating it."""
+    from registry import ConfigError
+
+    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
+        raise ConfigError(f"no MLflow store at {uri[len('sqlite:///'):]}: run a sweep first (zoo sweep NAME), or pass "
+                          "--tracking-uri for another store")
+
+
 def store_id(uri: str) -> str:
     """A short name for a store, for the local caches that belong to one store (run dirs, sweep state)."""
     import hashlib
