@@ -71,12 +71,16 @@ class LAM(nn.Module):
         return self.infer(s[:, :-1], s[:, 1:])[0]
 
     def rollout(self, s_first: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        """Autoregressive: s_hat_{t+1} = s_hat_t + F(s_hat_{<=t}, z_{<=t}); returns (B,T',P,ds)."""
-        history = [s_first]
-        for t in range(z.shape[1]):  # inherently sequential; the FDM is causal so earlier outputs are unchanged
-            ds_hat = self.fdm(torch.stack(history, 1), z[:, : t + 1])[:, -1]
-            history.append(history[-1] + ds_hat)
-        return torch.stack(history[1:], 1)
+        """Autoregressive: s_hat_{t+1} = s_hat_t + F(s_hat_{<=t}, z_{<=t}); returns (B,T',P,ds).
+
+        One FDM frame per step: `fdm.step` caches what the causal FDM has computed for the earlier frames, so this
+        equals re-running `fdm` on the whole history at every step, in linear rather than quadratic time."""
+        s, cache, out = s_first, None, []
+        for t in range(z.shape[1]):  # inherently sequential
+            ds_hat, cache = self.fdm.step(s, z[:, t], cache)
+            s = s + ds_hat
+            out.append(s)
+        return torch.stack(out, 1)
 
     def forward(self, f: torch.Tensor, consistency: bool = True, symmetry: bool = True,
                 reconstruct: bool = True) -> LAMOutput:

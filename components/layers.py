@@ -32,6 +32,26 @@ class Attention(nn.Module):
         y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal)
         return self.out(y.transpose(-2, -3).flatten(-2))
 
+    def forward_cached(self, x: torch.Tensor, cache: KVCache) -> torch.Tensor:
+        """Causal self-attention of new tokens x (..., N, C) that follow the tokens in `cache`: each attends to the
+        cached keys and values and to the new tokens up to itself. The new keys and values join the cache."""
+        q, k, v = self.project(x, x)
+        if cache.k is not None:
+            k, v = torch.cat([cache.k, k], -2), torch.cat([cache.v, v], -2)
+        cache.k, cache.v = k, v
+        n, total = q.shape[-2], k.shape[-2]
+        mask = None if n == 1 else torch.ones(n, total, dtype=torch.bool, device=x.device).tril(total - n)
+        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+        return self.out(y.transpose(-2, -3).flatten(-2))
+
+
+class KVCache:
+    """The keys and values (..., heads, N, head_dim) of the tokens an `Attention.forward_cached` has seen so far."""
+
+    def __init__(self):
+        self.k: torch.Tensor | None = None
+        self.v: torch.Tensor | None = None
+
 
 class FeedForward(nn.Module):
     """Transformer FFN; `geglu` gates the hidden layer as in DiLA's ST-Transformer."""

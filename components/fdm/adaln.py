@@ -8,7 +8,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from components.fdm.backbone import BackboneConfig, Block, FDMBackbone, per_frame, per_patch
+from components.fdm.backbone import BackboneConfig, Block, FDMBackbone, per_frame
+from components.layers import KVCache
 from registry import FDMS, ConfigError, Dims
 
 
@@ -44,12 +45,12 @@ class AdaLNBlock(Block):
         nn.init.normal_(self.mod.weight, std=cfg.mod_init_std)
         nn.init.zeros_(self.mod.bias)
 
-    def forward(self, x: torch.Tensor, z: torch.Tensor):
+    def forward(self, x: torch.Tensor, z: torch.Tensor, kv: KVCache | None = None):
         m = self.mod(F.silu(z)).unsqueeze(2).chunk(12, dim=-1)  # each (B,T',1,C): per frame, broadcast on patches
         x = x + m[2] * per_frame(self.s_attn, modulate(self.s_norm(x), m[0], m[1]))
         x = x + m[5] * self.s_ffn(modulate(self.s_ffn_norm(x), m[3], m[4]))
         # the modulation is per frame and elementwise, so the temporal layer stays causal
-        x = x + m[8] * per_patch(self.t_attn, modulate(self.t_norm(x), m[6], m[7]), causal=True)
+        x = x + m[8] * self.time_attention(modulate(self.t_norm(x), m[6], m[7]), kv)
         x = x + m[11] * self.t_ffn(modulate(self.t_ffn_norm(x), m[9], m[10]))
         return x, z
 
@@ -64,13 +65,13 @@ class DiLABlock(Block):
         nn.init.zeros_(self.film.weight)
         nn.init.zeros_(self.film.bias)
 
-    def forward(self, x: torch.Tensor, c):
+    def forward(self, x: torch.Tensor, c, kv: KVCache | None = None):
         z, a = c
         alpha_s, beta_s, alpha_t, beta_t = self.film(z).unsqueeze(2).chunk(4, dim=-1)
         tokens = torch.cat([x, a.unsqueeze(2)], dim=2)  # (B,T',P+1,C): patches + frame t's action token
         x = x + per_frame(self.s_attn, self.s_norm(tokens))[:, :, :-1]  # the token is re-appended, never updated
         x = x + self.s_ffn(modulate(self.s_ffn_norm(x), beta_s, alpha_s))
-        x = x + per_patch(self.t_attn, self.t_norm(x), causal=True)
+        x = x + self.time_attention(self.t_norm(x), kv)
         x = x + self.t_ffn(modulate(self.t_ffn_norm(x), beta_t, alpha_t))
         return x, c
 

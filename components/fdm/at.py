@@ -7,7 +7,7 @@ import torch
 from torch import nn
 
 from components.fdm.backbone import BackboneConfig, Block, FDMBackbone, per_frame
-from components.layers import FeedForward
+from components.layers import FeedForward, KVCache
 from registry import FDMS, Dims
 
 
@@ -41,7 +41,7 @@ class ActionConditioningBlock(Block):
         self.mod_norm = nn.LayerNorm(d, elementwise_affine=False)  # gamma, beta are the affine
         self.a_norm, self.a_ffn = nn.LayerNorm(d), FeedForward(d, cfg.action_ffn_mult)
 
-    def forward(self, s: torch.Tensor, a: torch.Tensor):
+    def forward(self, s: torch.Tensor, a: torch.Tensor, kv: KVCache | None = None):
         x = torch.cat([s, a.unsqueeze(2)], dim=2)  # (B,T',P+1,C)
         x = x + per_frame(self.s_attn, self.s_norm(x))
         s, a = x[:, :, :-1], x[:, :, -1]
@@ -49,7 +49,7 @@ class ActionConditioningBlock(Block):
         s = s + torch.sigmoid(self.gate) * (gamma * self.mod_norm(s) + beta) + self.s_ffn(self.s_ffn_norm(s))
         if self.a_ffn is not None:
             a = a + self.a_ffn(self.a_norm(a))
-        return self.temporal(s, a), a
+        return self.temporal(s, a, kv), a
 
 
 @FDMS.register("at", config=ATFDMConfig)
@@ -57,7 +57,9 @@ class ATFDM(FDMBackbone):
     """AT-FDM (paper): an action token per frame co-evolves with the states and FiLM-modulates them, gated per block.
 
     a_0 = f_proj(z_t) is one token per frame; block l is `self.blocks[l]` (an `ActionConditioningBlock`) and its
-    gate scalar g_l is `self.blocks[l].gate` (sigmoid(g_l) = sigmoid(gate_init) at init).
+    gate scalar g_l is `self.blocks[l].gate` (sigmoid(g_l) = sigmoid(gate_init) at init). The action token is
+    updated only within its own frame, never across frames, so `step` keeps no action-token state: the backbone's
+    cached temporal keys and values are the whole context.
     """
 
     def __init__(self, cfg: ATFDMConfig, dims: Dims):

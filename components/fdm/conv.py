@@ -38,3 +38,7 @@ class ConvFDM(nn.Module):
         for i, conv in enumerate(self.convs):
             x = conv(x) if i == len(self.convs) - 1 else F.silu(conv(x))
         return x.reshape(B, T, C, P).transpose(2, 3)
+
+    def step(self, s: torch.Tensor, z: torch.Tensor, cache: None = None) -> tuple[torch.Tensor, None]:
+        """One rollout frame, s (B,P,ds) and z (B,dz) -> ds_hat (B,P,ds): each frame is on its own, so no cache."""
+        return self.forward(s[:, None], z[:, None])[:, 0], None

@@ -1,4 +1,4 @@
-"""`zoo bench efficiency|sweep`: measured side by side in one run, written into BENCHMARKS.md."""
+"""`zoo bench efficiency|sweep|eval`: measured side by side in one run, written into BENCHMARKS.md."""
 from __future__ import annotations
 
 import argparse
@@ -26,7 +26,13 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--steps", type=int, default=900, help="training steps per trial (default 900, ~20 s)")
     sw.add_argument("--overhead-steps", type=int, default=50, help="steps per trial for the overhead (default 50)")
     sw.add_argument("--repeats", type=int, default=3, help="cache epochs of each kind (default 3)")
-    for p in (eff, sw):
+    ev = sub.add_parser("eval", help="util + rollout evaluation time per 1000 windows, before and after, per FDM")
+    ev.add_argument("--scale", default="cpu", choices=["paper", "cpu", "tiny"])
+    ev.add_argument("--fdms", nargs="+", help="a subset of the FDM configs (default: all of zoo/conf/fdm)")
+    ev.add_argument("--windows", type=int, default=200, help="test windows per model (default 200)")
+    ev.add_argument("--rounds", type=int, default=3, help="timed rounds, interleaved (default 3)")
+    ev.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    for p in (eff, sw, ev):
         p.add_argument("--out", type=Path, default=None, help="the Markdown file to update (default: BENCHMARKS.md in the project folder)")
         p.add_argument("--no-write", action="store_true", help="print only")
     return parser
@@ -54,6 +60,16 @@ def main(argv: list[str]) -> int:
                                           args.warmup, bf16=args.bf16, compile=args.compile)
                 body = efficiency.report(rows, args.scale, args.device, args.rounds, args.bf16, args.compile)
                 section = f"Efficiency (paper Tab. 15), scale={args.scale}, device={args.device}"
+        elif args.bench == "eval":
+            import torch
+
+            from zoo.bench import evaluation
+
+            if args.threads > 0:
+                torch.set_num_threads(args.threads)
+            rows = evaluation.measure(args.scale, args.fdms, args.windows, args.rounds)
+            body = evaluation.report(rows, args.scale, args.rounds)
+            section = f"Evaluation: incremental, shared rollouts (issue 26), scale={args.scale}"
         else:
             from zoo.bench import sweep
 

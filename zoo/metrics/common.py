@@ -27,6 +27,25 @@ def chunks(n: int, size: int) -> Iterator[slice]:
         yield slice(start, min(start + size, n))
 
 
+def rollouts(lam, s_first: torch.Tensor, zs: Sequence[torch.Tensor]) -> list[torch.Tensor]:
+    """`lam.rollout(s_first, z)` for each z of zs (each (B,T',dz)), as one batched rollout (the zs concatenated
+    along the batch): predicted states (B,T',P,ds) per z."""
+    s_hat = lam.rollout(s_first.repeat(len(zs), *[1] * (s_first.dim() - 1)), torch.cat(list(zs)))
+    return list(s_hat.split(len(s_first)))
+
+
+def state_mse(s_hat: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+    """Per-window, per-step MSE (N,T') of predicted states s_hat (N,T',P,ds) against the true s[:,1:] of s (N,T,...)."""
+    return (s_hat - s[:, 1:]).pow(2).flatten(2).mean(-1)
+
+
+@torch.no_grad()
+def feature_errors(lam, f: torch.Tensor, s_hat: torch.Tensor) -> torch.Tensor:
+    """Per-window, per-step feature MSE (N,T') of predicted states s_hat (N,T',P,ds) decoded against f[:,1:]."""
+    f_hat = lam.decoder(s_hat, f[:, 0])
+    return (f_hat - f[:, 1:]).pow(2).flatten(2).mean(-1)
+
+
 def valid_horizons(horizons: Sequence[int], steps: int) -> tuple[list[int], list[int]]:
     """Split horizons into those a sequence of `steps` predicted steps can serve and those it cannot."""
     keep = [int(h) for h in horizons if 1 <= int(h) <= steps]

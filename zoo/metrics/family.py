@@ -7,7 +7,11 @@ from typing import Any
 
 import torch
 
-from zoo.metrics.common import chunks, model_device
+from zoo.metrics.common import chunks, feature_errors, model_device, rollouts, state_mse
+
+# The latents that drive an EvalInputs rollout from each test window's true s_0: the inferred z_t (util's E_action,
+# the rollout family's rollout/mse) or the training windows' mean latent at every step (util's E_constant).
+ROLLOUT_LATENTS = ("inferred", "mean")
 
 
 @dataclasses.dataclass
@@ -15,6 +19,16 @@ class FamilyResult:
     values: dict[str, float] = dataclasses.field(default_factory=dict)
     figures: dict[str, bytes] = dataclasses.field(default_factory=dict)  # name.png -> PNG bytes
     notes: list[str] = dataclasses.field(default_factory=list)  # one line per metric not reported, saying why
+
+
+@dataclasses.dataclass
+class RolloutErrors:
+    """Per-window, per-step errors (N,T') on the CPU of the autoregressive rollout `lam.rollout(s[:,0], z)`."""
+
+    state: torch.Tensor  # MSE of the predicted states against the true s[:,1:]
+    # MSE of the decoded predicted states (anchor f[:,0]) against the true f[:,1:]; only for the inferred latents (no
+    # family decodes the mean-latent rollout, and the decoder costs about as much as the FDM)
+    feature: torch.Tensor | None
 
 
 @torch.no_grad()
@@ -42,6 +56,8 @@ class EvalInputs:
     name: str = "lam"
     run_config: Any = None  # the whole run config, for families that need the run's data (planning); else None
     _latents: torch.Tensor | None = None
+    _mean_latent: torch.Tensor | None = None
+    _rollouts: dict[str, RolloutErrors] = dataclasses.field(default_factory=dict)
 
     @property
     def steps(self) -> int:
@@ -53,6 +69,14 @@ class EvalInputs:
             self._latents = infer_latents(self.lam, self.feats_test, self.chunk)
         return self._latents
 
+    def mean_latent(self) -> torch.Tensor:
+        """The mean latent (dz,) of the training windows, on the CPU (computed once); needs feats_train."""
+        if self._mean_latent is None:
+            if self.feats_train is None or len(self.feats_train) == 0:
+                raise ValueError("mean_latent: no training windows (feats_train)")
+            self._mean_latent = infer_latents(self.lam, self.feats_train, self.chunk).flatten(0, -2).mean(0)
+        return self._mean_latent
+
     @torch.no_grad()
     def windows(self) -> Iterator[tuple[slice, torch.Tensor, torch.Tensor, torch.Tensor]]:
         """(part, features, states, latents) of each chunk of test windows, on the device."""
@@ -60,3 +84,30 @@ class EvalInputs:
             f = self.feats_test[part].to(self.device).float()
             s = self.lam.states(f)
             yield part, f, s, self.lam.latents(s)
+
+    @torch.no_grad()
+    def rollout_errors(self, *latents: str) -> tuple[RolloutErrors, ...]:
+        """The errors of the rollout from every test window's s_0 driven by each of `latents` (ROLLOUT_LATENTS).
+
+        Each rollout runs once per window however many families read it; the ones not yet computed run together,
+        concatenated along the batch. The inferred latents are `latents()` (computed once).
+        """
+        unknown = set(latents) - set(ROLLOUT_LATENTS)
+        if unknown:
+            raise ValueError(f"rollout_errors: {sorted(unknown)} are not among {ROLLOUT_LATENTS}")
+        todo = [k for k in dict.fromkeys(latents) if k not in self._rollouts]
+        if todo:
+            z_all = self.latents()
+            mean = self.mean_latent().to(self.device) if "mean" in todo else None
+            state, feature = {k: [] for k in todo}, {k: [] for k in todo}
+            for part in chunks(len(self.feats_test), self.chunk):
+                f = self.feats_test[part].to(self.device).float()
+                s, z = self.lam.states(f), z_all[part].to(self.device)
+                zs = [z if k == "inferred" else mean.expand_as(z) for k in todo]
+                for k, s_hat in zip(todo, rollouts(self.lam, s[:, 0], zs)):
+                    state[k].append(state_mse(s_hat, s).cpu())
+                    if k == "inferred":
+                        feature[k].append(feature_errors(self.lam, f, s_hat).cpu())
+            self._rollouts.update({k: RolloutErrors(torch.cat(state[k]), torch.cat(feature[k]) if feature[k] else None)
+                                   for k in todo})
+        return tuple(self._rollouts[k] for k in latents)

@@ -8,6 +8,8 @@ windows and `rollout/mse@k_std` the population std over windows. Horizons k > T-
 
 Teacher forcing: `lam(f)` (every transition from the true s_t), MSE of f_hat against f[:,1:]; `tf/mse` is the mean
 over windows, `tf/mse_std` the std over windows.
+
+The family reads the rollout from `EvalInputs.rollout_errors`, shared with the `util` family (one rollout per window).
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ from zoo.metrics.common import (
     DEFAULT_HORIZONS,
     HorizonsConfig,
     chunks,
+    feature_errors,
     model_device,
     skipped_note,
     to_numpy,
@@ -30,16 +33,9 @@ from zoo.metrics.family import EvalInputs, FamilyResult
 
 
 @torch.no_grad()
-def feature_errors(lam, f: torch.Tensor, s_hat: torch.Tensor) -> torch.Tensor:
-    """Per-window, per-step feature MSE (N,T') of predicted states s_hat (N,T',P,ds) decoded against f[:,1:]."""
-    f_hat = lam.decoder(s_hat, f[:, 0])
-    return (f_hat - f[:, 1:]).pow(2).flatten(2).mean(-1)
-
-
-@torch.no_grad()
 def teacher_forcing_errors(lam, f: torch.Tensor) -> torch.Tensor:
     """Per-window teacher-forcing feature MSE (N,)."""
-    out = lam(f)
+    out = lam(f, consistency=False, symmetry=False)  # f_hat only: the extra IDM passes do not change it
     return (out.f_hat - out.f_next).pow(2).flatten(1).mean(-1)
 
 
@@ -82,10 +78,8 @@ def rollout_mse(lam, f: torch.Tensor, s: torch.Tensor | None = None, z: torch.Te
 @METRICS.register("rollout", config=HorizonsConfig, keys=("rollout/mse@*", "tf/mse", "tf/mse_std"))
 def rollout_family(inputs: EvalInputs, cfg: HorizonsConfig) -> FamilyResult:
     """Feature MSE of h-step autoregressive rollouts and of teacher forcing."""
-    lam = inputs.lam
-    roll, tf = [], []
-    for _, f, s, z in inputs.windows():
-        roll.append(feature_errors(lam, f, lam.rollout(s[:, 0], z)).cpu())
-        tf.append(teacher_forcing_errors(lam, f).cpu())
-    values = {**rollout_from_errors(torch.cat(roll), cfg.horizons), **teacher_forcing_from_errors(torch.cat(tf))}
+    (roll,) = inputs.rollout_errors("inferred")
+    tf = [teacher_forcing_errors(inputs.lam, inputs.feats_test[part].to(inputs.device).float()).cpu()
+          for part in chunks(len(inputs.feats_test), inputs.chunk)]
+    values = {**rollout_from_errors(roll.feature, cfg.horizons), **teacher_forcing_from_errors(torch.cat(tf))}
     return FamilyResult(values, notes=skipped_note("rollout/mse", cfg.horizons, inputs.steps))

@@ -9,27 +9,34 @@ mean over the first h steps (all windows have the same length, so this equals th
 A horizon larger than the number of transitions T-1 of the windows cannot be evaluated: it is skipped (no key),
 and `evaluate` reports it in its notes. U is NaN where E_constant is 0 (no error to reduce).
 
+The family reads both rollouts from `EvalInputs.rollout_errors`, which runs each once per window in one batch and
+shares the inferred-z one with the `rollout` family.
+
 Protocol (not enforced here): encoder, adapter and IDM frozen from one pretrained model, only the FDM trained;
 4 FDM training seeds, each evaluated with this function.
 """
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 
 import numpy as np
 import torch
 
 from registry import METRICS
+from zoo.analysis.chance import Chance
 from zoo.metrics.common import (
     DEFAULT_HORIZONS,
     HorizonsConfig,
     chunks,
     model_device,
+    rollouts,
     skipped_note,
+    state_mse,
     to_numpy,
     valid_horizons,
 )
-from zoo.metrics.family import EvalInputs, FamilyResult, infer_latents
+from zoo.metrics.family import EvalInputs, FamilyResult
 
 
 @torch.no_grad()
@@ -38,22 +45,19 @@ def state_errors(lam, s: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
     return state_mse(lam.rollout(s[:, 0], z), s)
 
 
-def state_mse(s_hat: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
-    """Per-window, per-step MSE (N,T') of predicted states s_hat (N,T',P,ds) against the true s[:,1:] of s (N,T,...)."""
-    return (s_hat - s[:, 1:]).pow(2).flatten(2).mean(-1)
-
-
 @torch.no_grad()
 def utilization_errors(lam, s: torch.Tensor, z: torch.Tensor, z_mean: torch.Tensor,
                        chunk: int = 64) -> tuple[np.ndarray, np.ndarray]:
-    """(err_action, err_constant), each (N,T'): rollouts with the inferred z and with z_mean at every step."""
+    """(err_action, err_constant), each (N,T'): rollouts with the inferred z and with z_mean at every step (both in
+    one batch)."""
     device = model_device(lam)
     z_mean = torch.as_tensor(z_mean, dtype=torch.float32).reshape(-1).to(device)
     act, const = [], []
     for part in chunks(len(s), chunk):
         sc, zc = s[part].to(device).float(), z[part].to(device).float()
-        act.append(state_errors(lam, sc, zc).cpu())
-        const.append(state_errors(lam, sc, z_mean.expand_as(zc)).cpu())
+        s_act, s_const = rollouts(lam, sc[:, 0], [zc, z_mean.expand_as(zc)])
+        act.append(state_mse(s_act, sc).cpu())
+        const.append(state_mse(s_const, sc).cpu())
     return torch.cat(act).double().numpy(), torch.cat(const).double().numpy()
 
 
@@ -85,17 +89,18 @@ def utilization(lam, s: torch.Tensor, z: torch.Tensor, z_mean: torch.Tensor,
     return utilization_from_errors(err_action, err_constant, horizons)
 
 
-@METRICS.register("util", config=HorizonsConfig, keys=("util/U@*", "util/E_action@*", "util/E_constant@*"))
+def utilization_chance(key: str) -> Chance | None:
+    """U@h is at chance at 0 (the inferred latents steer no better than the mean latent), at its ceiling at 100 %."""
+    return Chance(key, 0.0, 100.0) if re.fullmatch(r"util/U_\d+", key) else None
+
+
+@METRICS.register("util", config=HorizonsConfig, keys=("util/U@*", "util/E_action@*", "util/E_constant@*"),
+                  chance=utilization_chance)
 def utilization_family(inputs: EvalInputs, cfg: HorizonsConfig) -> FamilyResult:
     """Action utilization U(h): how much the inferred latents beat the mean latent in an h-step rollout."""
     if inputs.feats_train is None or len(inputs.feats_train) == 0:
         return FamilyResult(notes=[("util/*: not reported: no training windows for the mean latent of the constant "
                                    "baseline")])
-    lam = inputs.lam
-    z_mean = infer_latents(lam, inputs.feats_train, inputs.chunk).flatten(0, -2).mean(0).to(inputs.device)
-    act, const = [], []
-    for _, _, s, z in inputs.windows():
-        act.append(state_errors(lam, s, z).cpu())
-        const.append(state_errors(lam, s, z_mean.expand_as(z)).cpu())
-    values = utilization_from_errors(torch.cat(act), torch.cat(const), cfg.horizons)
+    act, const = inputs.rollout_errors("inferred", "mean")
+    values = utilization_from_errors(act.state, const.state, cfg.horizons)
     return FamilyResult(values, notes=skipped_note("util/{U,E_action,E_constant}", cfg.horizons, inputs.steps))
