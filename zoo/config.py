@@ -187,3 +187,32 @@ def build_lam(cfg: DictConfig) -> LAM:
 def preset_names() -> list[str]:
     return groups("preset")
 
+
+
+def resolved(cfg: DictConfig) -> DictConfig:
+    """The config as the run builds it: each slot's typed config at the run's scale (dataclass defaults, the scale's
+    sizes, explicit keys), not its raw node with a `scales:` block. `zoo train --cfg job` prints it, runs log it."""
+    import dataclasses
+
+    out = OmegaConf.to_container(cfg, resolve=True)
+    for slot in MODEL_SLOTS:
+        if slot in cfg:
+            entry, typed = SLOTS[slot].config(component_node(cfg, slot), slot)
+            fields = OmegaConf.to_container(OmegaConf.structured(typed)) if dataclasses.is_dataclass(typed) else {}
+            out[slot] = {"name": entry.name, **fields}
+    return OmegaConf.create(out)
+
+
+def changed_slots(cfg: DictConfig) -> dict[str, str]:
+    """The slots whose component differs from the run's preset: {slot: component}, empty for the preset as it is."""
+    preset = str(cfg.get("preset", ""))
+    if preset not in groups("preset"):
+        return {}
+    base = load_config([f"preset={preset}", f"scale={cfg.scale}"])
+    return {slot: str(cfg[slot].name) for slot in MODEL_SLOTS if slot in cfg and str(cfg[slot].name) != str(base[slot].name)}
+
+
+def run_name(cfg: DictConfig) -> str:
+    """`act_lam seed=0`, or what was built when slots were changed: `act_lam idm=mformer fdm=xattn seed=0`."""
+    changed = " ".join(f"{k}={v}" for k, v in changed_slots(cfg).items())
+    return " ".join(p for p in (str(cfg.get("preset", "custom")), changed, f"seed={cfg.seed}") if p)

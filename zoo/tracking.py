@@ -206,12 +206,18 @@ def system_tags() -> dict[str, str]:
 
 
 def run_tags(cfg: DictConfig) -> dict[str, str]:
+    """What a run is: every slot's component, and its preset only when no slot was changed from it (else
+    `preset=custom` with `zoo.base_preset` and `zoo.changed`)."""
+    from zoo.config import MODEL_SLOTS, changed_slots
+
+    preset = str(cfg.get("preset", "custom"))
+    changed = changed_slots(cfg)
     return {
         **system_tags(),
-        "preset": str(cfg.get("preset", "custom")),
-        "idm": str(cfg.idm.name),
-        "fdm": str(cfg.fdm.name),
-        "processor": str(cfg.processor.name),
+        "preset": "custom" if changed else preset,
+        **({"zoo.base_preset": preset, "zoo.changed": " ".join(f"{k}={v}" for k, v in changed.items())}
+           if changed else {}),
+        **{slot: str(cfg[slot].name) for slot in MODEL_SLOTS if slot in cfg},
         "scale": str(cfg.scale),
         "dataset": str(cfg.data.get("name", cfg.data.get("source", "unknown"))),
     }
@@ -253,7 +259,7 @@ def new_metrics(values: dict[str, float], step: int, logged: set[tuple[str, int]
 class MlflowTracker:
     """Logs one run. Used by `zoo train`; sweeps log from the driver instead (zoo/sweep)."""
 
-    def __init__(self, uri: str | None, experiment: str | None = None):
+    def __init__(self, uri: str | None, experiment: str | None = None, tags: dict[str, str] | None = None):
         import mlflow
 
         self.uri = resolve_uri(uri)
@@ -261,6 +267,7 @@ class MlflowTracker:
         self.client = mlflow.MlflowClient(tracking_uri=self.uri)
         self.run_id: str | None = None
         self.logged: set[tuple[str, int]] = set()
+        self.tags = dict(tags or {})  # on every run this tracker creates (zoo train: its command line)
 
     def start(self, cfg: DictConfig, run_name: str, run_id: str | None = None, tags: dict | None = None) -> str:
         """A new run (with `tags` from its first moment), or the given one reopened (resume). Params are written
@@ -277,12 +284,14 @@ class MlflowTracker:
             self.logged = logged_steps(self.client, run_id)
             return run_id
         run = self.client.create_run(self.experiment_id, run_name=run_name,
-                                     tags={"mlflow.runName": run_name, **run_tags(cfg), **(tags or {})})
+                                     tags={"mlflow.runName": run_name, **run_tags(cfg), **self.tags, **(tags or {})})
         self.run_id = run.info.run_id
         params = [Param(k, v) for k, v in flatten(cfg).items()]
         for i in range(0, len(params), 100):  # MLflow's batch limit
             self.client.log_batch(self.run_id, params=params[i:i + 100])
-        self.client.log_text(self.run_id, OmegaConf.to_yaml(cfg), "config.yaml")
+        from zoo.config import resolved
+
+        self.client.log_text(self.run_id, OmegaConf.to_yaml(resolved(cfg)), "config.yaml")
         return self.run_id
 
     def holds(self, run_id: str) -> bool:

@@ -9,6 +9,7 @@ import json
 import logging
 import math
 import random
+import shlex
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +23,7 @@ from components.lam import LAM, PARTS
 from components.losses import lam_loss
 from registry import ConfigError
 from zoo import cache_dir, checkpoint
-from zoo.config import build_lam, load_config, loss_config
+from zoo.config import build_lam, load_config, loss_config, resolved, run_name
 from zoo.cores import CoreShare
 from zoo.data.feature_data import FeatureData
 from zoo.tracking import run_reference, store_id
@@ -135,7 +136,7 @@ def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss
         checkpoint.owner(run_dir)["run_id"] if resume is True else None)
     run_id, note = previous, None
     if tracker is not None:
-        run_id = tracker.start(cfg, f"{cfg.get('preset', 'custom')} seed={cfg.seed}", previous)
+        run_id = tracker.start(cfg, run_name(cfg), previous)
         if resume is True and previous and run_id != previous:
             # The store is the record and a run dir only its cache: this one caches a run the store does not hold
             # (the store was deleted or is another one, or the run is another sweep's), so it is not resumed.
@@ -290,9 +291,11 @@ def main(overrides: list[str], resume: bool = False, tracking_uri: str | None = 
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     cfg = load_config(overrides)
     if print_cfg == "job":
-        print(OmegaConf.to_yaml(cfg), end="")
+        print(OmegaConf.to_yaml(resolved(cfg)), end="")
         return 0
-    tracker = MlflowTracker(tracking_uri or cfg.tracking.uri, cfg.tracking.experiment)
+    command = {"zoo.command": shlex.join(["zoo", "train", *overrides, *(["--resume"] if resume else [])]),
+               "zoo.overrides": json.dumps(list(overrides))}
+    tracker = MlflowTracker(tracking_uri or cfg.tracking.uri, cfg.tracking.experiment, tags=command)
     try:
         result = train(cfg, tracker, resume=resume)
     except TrainingDiverged as err:

@@ -9,9 +9,10 @@ import json
 import time
 from pathlib import Path
 
+from omegaconf import OmegaConf
 from ray.tune import Callback
 
-from zoo.config import load_config
+from zoo.config import load_config, resolved
 from zoo.faults import fault
 from zoo.sweep.spec import trial_count, trial_overrides
 from zoo.table import higher_is_better
@@ -98,6 +99,7 @@ class MlflowSweepCallback(Callback):
         params = [Param(k, v) for k, v in flatten(cfg).items()]
         for i in range(0, len(params), 100):
             self.client.log_batch(run.info.run_id, params=params[i:i + 100])
+        self.client.log_text(run.info.run_id, OmegaConf.to_yaml(resolved(cfg)), "config.yaml")
         return run.info.run_id
 
     def on_trial_start(self, iteration, trials, trial, **info):
@@ -107,8 +109,9 @@ class MlflowSweepCallback(Callback):
         run_id = self._child(trial)
         now = int(time.time() * 1000)
         logged = self.logged.setdefault(run_id, set())
-        metrics = [m for values, step in json.loads(result.get("zoo_history", "[]"))
-                   for m in new_metrics(values, step, logged, now)]
+        # each point with the time the trial measured it (older reporters sent none: the time it arrived)
+        metrics = [m for values, step, *when in json.loads(result.get("zoo_history", "[]"))
+                   for m in new_metrics(values, step, logged, when[0] if when else now)]
         for i in range(0, len(metrics), 1000):
             self.client.log_batch(run_id, metrics=metrics[i:i + 1000])
             fault("metric_batch")

@@ -32,7 +32,7 @@ class TuneReporter:
     """The trial side of tracking: buffers what `train` logs and hands it to Tune; the driver writes MLflow."""
 
     def __init__(self):
-        self.history: list[tuple[dict, int]] = []
+        self.history: list[tuple[dict, int, int]] = []  # (values, step, ms since the epoch when measured)
         self.latest: dict[str, float] = {}  # carried across reports: schedulers read their metric from every one
         self.figures: dict[str, bytes] = {}
         self.texts: dict[str, str] = {}
@@ -45,7 +45,9 @@ class TuneReporter:
         self.tags[key] = value
 
     def metrics(self, values: dict, step: int) -> None:
-        self.history.append((dict(values), step))
+        self.history.append((dict(values), step, int(time.time() * 1000)))
+        if any(k.startswith("val/") for k in values):
+            self._report(step)  # at every validation: live curves in the UI, and what schedulers compare
 
     def figure(self, name: str, png: bytes) -> None:
         self.figures[name] = png
@@ -69,7 +71,7 @@ class TuneReporter:
     def _report(self, step, checkpoint=None, done=False):
         from ray import tune
 
-        for values, _ in self.history:
+        for values, *_ in self.history:
             self.latest.update(values)
         result = {**self.latest, "zoo_step": step if step is not None else (self.history[-1][1] if self.history else 0),
                   "zoo_history": json.dumps(self.history), "zoo_done": done, "zoo_tags": dict(self.tags)}
