@@ -17,12 +17,14 @@ $(VENV)/.installed: pyproject.toml requirements.lock
 	touch $@
 
 # Re-resolve requirements.lock from pyproject.toml (newest versions allowed; torch pinned to the tested 2.13.0).
+# WHEELS: a local folder of wheels to resolve from as well (where torch's CPU wheel sits on some machines).
+WHEELS ?=
 lock:
 	test -x $(BIN)/pip || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q uv
 	printf 'torch==2.13.0\n' > $(VENV)/torch-pin.txt
 	$(BIN)/uv pip compile pyproject.toml --extra test --python-version 3.11 --python-platform x86_64-unknown-linux-gnu \
-		-c $(VENV)/torch-pin.txt --find-links /opt/wheels --annotation-style line --no-header -o requirements.lock
+		-c $(VENV)/torch-pin.txt $(if $(WHEELS),--find-links $(WHEELS)) --annotation-style line --no-header -o requirements.lock
 	sed -i -e 's/^torch==2.13.0+cpu /torch==2.13.0     /' -e '1i # The versions CI tests, as `make setup` constraints; `make lock` regenerates it from pyproject.toml.' \
 		requirements.lock   # torch: any build of 2.13.0 (CPU or CUDA)
 

@@ -29,7 +29,7 @@ class ConfigError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Dims:
-    """The contract dimensions shared by every component (DESIGN.md section 1)."""
+    """The contract dimensions shared by every component (docs/design.md section 1)."""
 
     feat: int = 768  # D, encoder feature width
     state: int = 128  # ds, adapter output per patch

@@ -1,6 +1,6 @@
 """Components, one file each, registered by name in `registry.py`.
 
-Contracts (DESIGN.md section 1; B batch, T frames, P = grid*grid patches row-major, T' = T-1):
+Contracts (docs/design.md section 1; B batch, T frames, P = grid*grid patches row-major, T' = T-1):
 - encoder   frames (B,T,3,H,W) uint8 -> f (B,T,P,D); frozen
 - processor f (B,T,P,D) -> f' (B,T,P,D); causal in time
 - adapter   f (B,T,P,D) -> s (B,T,P,ds)

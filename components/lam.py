@@ -1,4 +1,4 @@
-"""The latent action model: encoder -> processor -> adapter -> IDM -> FDM -> decoder (DESIGN.md section 1)."""
+"""The latent action model: encoder -> processor -> adapter -> IDM -> FDM -> decoder (docs/design.md section 1)."""
 from __future__ import annotations
 
 import copy

@@ -50,7 +50,7 @@ def test_every_fdm_variant_on_the_shared_backbone_is_18m(fdm):
 
 
 def test_no_two_presets_compose_to_the_same_config():
-    """Each preset is a different paper row, so it must be a different model or recipe (DESIGN.md section 2)."""
+    """Each preset is a different paper row, so it must be a different model or recipe (docs/design.md section 2)."""
     import json
 
     from omegaconf import OmegaConf

@@ -22,7 +22,7 @@ RUN_ID = re.compile(r"^(runs:/)?([0-9a-f]{32})(/checkpoint)?/?$")
 
 
 def metric_key(name: str) -> str:
-    """MLflow forbids '@' in metric names: DESIGN.md's `util/U@8` is logged as `util/U_8`."""
+    """MLflow forbids '@' in metric names: docs/design.md's `util/U@8` is logged as `util/U_8`."""
     return name.replace("@", "_")
 
 

@@ -221,7 +221,7 @@ def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss
 
 
 def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device, tracker) -> dict[str, float]:
-    """The metric families `eval.metrics` names (DESIGN.md section 4) on held-out windows, each logged at the last
+    """The metric families `eval.metrics` names (docs/design.md section 4) on held-out windows, each logged at the last
     step as soon as it is done (planning takes minutes; what came before it is kept if it fails)."""
     if not cfg.eval.metrics:
         return {}

@@ -13,7 +13,7 @@ from registry import FDMS, Dims
 
 @dataclasses.dataclass
 class ConvFDMConfig:
-    """DESIGN.md section 3's minimal LAM: no temporal context, so z is the only source of the motion."""
+    """docs/design.md section 3's minimal LAM: no temporal context, so z is the only source of the motion."""
 
     hidden: int = 128
     layers: int = 3  # 3x3 convolutions; the last predicts Δs

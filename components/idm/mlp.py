@@ -12,7 +12,7 @@ from registry import IDMS, Dims
 
 @dataclasses.dataclass
 class MLPIDMConfig:
-    """DESIGN.md section 3's minimal LAM (probe R² 0.98 on the cpu-scale shapes features in 500 steps)."""
+    """docs/design.md section 3's minimal LAM (probe R² 0.98 on the cpu-scale shapes features in 500 steps)."""
 
     patch_dim: int = 32  # per-patch code width before flattening
     hidden: int = 512

@@ -1,4 +1,4 @@
-"""The paper's evaluation metrics (DESIGN.md section 4): one module per metric family, registered in
+"""The paper's evaluation metrics (docs/design.md section 4): one module per metric family, registered in
 `registry.METRICS` with its typed config and the keys it logs; `evaluate` runs the families `eval.metrics` names.
 
     probe.py        probe       probe/mse, probe/mse_std, probe/r2, probe/r2_std, and the references

@@ -1,4 +1,4 @@
-"""Training-time efficiency (paper App. C; DESIGN.md section 4 `eff/*`): batch 1, 16-frame clips, FP32.
+"""Training-time efficiency (paper App. C; docs/design.md section 4 `eff/*`): batch 1, 16-frame clips, FP32.
 
 What is measured, on a deep copy of the LAM (the caller's model and its gradients are untouched):
 

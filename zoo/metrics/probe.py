@@ -1,4 +1,4 @@
-"""Linear probe z -> true action (paper App. B.1; DESIGN.md section 4 `probe/*`).
+"""Linear probe z -> true action (paper App. B.1; docs/design.md section 4 `probe/*`).
 
 Protocol: the LAM is frozen; its latents on a held-out set with ground-truth actions are split 80/20 *by episode*
 (overlapping stride-1 windows of one episode share transitions, so they must all land on the same side), z is

@@ -1,4 +1,4 @@
-"""Multi-step rollout and teacher-forcing feature MSE (paper App. B.5; DESIGN.md section 4 `rollout/*`, `tf/mse`).
+"""Multi-step rollout and teacher-forcing feature MSE (paper App. B.5; docs/design.md section 4 `rollout/*`, `tf/mse`).
 
 Rollout: from the first true state s_0 and the latents z inferred on the true window, the FDM predicts states
 autoregressively (`lam.rollout`), each predicted state is decoded to encoder features with the first frame's

@@ -1,4 +1,4 @@
-"""Latent action diversity (paper App. B.2; DESIGN.md section 4 `spectrum/*`).
+"""Latent action diversity (paper App. B.2; docs/design.md section 4 `spectrum/*`).
 
 Z (N,dz), one latent per window (the paper takes one target transition of each of 1000 16-frame windows), is
 centred across samples; its singular values sigma_1 >= ... >= sigma_r give

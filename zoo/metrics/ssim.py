@@ -1,4 +1,4 @@
-"""SSIM on decoded RGB frames (paper App. B.6; DESIGN.md section 4 "video metrics where a pixel decoder exists").
+"""SSIM on decoded RGB frames (paper App. B.6; docs/design.md section 4 "video metrics where a pixel decoder exists").
 
 Only a pixel decoder produces frames to compare. None of the registered decoders do (they decode to encoder
 features), so `evaluate` reports `video/ssim@k` only when the LAM's decoder has a `to_pixels(f_hat) -> (B,T',3,H,W)`

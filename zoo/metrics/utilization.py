@@ -1,4 +1,4 @@
-"""Latent action utilization U(h) (paper App. B.8; DESIGN.md section 4 `util/*`).
+"""Latent action utilization U(h) (paper App. B.8; docs/design.md section 4 `util/*`).
 
     E_action(h)   = 1/h sum_{i=1..h} MSE(s_hat_i, s_i)   autoregressive rollout from s_0 driven by the inferred z_t
     E_constant(h) = the same, with every z_t replaced by the training-set mean latent c

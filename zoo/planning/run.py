@@ -1,4 +1,4 @@
-"""The planning protocol (DESIGN.md section 4, `planning/*`; paper Sec. 4.4, App. B.9) and `zoo plan`.
+"""The planning protocol (docs/design.md section 4, `planning/*`; paper Sec. 4.4, App. B.9) and `zoo plan`.
 
 Per environment (shapes, pusht): fit the action adapter to the frozen IDM's latents on ~100 trajectories, jointly
 finetune adapter and FDM (a copy: the trained model is untouched), then run MPPI episodes on each task with that

@@ -4,7 +4,7 @@
 #   zoo sweep learning_ladder            # 29 rungs x 2 seeds, ~150 min on 2 cores
 #   zoo sweep learning_ladder "grid.rung=[minimal,+deepconv_idm]" "grid.seed=[0]"   # some rungs, by name
 name: learning_ladder
-description: From DESIGN.md section 3's minimal LAM to act_lam, one factor per rung, on the clean shapes world.
+description: From docs/design.md section 3's minimal LAM to act_lam, one factor per rung, on the clean shapes world.
 base:
   preset: act_lam
   scale: cpu
