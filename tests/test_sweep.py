@@ -68,6 +68,40 @@ def test_optuna_search_logs_sampled_weights(tmp_path):
         assert 0.01 <= float(g) <= 0.5 and 0.0 <= float(v) <= 0.1
 
 
+def test_a_search_on_the_validation_probe_with_a_chosen_sampler(tmp_path):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    path = _sweep(tmp_path, "t_probe_search", search={
+        "metric": "val/probe_r2", "mode": "max", "num_samples": 2, "sampler": "random", "seed": 3,
+        "space": {"loss.lambda_g": {"type": "loguniform", "low": 0.01, "high": 0.5, "q": 0.01},
+                  "fdm.depth": {"type": "int", "low": 1, "high": 2}}})
+    assert run(str(path), tracking_uri=uri) == 0
+    client, _, children = _runs(uri)
+    assert len(children) == 2
+    for r in children:
+        history = client.get_metric_history(r.info.run_id, "val/probe_r2")
+        assert [m.step for m in history] == [3, 6]  # at every validation, each point with its own time
+        assert -1.0 <= history[-1].value <= 1.0
+        assert round(float(r.data.params["loss.lambda_g"]) / 0.01, 6).is_integer()
+        assert r.data.params["fdm.depth"] in ("1", "2")
+        assert client.download_artifacts(r.info.run_id, "config.yaml", str(tmp_path / r.info.run_id))
+
+
+@pytest.mark.parametrize("param, problem", [
+    ({"type": "loguniform", "low": 0.0, "high": 0.5}, "a log scale needs low > 0"),
+    ({"type": "int", "low": 0.5, "high": 3}, "whole-number bounds"),
+    ({"type": "logunifrom", "low": 0.1, "high": 0.5}, "did you mean 'loguniform'"),
+    ({"type": "uniform", "low": 0.1, "high": 0.5, "q": -1}, "q must be > 0"),
+])
+def test_search_distributions_are_checked_before_anything_runs(tmp_path, param, problem):
+    path = _sweep(tmp_path, "t_bad_space", search={"metric": "val/probe_r2", "mode": "max", "num_samples": 2,
+                                                   "space": {"loss.lambda_g": param}})
+    with pytest.raises(ConfigError, match=problem):
+        load(str(path))
+    with pytest.raises(ConfigError, match="sampler='tpee'.*did you mean 'tpe'"):
+        load(str(_sweep(tmp_path, "t_bad_sampler", search={"metric": "val/probe_r2", "sampler": "tpee",
+                                                             "space": {"loss.lambda_g": {"low": 0.1, "high": 0.5}}})))
+
+
 def test_a_failed_trial_does_not_stop_the_others(tmp_path, capsys):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = _sweep(tmp_path, "t_fail", grid={"train.lr": [0.001, 1e30]})  # a valid config whose loss diverges

@@ -30,6 +30,7 @@ from zoo.tracking import run_reference, store_id
 
 log = logging.getLogger("zoo.train")
 VAL_KEYS = ("rec_loss", "grid_loss", "action_loss")
+VAL_PROBE = "val/probe_r2"  # logged at each validation when the val windows have actions
 
 
 class TrainingDiverged(RuntimeError):
@@ -94,17 +95,31 @@ def _prepare(cfg: DictConfig, device: torch.device) -> tuple[LAM, torch.optim.Op
 
 @torch.no_grad()
 def validate(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device) -> dict[str, float]:
+    """The losses on the fixed val windows, and `val/probe_r2`: a ridge probe of their latents on the true actions
+    (split by episode; seconds), an action metric a search or scheduler can rank trials by as they train."""
     lam.eval()
     loss_cfg = loss_config(cfg)
     n = min(data.size("val"), cfg.train.val_windows)
     sums = dict.fromkeys(VAL_KEYS, 0.0)
+    latents = []
     for start in range(0, n, cfg.train.batch_size):
         idx = np.arange(start, min(start + cfg.train.batch_size, n))
-        _, terms = lam_loss(lam(data.batch("val", idx).to(device)), loss_cfg)
+        out = lam(data.batch("val", idx).to(device))
+        _, terms = lam_loss(out, loss_cfg)
+        latents.append(out.z.cpu())
         for k in VAL_KEYS:
             sums[k] += float(terms[k]) * len(idx)
     lam.train()
-    return {f"val/{k}": v / max(n, 1) for k, v in sums.items()}
+    values = {f"val/{k}": v / max(n, 1) for k, v in sums.items()}
+    val = data.splits.val
+    if n and val.actions is not None and len(np.unique(val.episode[:n])) >= 2:
+        from zoo.metrics.probe import linear_probe
+
+        z = torch.cat(latents)  # (n,T',dz)
+        episodes = np.repeat(val.episode[:n], z.shape[1])
+        values[VAL_PROBE] = linear_probe(z.flatten(0, 1), val.actions[:n].reshape(-1, val.actions.shape[-1]),
+                                         seeds=(0,), groups=episodes)["probe/r2"]
+    return values
 
 
 def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: bool = True) -> RunResult:

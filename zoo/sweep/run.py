@@ -314,12 +314,31 @@ def _param_space(spec: SweepSpec, extra: list[str], threads: float, device: str)
         points = [{"name": t.name, "overrides": base + t.overrides} for t in trials(spec)]
         space["trial"] = tune.grid_search(points)
         return space
-    dist = {"uniform": tune.uniform, "loguniform": tune.loguniform, "int": tune.randint}
     space["overrides"] = base
-    space["search"] = {k: (tune.choice(p.values) if p.type == "choice" else
-                           dist[p.type](p.low, p.high + (1 if p.type == "int" else 0)))
-                       for k, p in spec.search.space.items()}
+    space["search"] = {k: _distribution(p) for k, p in spec.search.space.items()}
     return space
+
+
+def _distribution(p):
+    """A sweep file's search parameter as Tune's (int bounds inclusive, as the file states them)."""
+    from ray import tune
+
+    if p.type == "choice":
+        return tune.choice(p.values)
+    if p.type == "logint":
+        return tune.lograndint(int(p.low), int(p.high) + 1)
+    if p.type == "int":
+        return tune.qrandint(int(p.low), int(p.high), int(p.q)) if p.q else tune.randint(int(p.low), int(p.high) + 1)
+    plain, quantised = {"uniform": (tune.uniform, tune.quniform), "loguniform": (tune.loguniform, tune.qloguniform)}[p.type]
+    return quantised(p.low, p.high, p.q) if p.q else plain(p.low, p.high)
+
+
+def _sampler(name: str, seed: int):
+    import optuna
+
+    return {"tpe": optuna.samplers.TPESampler, "random": optuna.samplers.RandomSampler,
+            "cmaes": optuna.samplers.CmaEsSampler, "gp": optuna.samplers.GPSampler,
+            "qmc": optuna.samplers.QMCSampler}[name](seed=seed)
 
 
 def trial_name(config: dict) -> str:
@@ -352,7 +371,8 @@ def dry_run(spec: SweepSpec, configs: list, concurrency: int) -> int:
         print(f"  {name:<32} {idm:<10} {fdm:<8} {proc:<10} {params / 1e6:>8.2f}M")
     searcher, scheduler = tune_config.search_alg, tune_config.scheduler
     print(f"  tune: {type(searcher).__name__ if searcher else 'grid search'}"
-          + (f" on {spec.search.metric} ({spec.search.mode})" if searcher else "")
+          + (f" ({spec.search.sampler}, seed {spec.search.seed}) on {spec.search.metric} ({spec.search.mode})"
+             if searcher else "")
           + (f", ASHA on {scheduler.metric} (grace {spec.search.scheduler.grace_period}, max_t {scheduler._max_t})"
              if scheduler else "") + f", {concurrency} at once")
     return 0
@@ -588,7 +608,8 @@ def _tune_config(spec: SweepSpec, concurrency: int):
         scheduler = ASHAScheduler(metric=s.scheduler.metric, mode=s.scheduler.mode, time_attr="zoo_step",
                                   max_t=trial_steps(spec), grace_period=s.scheduler.grace_period,
                                   reduction_factor=s.scheduler.reduction_factor)
-    return tune.TuneConfig(search_alg=FinalMetricOptuna(metric=s.metric, mode=s.mode, seed=0), scheduler=scheduler,
+    searcher = FinalMetricOptuna(metric=s.metric, mode=s.mode, sampler=_sampler(s.sampler, s.seed))
+    return tune.TuneConfig(search_alg=searcher, scheduler=scheduler,
                            num_samples=s.num_samples, max_concurrent_trials=concurrency, reuse_actors=True,
                            trial_name_creator=lambda t: trial_name(t.config),
                            trial_dirname_creator=lambda t: f"trial_{t.trial_id}")

@@ -39,10 +39,11 @@ class Pretrain:
 
 @dataclasses.dataclass
 class Param:
-    type: str = "uniform"  # uniform | loguniform | int | choice
+    type: str = "uniform"  # uniform | loguniform | int | logint | choice
     low: float | None = None
-    high: float | None = None
+    high: float | None = None  # inclusive for int and logint
     values: list[Any] | None = None
+    q: float | None = None  # quantise uniform, loguniform and int to multiples of q
 
 
 @dataclasses.dataclass
@@ -56,13 +57,15 @@ class Scheduler:
 
 @dataclasses.dataclass
 class Search:
-    """Optuna TPE over `space`; `num_samples` trials."""
+    """An Optuna sampler (TPE by default) over `space`; `num_samples` trials."""
 
     metric: str = "probe/mse"
     mode: str = "min"
     num_samples: int = 8
     space: dict[str, Param] = dataclasses.field(default_factory=dict)
     scheduler: Scheduler | None = None
+    sampler: str = "tpe"  # Optuna's: tpe | random | cmaes | gp | qmc
+    seed: int = 0  # the sampler's
 
 
 @dataclasses.dataclass
@@ -245,13 +248,10 @@ def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
             raise ConfigError("sweep.search.space is empty: name at least one key to search")
         if spec.search.num_samples < 1:
             raise ConfigError(f"sweep.search.num_samples={spec.search.num_samples}: must be >= 1")
+        if spec.search.sampler not in SAMPLERS:
+            raise ConfigError(f"sweep.search.sampler='{spec.search.sampler}': {closest(spec.search.sampler, SAMPLERS)}")
         for key, p in spec.search.space.items():
-            if p.type not in ("uniform", "loguniform", "int", "choice"):
-                raise ConfigError(f"sweep.search.space.{key}.type='{p.type}': use uniform, loguniform, int or choice")
-            if p.type == "choice" and not p.values:
-                raise ConfigError(f"sweep.search.space.{key}.values is empty: list the choices")
-            if p.type != "choice" and (p.low is None or p.high is None or p.low >= p.high):
-                raise ConfigError(f"sweep.search.space.{key}: needs low < high")
+            _check_param(key, p)
             if key.startswith("loss.lambda") and p.type != "choice" and p.low < 0:
                 raise ConfigError(f"sweep.search.space.{key}.low={p.low} is negative: loss weights must be >= 0")
         if spec.search.mode not in ("min", "max"):
@@ -281,6 +281,29 @@ def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
         _check_search(spec.search, configs[0])
     _check_report(spec, configs, file_rows)
     return configs
+
+
+SAMPLERS = ("tpe", "random", "cmaes", "gp", "qmc")
+PARAM_TYPES = ("uniform", "loguniform", "int", "logint", "choice")
+
+
+def _check_param(key: str, p: Param) -> None:
+    """What Ray or Optuna would reject with a traceback once the search starts."""
+    where = f"sweep.search.space.{key}"
+    if p.type not in PARAM_TYPES:
+        raise ConfigError(f"{where}.type='{p.type}': {closest(p.type, PARAM_TYPES)}")
+    if p.type == "choice":
+        if not p.values:
+            raise ConfigError(f"{where}.values is empty: list the choices")
+        return
+    if p.low is None or p.high is None or p.low >= p.high:
+        raise ConfigError(f"{where}: needs low < high (got low={p.low}, high={p.high})")
+    if p.type in ("loguniform", "logint") and p.low <= 0:
+        raise ConfigError(f"{where}.low={p.low}: a log scale needs low > 0, e.g. low: {p.high / 1000:g}")
+    if p.type in ("int", "logint") and not (float(p.low).is_integer() and float(p.high).is_integer()):
+        raise ConfigError(f"{where}: {p.type} needs whole-number bounds (got {p.low}, {p.high})")
+    if p.q is not None and (p.q <= 0 or p.type == "logint"):
+        raise ConfigError(f"{where}.q={p.q}: q must be > 0, on uniform, loguniform or int")
 
 
 def _check_report(spec: SweepSpec, configs: list, file_rows: dict[str, str] | None = None) -> None:
@@ -330,10 +353,11 @@ def report_rows(spec: SweepSpec) -> list[str]:
 def _check_search(s: Search, cfg) -> None:
     """What Tune would reject (or silently ignore) only once trials run."""
     from zoo.metrics import produces
-    from zoo.train import VAL_KEYS
+    from zoo.train import VAL_KEYS, VAL_PROBE
 
     families = list(cfg.eval.metrics)
-    if not (produces(families, s.metric) or s.metric.startswith("val/") and s.metric[4:] in VAL_KEYS):
+    validation = [f"val/{k}" for k in VAL_KEYS] + [VAL_PROBE]
+    if not (produces(families, s.metric) or s.metric in validation):
         raise ConfigError(f"sweep.search.metric='{s.metric}': no trial reports it (their eval.metrics: "
                           f"{', '.join(families) or 'none'}); add the family that logs it to eval.metrics in "
                           "base.overrides (`zoo list metrics`), or search on a val/ loss")
@@ -344,7 +368,6 @@ def _check_search(s: Search, cfg) -> None:
         raise ConfigError(f"sweep.search.scheduler.type='{sc.type}': only asha is supported")
     if sc.mode not in ("min", "max"):
         raise ConfigError(f"sweep.search.scheduler.mode='{sc.mode}': use min or max")
-    validation = [f"val/{k}" for k in VAL_KEYS]
     if sc.metric not in validation:
         raise ConfigError(f"sweep.search.scheduler.metric='{sc.metric}' is not logged at each validation, so ASHA "
                           f"cannot compare trials part-way: use one of {', '.join(validation)}")
