@@ -74,3 +74,48 @@ def test_wheel_installed_in_a_fresh_venv_runs_outside_the_checkout(tmp_path):
                                        "eval.metrics=[probe]")
     assert (work / "mlruns" / "mlflow.db").is_file() and (work / ".cache" / "runs").is_dir()
     assert not list(site.glob("mlruns")) and not list(site.glob(".cache"))  # nothing written into the install
+
+    # A user's own IDM and its config, from the project folder: no edit to the installed package.
+    (work / "my_idm.py").write_text(PLUGIN)
+    (work / "conf" / "idm").mkdir(parents=True)
+    (work / "conf" / "idm" / "my_idm.yaml").write_text("name: my_idm\nhidden: 8\n")
+    (work / "sweeps").mkdir()
+    (work / "sweeps" / "my_sweep.yaml").write_text(
+        "name: my_sweep\nbase: {preset: act_lam, scale: tiny, overrides: ['eval.metrics=[probe]', train.steps=2, "
+        "train.val_every=1, train.ckpt_every=2]}\ngrid: {idm: [aq, my_idm]}\n")
+    env["ZOO_PLUGINS"] = "my_idm"
+    assert "A mean-pooled MLP on the state difference" in zoo("list", "idm")
+    zoo("sweep", "my_sweep")
+    import mlflow
+
+    client = mlflow.MlflowClient(f"sqlite:///{work / 'mlruns' / 'mlflow.db'}")
+    runs = client.search_runs([e.experiment_id for e in client.search_experiments()], "tags.`zoo.sweep` = 'my_sweep'")
+    trials = {r.data.tags.get("idm"): r for r in runs if r.data.tags.get("zoo.role") == "trial"}
+    assert set(trials) == {"aq", "my_idm"} and all(r.info.status == "FINISHED" for r in trials.values())
+    assert trials["my_idm"].data.params["idm.hidden"] == "8" and "probe/mse" in trials["my_idm"].data.metrics
+
+
+PLUGIN = """
+import dataclasses
+
+from torch import nn
+
+from registry import IDMS
+
+
+@dataclasses.dataclass
+class MyIDMConfig:
+    hidden: int = 16
+
+
+@IDMS.register("my_idm", config=MyIDMConfig)
+class MyIDM(nn.Module):
+    \"\"\"A mean-pooled MLP on the state difference.\"\"\"
+
+    def __init__(self, cfg, dims):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(dims.state, cfg.hidden), nn.GELU(), nn.Linear(cfg.hidden, dims.latent))
+
+    def forward(self, s_prev, s_next):
+        return self.net((s_next - s_prev).mean(dim=2))
+"""

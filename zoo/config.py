@@ -18,8 +18,19 @@ MODEL_SLOTS = ("encoder", "processor", "adapter", "idm", "bottleneck", "fdm", "d
 
 
 def groups(group: str) -> list[str]:
-    """The YAML options of a config group, e.g. groups('preset')."""
-    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+    """The YAML options of a config group, e.g. groups('preset'): zoo's and the project's own (zoo/plugins.py)."""
+    from zoo.plugins import user_conf
+
+    folders = [CONF_DIR, *([user_conf()] if user_conf() else [])]
+    return sorted({p.stem for folder in folders for p in (folder / group).glob("*.yaml")})
+
+
+def _search_path() -> list[str]:
+    """The project's `conf/` after zoo's own, as a Hydra override (none when there is no such folder)."""
+    from zoo.plugins import user_conf
+
+    folder = user_conf()
+    return [f"hydra.searchpath=[file://{folder.resolve()}]"] if folder else []
 
 
 def _normalise(override: str) -> str:
@@ -60,7 +71,7 @@ def _parse(overrides: list[str]) -> None:
 def _unknown_key(key: str) -> ConfigError:
     """An override of a key the config does not have, with the closest key beside it."""
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-        base = compose("config")
+        base = compose("config", overrides=_search_path())
     parent, _, leaf = key.rpartition(".")
     node = OmegaConf.select(base, parent) if parent else base
     keys = list(node.keys()) if isinstance(node, DictConfig) else []
@@ -83,11 +94,14 @@ def _explain(err: Exception, overrides: list[str]) -> ConfigError:
 
 def load_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = "config") -> DictConfig:
     """The resolved config for hydra-style overrides like ['preset=baseline', 'scale=tiny', 'idm=aq']."""
+    from zoo import plugins
+
+    plugins.load()  # a user's own components register before their names are looked up
     overrides = [_normalise(o) for o in overrides]
     _parse(overrides)
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-            cfg = compose(config_name, overrides=overrides)
+            cfg = compose(config_name, overrides=overrides + _search_path())
     except (HydraException, OmegaConfBaseException) as err:
         raise _explain(err, overrides) from None
     OmegaConf.resolve(cfg)

@@ -58,6 +58,9 @@ def render(data: dict, scale: str) -> str:
 
 
 def main(slot: str | None, scale: str, as_json: bool, pattern: str = "*") -> int:
+    from zoo import plugins
+
+    plugins.load()  # a user's own components are listed with zoo's
     data = listing(slot, scale, pattern)
     print(json.dumps(data, indent=2) if as_json else render(data, scale))
     return 0
