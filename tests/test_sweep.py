@@ -1,4 +1,5 @@
 """`zoo sweep`: Ray Tune trials, MLflow parent/child runs, Optuna, failures, bad files, killed-driver resume."""
+import math
 import os
 import signal
 import subprocess
@@ -80,7 +81,7 @@ def test_a_search_on_the_validation_probe_with_a_chosen_sampler(tmp_path):
     for r in children:
         history = client.get_metric_history(r.info.run_id, "val/probe_r2")
         assert [m.step for m in history] == [3, 6]  # at every validation, each point with its own time
-        assert -1.0 <= history[-1].value <= 1.0
+        assert math.isfinite(history[-1].value) and history[-1].value <= 1.0  # R², tiny: may be far below 0
         assert round(float(r.data.params["loss.lambda_g"]) / 0.01, 6).is_integer()
         assert r.data.params["fdm.depth"] in ("1", "2")
         assert client.download_artifacts(r.info.run_id, "config.yaml", str(tmp_path / r.info.run_id))
