@@ -73,7 +73,7 @@ def test_a_search_on_the_validation_probe_with_a_chosen_sampler(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = _sweep(tmp_path, "t_probe_search", search={
         "metric": "val/probe_r2", "mode": "max", "num_samples": 2, "sampler": "random", "seed": 3,
-        "space": {"loss.lambda_g": {"type": "loguniform", "low": 0.01, "high": 0.5, "q": 0.01},
+        "space": {"loss.lambda_g": {"type": "uniform", "low": 0.01, "high": 0.5, "q": 0.01},
                   "fdm.depth": {"type": "int", "low": 1, "high": 2}}})
     assert run(str(path), tracking_uri=uri) == 0
     client, _, children = _runs(uri)
@@ -92,6 +92,7 @@ def test_a_search_on_the_validation_probe_with_a_chosen_sampler(tmp_path):
     ({"type": "int", "low": 0.5, "high": 3}, "whole-number bounds"),
     ({"type": "logunifrom", "low": 0.1, "high": 0.5}, "did you mean 'loguniform'"),
     ({"type": "uniform", "low": 0.1, "high": 0.5, "q": -1}, "q must be > 0"),
+    ({"type": "loguniform", "low": 0.1, "high": 0.5, "q": 0.1}, "Optuna quantises no log scale"),
 ])
 def test_search_distributions_are_checked_before_anything_runs(tmp_path, param, problem):
     path = _sweep(tmp_path, "t_bad_space", search={"metric": "val/probe_r2", "mode": "max", "num_samples": 2,

@@ -329,8 +329,9 @@ def _distribution(p):
         return tune.lograndint(int(p.low), int(p.high) + 1)
     if p.type == "int":
         return tune.qrandint(int(p.low), int(p.high), int(p.q)) if p.q else tune.randint(int(p.low), int(p.high) + 1)
-    plain, quantised = {"uniform": (tune.uniform, tune.quniform), "loguniform": (tune.loguniform, tune.qloguniform)}[p.type]
-    return quantised(p.low, p.high, p.q) if p.q else plain(p.low, p.high)
+    if p.type == "loguniform":
+        return tune.loguniform(p.low, p.high)
+    return tune.quniform(p.low, p.high, p.q) if p.q else tune.uniform(p.low, p.high)
 
 
 def _sampler(name: str, seed: int):

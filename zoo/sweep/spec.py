@@ -43,7 +43,7 @@ class Param:
     low: float | None = None
     high: float | None = None  # inclusive for int and logint
     values: list[Any] | None = None
-    q: float | None = None  # quantise uniform, loguniform and int to multiples of q
+    q: float | None = None  # quantise uniform and int to multiples of q
 
 
 @dataclasses.dataclass
@@ -302,8 +302,8 @@ def _check_param(key: str, p: Param) -> None:
         raise ConfigError(f"{where}.low={p.low}: a log scale needs low > 0, e.g. low: {p.high / 1000:g}")
     if p.type in ("int", "logint") and not (float(p.low).is_integer() and float(p.high).is_integer()):
         raise ConfigError(f"{where}: {p.type} needs whole-number bounds (got {p.low}, {p.high})")
-    if p.q is not None and (p.q <= 0 or p.type == "logint"):
-        raise ConfigError(f"{where}.q={p.q}: q must be > 0, on uniform, loguniform or int")
+    if p.q is not None and (p.q <= 0 or p.type not in ("uniform", "int")):
+        raise ConfigError(f"{where}.q={p.q}: q must be > 0, on uniform or int (Optuna quantises no log scale)")
 
 
 def _check_report(spec: SweepSpec, configs: list, file_rows: dict[str, str] | None = None) -> None:
