@@ -11,7 +11,7 @@
     attention.py    attention   attention.png
     umap.py         umap        umap.png
     ssim.py         ssim        video/ssim@k (pixel decoders only)
-    zoo/planning    planning    planning/* (registered by zoo.planning.run)
+    planning.py     planning    planning/* (the protocol is zoo/planning)
 
 A family is a function (EvalInputs, its config) -> FamilyResult; its config is read from `eval.<family>`. A new
 family is one module in this package (imported by `load_families`) that registers itself. Every metric function
@@ -31,8 +31,6 @@ from registry import METRICS, ConfigError, typed_config
 from zoo.metrics.common import model_device
 from zoo.metrics.family import EvalInputs, FamilyResult, infer_latents
 
-EXTERNAL_FAMILIES = ("zoo.planning.run",)  # families registered outside this package
-
 __all__ = ["EvalInputs", "FamilyResult", "chance_of", "evaluate", "family_config", "infer_latents", "is_deterministic", "load_families", "produces"]
 
 
@@ -40,8 +38,6 @@ def load_families() -> list[str]:
     """Import every module that registers a family; the registered names."""
     for module in pkgutil.iter_modules(__path__):
         importlib.import_module(f"{__name__}.{module.name}")
-    for name in EXTERNAL_FAMILIES:
-        importlib.import_module(name)
     return METRICS.names()
 
 

@@ -26,7 +26,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from components.lam import LAM
-from registry import METRICS, ConfigError, typed_config
+from registry import ConfigError, typed_config
 from zoo import cache_dir
 from zoo.analysis.chance import Chance
 from zoo.config import load_config, loss_config
@@ -227,7 +227,6 @@ def planning_chance(key: str) -> Chance | None:
     return None
 
 
-@METRICS.register("planning", config=PlanConfig, keys=("planning/*",), chance=planning_chance)
 @torch.enable_grad()  # it fits the adapter and finetunes a copy of the model
 def planning_family(inputs: EvalInputs, pc: PlanConfig) -> FamilyResult:
     """Visual planning: MPPI with the model on shapes/Push-T tasks, success normalised by the Simulator's."""
