@@ -165,18 +165,24 @@ def load_trials(file: str, overrides: list[str] = ()) -> tuple[SweepSpec, list]:
     return spec, validate(spec, file_rows)
 
 
-def _named_values(node: DictConfig) -> dict[str, dict[str, Any]]:
-    """The file's named mapping values per grid axis: {axis: {name: mapping}}."""
+def _named_values(node: DictConfig) -> dict[str, tuple[dict[str, Any], bool]]:
+    """The file's named mapping values per grid axis: {axis: ({name: mapping}, whether every value is one)}."""
     grid = node.get("grid") or {}
-    return {axis: {str(v["name"]): v for v in values if isinstance(v, DictConfig) and "name" in v}
-            for axis, values in grid.items() if isinstance(values, ListConfig)}
+    out = {}
+    for axis, values in grid.items():
+        if isinstance(values, ListConfig):
+            named = {str(v["name"]): v for v in values if isinstance(v, DictConfig) and "name" in v}
+            if named:
+                out[axis] = (named, len(named) == len(values))
+    return out
 
 
-def _select_named(node: DictConfig, named: dict[str, dict[str, Any]]) -> None:
-    """`"grid.rung=[minimal,+aq_idm]"` on an axis of named mappings picks those of the file by name."""
-    for axis, by_name in named.items():
+def _select_named(node: DictConfig, named: dict[str, tuple[dict[str, Any], bool]]) -> None:
+    """`"grid.rung=[minimal,+aq_idm]"` picks the file's named mappings by name; on an axis that also has plain values
+    (presets), a name that is not a mapping's stays a plain value."""
+    for axis, (by_name, only_named) in named.items():
         values = (node.get("grid") or {}).get(axis)
-        if not by_name or not isinstance(values, ListConfig):
+        if not isinstance(values, ListConfig):
             continue
         picked = []
         for value in values:
@@ -184,9 +190,11 @@ def _select_named(node: DictConfig, named: dict[str, dict[str, Any]]) -> None:
                 picked.append(value)
             elif str(value) in by_name:
                 picked.append(by_name[str(value)])
-            else:
+            elif only_named:
                 raise ConfigError(f"sweep.grid.{axis}: no value named '{value}' in the file; "
                                   f"{closest(str(value), list(by_name))}")
+            else:
+                picked.append(value)
         node.grid[axis] = picked
 
 
