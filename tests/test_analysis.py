@@ -32,6 +32,9 @@ def test_a_claim_with_a_row_at_chance_is_not_tested():
     assert v.reason.startswith("baseline at chance: probe/r2 0 against probe/r2_random_idm 0.0167")
     runs.loc[runs["config"] == "baseline", "probe/r2"] = [0.5, 0.45, 0.55]  # now it learned: tested
     assert judge(parse("baseline_aq < baseline on probe/mse"), runs).verdict == CLAIM_HOLDS
+    runs.loc[runs["config"] == "baseline", "probe/r2"] = [0.5, 0.0, 0.55]  # learned on 2 of 3 seeds: not enough
+    v = judge(parse("baseline_aq < baseline on probe/mse"), runs)
+    assert v.verdict == NOT_TESTED and "1 of 3 seeds under 10%" in v.reason
     no_reference = runs.drop(columns="probe/r2_random_idm")
     assert judge(parse("baseline_aq < baseline on probe/mse"), no_reference).verdict == NOT_TESTED
 

@@ -97,7 +97,7 @@ def test_zoo_results_writes_every_sweep_and_logs_a_copy(fake_sweep, tmp_path, ca
     assert zoo(["results", "fdm_conditioning", "mismatch", "--tracking-uri", uri, "--out", str(out)]) == 0
     text = out.read_text()
     assert "| [fdm_conditioning](#fdm_conditioning) | 2 | 1 | 0 | 1 | 0 |" in text
-    assert "| mismatch | not run yet: `zoo sweep mismatch` |" in text
+    assert "| mismatch | not run in this store yet: `zoo sweep mismatch` |" in text
     assert f"Run: parent `{parent}`, finished, 9 of 9 trials finished" in text
     assert "Paper column: Tab. B.10." in text and "| at > adaln on util/U@15 | **holds** |" in text
     assert "one-sided Welch t-test" in text and "closes at least 10% of the way" in text

@@ -109,7 +109,7 @@ def section(name: str, uri: str) -> Section:
     try:
         sweep = open_sweep(name, uri)
     except ConfigError:  # never run in this store
-        text = f'<a id="{name}"></a>\n\n## {name}\n\n{spec.description}\n\nNot run yet: `zoo sweep {name}`.\n'
+        text = f'<a id="{name}"></a>\n\n## {name}\n\n{spec.description}\n\nNot run in this store yet: `zoo sweep {name}`.\n'
         return Section(name, text, {}, False)
     verdicts = judge_report(sweep.report, sweep.runs)
     counts = {v: sum(x.verdict == v for x in verdicts) for v in VERDICTS}
@@ -136,7 +136,7 @@ def page(sections: list[Section], uri: str) -> str:
             rows.append(f"| [{s.name}](#{s.name}) | {sum(s.counts.values())} | {s.counts[HOLDS]} | "
                         f"{s.counts[FAILS]} | {s.counts[INCONCLUSIVE]} | {s.counts[NOT_TESTED]} |")
         else:
-            rows.append(f"| {s.name} | not run yet: `zoo sweep {s.name}` | | | | |")
+            rows.append(f"| {s.name} | not run in this store yet: `zoo sweep {s.name}` | | | | |")
     head = [
         "# Results: the paper's claims, measured",
         (f"Written by `zoo results` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} from the MLflow store "

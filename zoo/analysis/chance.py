@@ -1,8 +1,10 @@
 """The learned-row guard: a row at chance on a metric family says nothing about the components it ablates.
 
-One rule for every family: a row has learned when, averaged over its seeds, it closes at least THRESHOLD of the
-way from its chance reference to the metric's ceiling, progress = (value - chance) / (ceiling - chance). Each
-family declares its references in the metric registry (`chance=` on `METRICS.register`):
+One rule for every family: a row has learned when each of its seeds closes at least THRESHOLD of the way from its
+chance reference to the metric's ceiling, progress = (value - chance) / (ceiling - chance). Every seed, not the
+mean: at small budgets a row can learn on some seeds and stay at chance on others, and a mean over such seeds says
+nothing about the component. Each family declares its references in the metric registry (`chance=` on
+`METRICS.register`):
 
     probe      probe/r2 against probe/r2_random_idm (the same model with a re-initialised IDM), ceiling 1
     util       U@h against 0 (the mean latent), ceiling 100 %
@@ -16,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 THRESHOLD = 0.1
-RULE = (f"A row has learned when, averaged over its seeds, it closes at least {THRESHOLD:.0%} of the way from its "
+RULE = (f"A row has learned when each of its seeds closes at least {THRESHOLD:.0%} of the way from its "
         "chance reference to the ceiling (probe R² against a re-initialised IDM's, ceiling 1; utilization U against "
         "0, ceiling 100 %; planning success against random actions', ceiling the Simulator's); a claim with a row "
         "below that on its metric family is not tested.")
@@ -48,17 +50,19 @@ def progress(runs: pd.DataFrame, ref: Chance) -> pd.Series | None:
 
 
 def at_chance(runs: pd.DataFrame, ref: Chance) -> tuple[bool | None, str]:
-    """(whether the trials of one row are at chance, the reason in one line); None when it cannot be told."""
+    """(whether the trials of one row are at chance: some seed below THRESHOLD, the reason in one line); None when
+    it cannot be told."""
     share = progress(runs, ref)
     missing = [r for r in (ref.value, ref.chance, ref.ceiling) if isinstance(r, str) and r not in runs]
     if share is None or share.dropna().empty:
         return None, f"no {', '.join(missing) or 'reference'} logged to tell it from chance"
+    share = share.dropna()
     value = float(np.nanmean(runs[ref.value]))
     chance = float(np.nanmean(_column(runs, ref.chance)))
-    mean = float(share.mean())
-    text = (f"{ref.value} {value:.3g} against {_name(ref.chance)} {chance:.3g}, {mean:.0%} of the way to the "
-            f"ceiling")
-    return mean < THRESHOLD, text
+    low = int((share < THRESHOLD).sum())
+    text = (f"{ref.value} {value:.3g} against {_name(ref.chance)} {chance:.3g}; {low} of {len(share)} seeds under "
+            f"{THRESHOLD:.0%} of the way to the ceiling")
+    return low > 0, text
 
 
 def _name(ref: str | float) -> str:

@@ -4,8 +4,9 @@ description: PlainLAM, PlainLAM w/o STT, Baseline, Baseline w/ AQ-IDM, Baseline 
 base:
   scale: cpu
   data: shapes
-  # Tab. 8 is a probe table. 400 steps: 18 trials took 69 minutes on 2 cores (measured), over the 40 we aimed at;
-  # fewer steps leave DeepConv at chance (it is at chance at 400 and 600 already), so the size stays
+  # Tab. 8 is a probe table. 400 steps: 82 minutes for 18 trials on 2 cores (measured 2026-12-17, beside the test
+  # suite). With the cpu recipe's per-frame L2 the DeepConv rows learn on 6 of 12 seeds at 400 steps, so the
+  # verdicts say "not tested" for them (docs/learning.md); 600+ steps is the next measurement
   overrides: ["eval.metrics=[probe]", train.steps=400, train.val_every=200, train.ckpt_every=200]
 grid:
   variant:
