@@ -4,7 +4,9 @@ name: mismatch
 description: Reconstruction against action quality across presets and seeds.
 base:
   scale: cpu
-  data: shapes_nuisance
+  # the strongest nuisance level where the minimal LAM and act_lam learn (gaps +0.90, +0.82) and raw Δf still reads
+  # the action (0.65): docs/learning.md. On the hard level (data=shapes_nuisance) nothing learns (Δf 0.08)
+  data: shapes_nuisance_mild
   # 400 steps and 300 test windows (spread over the test episodes): 99 minutes measured for 18 trials on 2 cores
   # (its first 70 minutes beside a low-priority CI run; alone, the last trials took about 7 minutes a pair)
   overrides: ["eval.metrics=[probe,util,rollout]", eval.windows=300, train.steps=400, train.val_every=200,
@@ -25,5 +27,5 @@ report:
     - act_lam < plain_lam on val/action_loss
   note: >-
     Fig. 1 shows curves, not a table, so there is no paper column; the claims are its caption's ordering, and the
-    rank correlations below test the mismatch across every trial. The nuisance world adds distractors, camera shake
-    and lighting changes that a reconstructor must model and an action need not.
+    rank correlations below test the mismatch across every trial. The mild nuisance world adds a distractor sprite,
+    background texture and camera jitter that a reconstructor must model and an action need not.
