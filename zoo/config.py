@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 from hydra import compose, initialize_config_dir
@@ -222,8 +223,15 @@ def changed_slots(cfg: DictConfig) -> dict[str, str]:
     preset = str(cfg.get("preset", ""))
     if preset not in groups("preset"):
         return {}
-    base = load_config([f"preset={preset}", f"scale={cfg.scale}"])
-    return {slot: str(cfg[slot].name) for slot in MODEL_SLOTS if slot in cfg and str(cfg[slot].name) != str(base[slot].name)}
+    base = _preset_components(preset, str(cfg.scale))
+    return {slot: str(cfg[slot].name) for slot in MODEL_SLOTS if slot in cfg and str(cfg[slot].name) != base[slot]}
+
+
+@functools.lru_cache(maxsize=64)
+def _preset_components(preset: str, scale: str) -> dict[str, str]:
+    """Each slot's component in a preset as it ships (composed once per process: a sweep's driver tags every trial)."""
+    base = load_config([f"preset={preset}", f"scale={scale}"])
+    return {slot: str(base[slot].name) for slot in MODEL_SLOTS}
 
 
 def run_name(cfg: DictConfig) -> str:
