@@ -33,6 +33,17 @@ def fake_sweep(fake_store):
     make(name, {"fdm=add seed=0": {"util/U_8": 1.0, ...}, ...}, report={...}, histories={run name: {key: [...]}})
     returns (uri, parent_id, {run name: run id}).
     """
+    return lambda *args, **kwargs: make_sweep(fake_store, *args, **kwargs)
+
+
+@pytest.fixture(scope="session")
+def log_sweep():
+    """make_sweep, for tests that fill a store of their own."""
+    return make_sweep
+
+
+def make_sweep(uri, name, trials, report=None, histories=None, figures=None, tags=None):
+    """Log one sweep into the store at `uri` as `zoo sweep` does; `tags`: extra tags per run name."""
     import dataclasses
     import json
 
@@ -42,31 +53,26 @@ def fake_sweep(fake_store):
     from zoo.sweep.spec import SweepSpec
     from zoo.tracking import init_store, log_png
 
-    uri = fake_store
-
-    def make(name, trials, report=None, histories=None, figures=None):
-        client = mlflow.MlflowClient(uri)
-        experiment = init_store(uri)
-        spec = typed_config(SweepSpec, {"name": name, "report": report or {}}, "sweep")
-        parent = client.create_run(experiment, run_name=f"sweep {name}",
-                                   tags={"zoo.sweep": name, "zoo.role": "parent"}).info.run_id
-        client.log_text(parent, json.dumps(dataclasses.asdict(spec)), "sweep.json")
-        ids = {}
-        for i, (run_name, metrics) in enumerate(trials.items()):
-            fdm = dict(p.split("=") for p in run_name.split()).get("fdm", "at")
-            run = client.create_run(experiment, run_name=run_name, start_time=1_000 + i, tags={
-                "mlflow.parentRunId": parent, "zoo.sweep": name, "zoo.role": "trial", "fdm": fdm,
-                "seed": run_name.split("seed=")[-1] if "seed=" in run_name else "0"})
-            ids[run_name] = run.info.run_id
-            for key, value in metrics.items():
-                client.log_metric(run.info.run_id, key, value, step=100)
-            for key, values in (histories or {}).get(run_name, {}).items():
-                for step, value in values:
-                    client.log_metric(run.info.run_id, key, value, step=step)
-            for fig_name, png in (figures or {}).get(run_name, {}).items():
-                log_png(client, run.info.run_id, fig_name, png)
-            client.set_terminated(run.info.run_id, "FINISHED")
-        client.set_terminated(parent, "FINISHED")
-        return uri, parent, ids
-
-    return make
+    client = mlflow.MlflowClient(uri)
+    experiment = init_store(uri)
+    spec = typed_config(SweepSpec, {"name": name, "report": report or {}}, "sweep")
+    parent = client.create_run(experiment, run_name=f"sweep {name}",
+                               tags={"zoo.sweep": name, "zoo.role": "parent"}).info.run_id
+    client.log_text(parent, json.dumps(dataclasses.asdict(spec)), "sweep.json")
+    ids = {}
+    for i, (run_name, metrics) in enumerate(trials.items()):
+        fdm = dict(p.split("=") for p in run_name.split()).get("fdm", "at")
+        run = client.create_run(experiment, run_name=run_name, start_time=1_000 + i, tags={
+            "mlflow.parentRunId": parent, "zoo.sweep": name, "zoo.role": "trial", "fdm": fdm,
+            "seed": run_name.split("seed=")[-1] if "seed=" in run_name else "0", **(tags or {}).get(run_name, {})})
+        ids[run_name] = run.info.run_id
+        for key, value in metrics.items():
+            client.log_metric(run.info.run_id, key, value, step=100)
+        for key, values in (histories or {}).get(run_name, {}).items():
+            for step, value in values:
+                client.log_metric(run.info.run_id, key, value, step=step)
+        for fig_name, png in (figures or {}).get(run_name, {}).items():
+            log_png(client, run.info.run_id, fig_name, png)
+        client.set_terminated(run.info.run_id, "FINISHED")
+    client.set_terminated(parent, "FINISHED")
+    return uri, parent, ids

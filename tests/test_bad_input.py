@@ -66,6 +66,8 @@ CASES = [
     ("sweep is a list", ["sweep", S], "- a\n- b\n", "not a list"),
     ("sweep duplicate key", ["sweep", S], "name: a\nname: b\n", "duplicate key name"),
     ("sweep bad yaml", ["sweep", S], "name: [a\n", "not valid YAML"),
+    ("sweep override unquoted item", ["sweep", S, "base.overrides=[eval.metrics=[probe],train.steps=4]"], sweep_file(),
+     "quote an item"),
     ("sweep binary", ["sweep", S], b"\xff\xfe\x00name", "s.yaml"),
     ("sweep no name", ["sweep", S], sweep_file(name=None), "sweep.name is missing"),
     ("sweep typo key", ["sweep", S], sweep_file(gird={"seed": [0]}), "sweep.gird"),

@@ -60,10 +60,8 @@ def at_chance(runs: pd.DataFrame, ref: Chance) -> tuple[bool | None, str]:
     value = float(np.nanmean(runs[ref.value]))
     chance = float(np.nanmean(_column(runs, ref.chance)))
     low = int((share < THRESHOLD).sum())
-    text = (f"{ref.value} {value:.3g} against {_name(ref.chance)} {chance:.3g}; {low} of {len(share)} seeds under "
+    against = f"{ref.chance} {chance:.3g}" if isinstance(ref.chance, str) else f"chance {chance:.3g}"
+    text = (f"{ref.value} {value:.3g} against {against}; {low} of {len(share)} seeds under "
             f"{THRESHOLD:.0%} of the way to the ceiling")
     return low > 0, text
 
-
-def _name(ref: str | float) -> str:
-    return ref if isinstance(ref, str) else f"{ref:g}"

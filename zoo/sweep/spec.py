@@ -160,6 +160,10 @@ def load_trials(file: str, overrides: list[str] = ()) -> tuple[SweepSpec, list]:
             node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
         except OmegaConfBaseException as err:
             raise ConfigError(f"sweep overrides {' '.join(overrides)}: {str(err).splitlines()[0]}") from None
+        except yaml.YAMLError as err:  # a value OmegaConf hands to YAML, e.g. a list holding an unquoted `k=[v]`
+            raise ConfigError(f"sweep overrides {' '.join(overrides)}: a value is not valid YAML "
+                              f"({getattr(err, 'problem', None) or err}); quote an item that holds [ ] or =, "
+                              "e.g. \"base.overrides=['eval.metrics=[probe]',train.steps=400]\"") from None
         _select_named(node, named)
     spec = typed_config(SweepSpec, node, "sweep")
     return spec, validate(spec, file_rows)
