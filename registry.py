@@ -51,6 +51,9 @@ class Entry:
     keys: tuple[str, ...] = ()  # metric families: the keys they log, as wildcards (e.g. "util/U@*")
     deterministic: tuple[str, ...] = ()  # metric families: keys equal on every seed by construction (params, FLOPs)
     chance: Callable | None = None  # metric families: key -> its chance reference (zoo.metrics.family.Chance) or None
+    higher: tuple[str, ...] = ()  # metric families: keys where higher is better (the rest: lower), as wildcards
+    references: Callable | None = None  # metric families: key -> the reference keys a table shows beside it
+    reference_keys: tuple[str, ...] = ()  # metric families: the keys that are references (never bold, never ranked)
 
 
 def require(module: str, extra: str, purpose: str):
@@ -93,14 +96,13 @@ class Registry:
         self.slot = slot
         self._entries: dict[str, Entry] = {}
 
-    def register(self, name: str, config: type, keys: tuple[str, ...] = (), deterministic: tuple[str, ...] = (),
-                 chance: Callable | None = None):
+    def register(self, name: str, config: type, keys: tuple[str, ...] = (), **facts):
+        """`facts`: a metric family's Entry fields (deterministic, chance, higher, references, reference_keys)."""
         def wrap(cls):
             if name in self._entries:
                 raise KeyError(f"{self.slot} '{name}' is already registered by {self._entries[name].cls.__qualname__}")
             doc = (cls.__doc__ or "").strip().splitlines()
-            self._entries[name] = Entry(name, cls, config, doc[0] if doc else "", tuple(keys), tuple(deterministic),
-                                        chance)
+            self._entries[name] = Entry(name, cls, config, doc[0] if doc else "", tuple(keys), **facts)
             return cls
 
         return wrap

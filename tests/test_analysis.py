@@ -5,12 +5,12 @@ import pandas as pd
 import pytest
 from scipy import stats
 
+from zoo.analysis.claims import HOLDS as CLAIM_HOLDS
+from zoo.analysis.claims import INCONCLUSIVE as CLAIM_INCONCLUSIVE
+from zoo.analysis.claims import NOT_TESTED, judge, judge_report, parse
 from zoo.analysis.mismatch import FAILS, HOLDS, INCONCLUSIVE, interval, mismatch, verdict
 from zoo.analysis.power import detectable_d, holm
-from zoo.claims import HOLDS as CLAIM_HOLDS
-from zoo.claims import INCONCLUSIVE as CLAIM_INCONCLUSIVE
-from zoo.claims import NOT_TESTED, judge, judge_report, parse
-from zoo.metrics import chance_of, is_deterministic
+from zoo.metrics import FACTS, chance_of, is_deterministic
 
 
 def _runs(rows: dict[str, dict[str, list[float]]]) -> pd.DataFrame:
@@ -27,16 +27,16 @@ def test_a_claim_with_a_row_at_chance_is_not_tested():
                                "probe/r2_random_idm": [0.02, 0.01, 0.02]},
                   "baseline_aq": {"probe/mse": [0.05, 0.04, 0.06], "probe/r2": [0.8, 0.85, 0.75],
                                   "probe/r2_random_idm": [0.4, 0.45, 0.4]}})
-    v = judge(parse("baseline_aq < baseline on probe/mse"), runs)
+    v = judge(parse("baseline_aq < baseline on probe/mse"), runs, FACTS)
     assert v.verdict == NOT_TESTED and not v.pairs
     assert v.reason.startswith("baseline at chance: probe/r2 0 against probe/r2_random_idm 0.0167")
     runs.loc[runs["config"] == "baseline", "probe/r2"] = [0.5, 0.45, 0.55]  # now it learned: tested
-    assert judge(parse("baseline_aq < baseline on probe/mse"), runs).verdict == CLAIM_HOLDS
+    assert judge(parse("baseline_aq < baseline on probe/mse"), runs, FACTS).verdict == CLAIM_HOLDS
     runs.loc[runs["config"] == "baseline", "probe/r2"] = [0.5, 0.0, 0.55]  # learned on 2 of 3 seeds: not enough
-    v = judge(parse("baseline_aq < baseline on probe/mse"), runs)
+    v = judge(parse("baseline_aq < baseline on probe/mse"), runs, FACTS)
     assert v.verdict == NOT_TESTED and "1 of 3 seeds under 10%" in v.reason
     no_reference = runs.drop(columns="probe/r2_random_idm")
-    assert judge(parse("baseline_aq < baseline on probe/mse"), no_reference).verdict == NOT_TESTED
+    assert judge(parse("baseline_aq < baseline on probe/mse"), no_reference, FACTS).verdict == NOT_TESTED
 
 
 def test_chance_is_declared_per_family_in_the_metric_registry():
@@ -55,13 +55,13 @@ def test_planning_at_random_actions_level_is_not_tested_and_agreeing_seeds_are_n
                               "planning/sim_success_shapes-reach": [50.0] * 3},
                   "baseline": {key: [0.0] * 3, f"{key}_random_actions": [0.0] * 3,
                                "planning/sim_success_shapes-reach": [50.0] * 3}})
-    v = judge(parse(f"act_lam > baseline on {key}"), runs)
+    v = judge(parse(f"act_lam > baseline on {key}"), runs, FACTS)
     assert v.verdict == NOT_TESTED and v.reason.startswith("baseline at chance")
     runs.loc[runs["config"] == "baseline", key] = 8.0  # both off chance, seeds in exact agreement
-    v = judge(parse(f"act_lam > baseline on {key}"), runs)
+    v = judge(parse(f"act_lam > baseline on {key}"), runs, FACTS)
     assert v.verdict == CLAIM_INCONCLUSIVE and "no spread" in v.reason
     fixed = _runs({"a": {"eff/gflops_per_frame": [1.0] * 3}, "b": {"eff/gflops_per_frame": [2.0] * 3}})
-    assert judge(parse("a < b on eff/gflops_per_frame"), fixed).verdict == CLAIM_HOLDS  # declared deterministic
+    assert judge(parse("a < b on eff/gflops_per_frame"), fixed, FACTS).verdict == CLAIM_HOLDS  # declared deterministic
 
 
 def test_holm_across_a_files_claims_and_the_detectable_effect():
@@ -71,8 +71,8 @@ def test_holm_across_a_files_claims_and_the_detectable_effect():
     rows = {"a": {"util/U_1": list(30 + rng.normal(size=3)), "util/U_8": list(30 + rng.normal(size=3))},
             "b": {"util/U_1": list(28.6 + rng.normal(size=3)), "util/U_8": list(28.4 + rng.normal(size=3))}}
     runs = _runs(rows)
-    single = [judge(parse(f"a > b on util/U@{h}"), runs) for h in (1, 8)]
-    both = judge_report({"claims": ["a > b on util/U@1", "a > b on util/U@8"]}, runs)
+    single = [judge(parse(f"a > b on util/U@{h}"), runs, FACTS) for h in (1, 8)]
+    both = judge_report({"claims": ["a > b on util/U@1", "a > b on util/U@8"]}, runs, FACTS)
     raw = [v.weakest.p for v in single]
     assert [v.p_holm for v in both] == pytest.approx(holm(raw))
     for alone, corrected in zip(single, both):
@@ -127,5 +127,5 @@ def test_mismatch_verdicts_on_known_outcomes(sign, expected):
     runs = pd.DataFrame({"config": presets, "val/rec_loss": rec, "probe/mse": mse})
     if sign == 0.0:
         runs = runs[runs["config"].isin(["p0", "p1", "p2"])]
-    row = mismatch(runs).set_index("metric").loc["probe/mse"]
+    row = mismatch(runs, FACTS).set_index("metric").loc["probe/mse"]
     assert row.verdict == expected, row.reason

@@ -6,7 +6,7 @@ from pathlib import Path
 import zoo
 
 ROOT = Path(zoo.__file__).parent
-RENDERERS = ("zoo.report", "zoo.table", "zoo.results_md", "zoo.ui", "matplotlib")
+RENDERERS = ("zoo.render", "zoo.ui", "matplotlib")
 
 
 def _modules() -> dict[str, Path]:
@@ -55,10 +55,15 @@ def test_no_import_cycle_among_zoo_modules():
 
 
 def test_the_analysis_wing_imports_no_mlflow_ray_or_renderer():
+    """Nor through another zoo module: the closure of its imports within zoo is checked."""
     modules = _modules()
-    for name, path in modules.items():
-        if not name.startswith("zoo.analysis"):
-            continue
-        bad = [m for m in _imports(name, path, modules)
-               if m.split(".")[0] in ("mlflow", "ray") or m.startswith(RENDERERS)]
-        assert not bad, f"{name} imports {bad}"
+    for name in (n for n in modules if n.startswith("zoo.analysis")):
+        seen, todo = set(), [name]
+        while todo:
+            current = todo.pop()
+            for m in _imports(current, modules[current], modules):
+                bad = m.split(".")[0] in ("mlflow", "ray") or m.startswith(RENDERERS)
+                assert not bad, f"{name} imports {m}" + (f" (through {current})" if current != name else "")
+                if m in modules and m not in seen:
+                    seen.add(m)
+                    todo.append(m)

@@ -5,8 +5,9 @@ import pandas as pd
 import pytest
 
 from registry import ConfigError
-from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, judge, parse
+from zoo.analysis.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, judge, parse
 from zoo.cli import main as zoo
+from zoo.metrics import FACTS
 
 
 def _runs(rows: dict[str, list[float]], key: str = "util/U_15") -> pd.DataFrame:
@@ -42,7 +43,7 @@ def test_malformed_claims_get_one_line_errors(text, problem):
     ({"at": [40.0, 41.0], "adaln": [30.0, 31.0]}, INCONCLUSIVE),   # two seeds: too few to tell, however clear
 ])
 def test_verdicts_on_known_outcomes(rows, verdict):
-    v = judge(parse("at > adaln on util/U@15"), _runs(rows))
+    v = judge(parse("at > adaln on util/U@15"), _runs(rows), FACTS)
     assert v.verdict == verdict
     if verdict != INCONCLUSIVE or len(rows["at"]) >= 3:
         pair = v.pairs[0]
@@ -52,21 +53,21 @@ def test_verdicts_on_known_outcomes(rows, verdict):
 
 def test_every_pair_must_hold_and_one_reversal_fails_it():
     rows = {"at": [40.0, 41.0, 42.0], "add": [30.0, 31.0, 29.0], "adaln": [39.0, 42.0, 41.5]}
-    v = judge(parse("at > add, adaln on util/U@15"), _runs(rows))
+    v = judge(parse("at > add, adaln on util/U@15"), _runs(rows), FACTS)
     assert v.verdict == INCONCLUSIVE and v.weakest.b == "adaln" and "weakest of 2 pairs" in v.statistic()
     rows["adaln"] = [50.0, 51.0, 52.0]
-    assert judge(parse("at > add, adaln on util/U@15"), _runs(rows)).verdict == FAILS
+    assert judge(parse("at > add, adaln on util/U@15"), _runs(rows), FACTS).verdict == FAILS
 
 
 def test_lower_is_better_chain_and_deterministic_metrics():
     runs = _runs({"a": [1.0, 1.0, 1.0], "b": [2.0, 2.0, 2.0], "c": [3.0, 3.0, 3.0]}, "eff/gflops_per_frame")
-    assert judge(parse("a < b < c on eff/gflops_per_frame"), runs).verdict == HOLDS
-    assert judge(parse("c < a on eff/gflops_per_frame"), runs).verdict == FAILS
-    assert judge(parse("a < a2 on eff/gflops_per_frame"), runs).verdict == NOT_TESTED  # a row with no trial
+    assert judge(parse("a < b < c on eff/gflops_per_frame"), runs, FACTS).verdict == HOLDS
+    assert judge(parse("c < a on eff/gflops_per_frame"), runs, FACTS).verdict == FAILS
+    assert judge(parse("a < a2 on eff/gflops_per_frame"), runs, FACTS).verdict == NOT_TESTED  # a row with no trial
 
 
 def test_claim_on_a_metric_no_trial_logged_is_inconclusive():
-    v = judge(parse("at > adaln on util/U@99"), _runs({"at": [1.0] * 3, "adaln": [0.0] * 3}))
+    v = judge(parse("at > adaln on util/U@99"), _runs({"at": [1.0] * 3, "adaln": [0.0] * 3}), FACTS)
     assert v.verdict == INCONCLUSIVE and v.reason == "no trial logged util/U@99" and not v.pairs
 
 

@@ -1,6 +1,6 @@
 """The GPU half of "Ray schedules GPU sweeps", on a CPU machine: a local Ray cluster that declares 2 GPUs runs a sweep
 with `resources: {gpu: 0.5}`. Ray schedules by the declared GPUs; ZOO_FAKE_GPUS=1 on the node makes each worker
-train on the CPU what Ray scheduled on a GPU share (zoo/sweep/run.py `worker_device`)."""
+train on the CPU what Ray scheduled on a GPU share (zoo/sweep/worker.py `worker_device`)."""
 import os
 import secrets
 import subprocess

@@ -8,11 +8,18 @@ import pytest
 from PIL import Image
 from scipy import stats
 
+from zoo.analysis.mismatch import conclusion
+from zoo.analysis.mismatch import mismatch as analysed
 from zoo.cli import main as zoo
+from zoo.metrics import FACTS
 from zoo.metrics.attention import attention_heatmap
 from zoo.metrics.spectrum import spectrum_figure
-from zoo.report import conclusion, mismatch
-from zoo.results import open_sweep
+from zoo.sweep.stored import open_sweep
+
+
+def mismatch(runs, named=()):
+    """The mismatch table with the metric registry's facts, as zoo report computes it."""
+    return analysed(runs, FACTS, named)
 
 REC = [1.0, 1.2, 1.5, 1.9, 2.4, 3.0]
 PROBE = [0.10, 0.12, 0.11, 0.20, 0.22, 0.30]        # rises with rec_loss: aligned (lower rec, better probe)

@@ -143,7 +143,7 @@ def test_the_pretrain_prints_its_progress(tmp_path, capsys):
 
     import ray
 
-    from zoo.sweep.run import _with_progress
+    from zoo.sweep.pretrain import with_progress
     from zoo.tracking import init_store
 
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
@@ -160,7 +160,7 @@ def test_the_pretrain_prints_its_progress(tmp_path, capsys):
                 time.sleep(0.6)
             return "done"
 
-        assert ray.get(_with_progress(pretrain.remote(), uri, parent, steps=40, every=0.2)) == "done"
+        assert ray.get(with_progress(pretrain.remote(), uri, parent, steps=40, every=0.2)) == "done"
     finally:
         ray.shutdown()
     out = capsys.readouterr().out

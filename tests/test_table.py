@@ -6,8 +6,8 @@ import pytest
 
 from registry import ConfigError
 from zoo.cli import main as zoo
-from zoo.results import open_sweep
 from zoo.sweep.names import row_label
+from zoo.sweep.stored import open_sweep
 
 TRIALS = {
     "fdm=add seed=0": {"util/U_1": 10.0, "util/U_8": 1.0, "probe/mse": 0.3, "val/rec_loss": 2.0},
@@ -100,7 +100,7 @@ def test_unknown_sweep_lists_known_ones(fake_sweep, capsys):
 def test_missing_metrics_name_what_was_logged(fake_sweep):
     uri, _, _ = fake_sweep("few", TRIALS, {"metrics": ["planning/success"]})
     with pytest.raises(ConfigError, match=r"none of the metrics planning/success .*logged: probe/mse, util/U_1"):
-        from zoo.table import sweep_table
+        from zoo.render.table import sweep_table
 
         sweep_table(open_sweep("few", uri))
 

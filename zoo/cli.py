@@ -174,15 +174,15 @@ def main(argv: list[str] | None = None) -> int:
                        tracking_uri=args.tracking_uri, max_concurrent=args.max_concurrent, is_dry_run=args.dry_run,
                        storage_path=args.storage_path)
         if args.command == "table":
-            from zoo.table import main as table_main
+            from zoo.render.table import main as table_main
 
             return table_main(args.sweep, args.format, args.metrics, args.out, args.tracking_uri)
         if args.command == "report":
-            from zoo.report import main as report_main
+            from zoo.render.report import main as report_main
 
             return report_main(args.sweep, args.out, args.tracking_uri)
         if args.command == "results":
-            from zoo.results_md import main as results_main
+            from zoo.render.results_md import main as results_main
 
             return results_main(args.sweeps, args.out, args.tracking_uri)
         if args.command == "ui":

@@ -14,16 +14,12 @@ from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
 from zoo import PACKAGE_DIR, state_root
+from zoo.metrics.keys import metric_key
 
 EXPERIMENT = "lam-zoo"
 CHECKPOINT_ARTIFACT = "checkpoint"  # a finished run's final checkpoint (safetensors + state.json), in MLflow
 SESSION_METRIC = "sweep/session_min"  # a parent run's minutes per `zoo sweep` session (one point per --resume)
 RUN_ID = re.compile(r"^(runs:/)?([0-9a-f]{32})(/checkpoint)?/?$")
-
-
-def metric_key(name: str) -> str:
-    """MLflow forbids '@' in metric names: docs/design.md's `util/U@8` is logged as `util/U_8`."""
-    return name.replace("@", "_")
 
 
 def default_uri() -> str:

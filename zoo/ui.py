@@ -17,9 +17,10 @@ import time
 import urllib.parse
 import urllib.request
 
-from zoo.results import child_runs, logged_spec, sweep_parents
+from zoo.metrics.keys import metric_key
 from zoo.sweep.names import trial_params
-from zoo.tracking import artifact_root, init_store, metric_key, resolve_uri
+from zoo.sweep.stored import child_runs, logged_spec, sweep_parents
+from zoo.tracking import artifact_root, init_store, resolve_uri
 
 VIEW_TAG = "mlflow.sharedViewState."
 TAGGED = {"data": "dataset", **{k: k for k in ("preset", "idm", "fdm", "processor", "scale")}}  # grid key -> tag

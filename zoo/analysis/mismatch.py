@@ -16,13 +16,13 @@ hold when its lower bound is above ALIGNED, and is inconclusive otherwise. A met
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
 
 import numpy as np
 import pandas as pd
 from scipy import stats
 
 from zoo.analysis.chance import THRESHOLD, Chance, progress
+from zoo.analysis.facts import NO_FACTS, MetricFacts
 
 REC = "val/rec_loss"
 ALIGNED = 0.5
@@ -107,24 +107,24 @@ def _reason(state: str, low: float, high: float, presets: int) -> str:
             INCONCLUSIVE: f"inconclusive: the interval [{low:+.2f}, {high:+.2f}] spans {ALIGNED}"}[state]
 
 
-def mismatch(runs: pd.DataFrame, chance_of: Callable[[str], Chance | None] = lambda key: None,
-             higher_is_better: Callable[[str], bool] = lambda key: False, named: list[str] = ()) -> pd.DataFrame:
+def mismatch(runs: pd.DataFrame, facts: MetricFacts = NO_FACTS, named: list[str] = ()) -> pd.DataFrame:
     """One row per action metric (counted) and per rollout horizon (shown apart): n trials, presets, Spearman's rho,
-    the alignment and its interval, the verdict. `runs`: one row per trial, a `config` column naming its preset."""
+    the alignment and its interval, the verdict. `runs`: one row per trial, a `config` column naming its preset;
+    `facts`: the metric registry's chance references and directions (zoo.metrics.FACTS)."""
     rows = []
     if REC not in runs:
         return pd.DataFrame(rows)
     counted = action_metrics(runs.columns, named)
     for metric in counted + sorted(c for c in runs.columns if ROLLOUT.match(c)):
-        columns = dict.fromkeys(["config", REC, metric, *_references(runs, chance_of(metric))])
+        columns = dict.fromkeys(["config", REC, metric, *_references(runs, facts.chance_of(metric))])
         trials = runs[list(columns)].dropna(subset=[REC, metric])
         presets = trials["config"].nunique()
         if len(trials) < 3 or trials[REC].nunique() < 2 or trials[metric].nunique() < 2:
             continue
-        higher = higher_is_better(metric)
+        higher = facts.higher_is_better(metric)
         point = rank_alignment(trials[REC], trials[metric], higher)
         low, high = interval(trials[REC], trials[metric], trials["config"], higher)
-        ref = chance_of(metric)
+        ref = facts.chance_of(metric)
         share = progress(trials, ref) if ref is not None else None
         at_chance = share is not None and bool((share.dropna() < THRESHOLD).all()) and share.notna().any()
         if metric not in counted:

@@ -28,10 +28,13 @@ from typing import Any
 import torch
 
 from registry import METRICS, ConfigError, typed_config
+from zoo.analysis.facts import MetricFacts
 from zoo.metrics.common import model_device
 from zoo.metrics.family import EvalInputs, FamilyResult, infer_latents
+from zoo.metrics.keys import metric_key
 
-__all__ = ["EvalInputs", "FamilyResult", "chance_of", "evaluate", "family_config", "infer_latents", "is_deterministic", "load_families", "produces"]
+__all__ = ["FACTS", "EvalInputs", "FamilyResult", "chance_of", "evaluate", "family_config", "higher_is_better", "infer_latents",
+           "is_deterministic", "is_reference", "load_families", "metric_key", "produces", "references"]
 
 
 def load_families() -> list[str]:
@@ -70,6 +73,32 @@ def chance_of(key: str):
         if found is not None:
             return found
     return None
+
+
+def _declaring(fact: str) -> list:
+    load_families()
+    return [getattr(METRICS.get(name), fact) for name in METRICS.names()]
+
+
+def higher_is_better(key: str) -> bool:
+    """Whether a larger value of this metric is better (its family declares it); losses and errors: lower."""
+    key = metric_key(key)
+    return any(fnmatch.fnmatch(key, pattern) for patterns in _declaring("higher") for pattern in patterns)
+
+
+def is_reference(key: str) -> bool:
+    """Whether a metric is a reference (chance, a ceiling) for another, never ranked or bold in a table."""
+    key = metric_key(key)
+    return any(fnmatch.fnmatch(key, pattern) for patterns in _declaring("reference_keys") for pattern in patterns)
+
+
+def references(key: str) -> tuple[str, ...]:
+    """The references a table shows beside this metric (as its family names them), e.g. probe/r2's random IDM."""
+    for rule in _declaring("references"):
+        found = rule(key) if rule is not None else ()
+        if found:
+            return tuple(found)
+    return ()
 
 
 def is_deterministic(key: str) -> bool:
@@ -129,3 +158,6 @@ def evaluate(lam, feats_train, feats_test, actions_test=None, labels_test=None,
     finally:
         lam.train(was_training)
     return values, figures, notes
+
+
+FACTS = MetricFacts(chance_of, is_deterministic, higher_is_better)  # what the analysis wing is handed

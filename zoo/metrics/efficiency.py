@@ -265,7 +265,7 @@ class EffConfig:
 # params and FLOPs are counted, and peak memory is the same allocations each time: equal on every seed; frames/s
 # is timed and varies
 @METRICS.register("eff", config=EffConfig, keys=("eff/*",),
-                  deterministic=("eff/params_*", "eff/gflops_per_frame*", "eff/peak_mem_mb"))
+                  deterministic=("eff/params_*", "eff/gflops_per_frame*", "eff/peak_mem_mb"), higher=("eff/frames_per_s*",))
 @torch.enable_grad()  # it times training steps of a copy
 def efficiency_family(inputs: EvalInputs, cfg: EffConfig) -> FamilyResult:
     """Parameters, GFLOPs per frame, peak memory and frames/s of one training step on a copy of the model."""

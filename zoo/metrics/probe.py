@@ -194,7 +194,18 @@ def probe_chance(key: str) -> Chance | None:
     return Chance(f"{prefix}r2", f"{prefix}r2_random_idm", 1.0)
 
 
-@METRICS.register("probe", config=ProbeConfig, keys=("probe/*",), chance=probe_chance)
+def probe_references(key: str) -> tuple[str, ...]:
+    """Beside probe/r2: a re-initialised IDM's and raw Δf's R²; beside probe/mse: its R² too."""
+    match = PROBED.match(key)
+    if not match:
+        return ()
+    prefix = f"probe/{match.group(1) or ''}"
+    refs = (f"{prefix}r2_random_idm", f"{prefix}r2_delta_f")
+    return refs if match.group(2) == "r2" else (f"{prefix}r2", *refs)
+
+
+@METRICS.register("probe", config=ProbeConfig, keys=("probe/*",), chance=probe_chance, higher=("probe/*r2*",),
+                  references=probe_references, reference_keys=("probe/*_random_idm", "probe/*_delta_f"))
 def probe_family(inputs: EvalInputs, cfg: ProbeConfig) -> FamilyResult:
     """Linear probe z -> true action (MSE, R²), beside a re-initialised IDM's R² and raw Δf's."""
     if inputs.actions_test is None:

@@ -69,7 +69,9 @@ class SpectrumConfig:
     step: int = -1  # which transition of each window gives its one latent (default the last)
 
 
-@METRICS.register("spectrum", config=SpectrumConfig, keys=("spectrum/rankme", "spectrum/rankme_random_idm"))
+@METRICS.register("spectrum", config=SpectrumConfig, keys=("spectrum/rankme", "spectrum/rankme_random_idm"),
+                  higher=("spectrum/rankme*",), references=lambda key: ("spectrum/rankme_random_idm",) * (
+                      key == "spectrum/rankme"), reference_keys=("spectrum/*_random_idm",))
 def spectrum_family(inputs: EvalInputs, cfg: SpectrumConfig) -> FamilyResult:
     """RankMe of one latent per window and its singular value spectrum, beside a re-initialised IDM's RankMe."""
     z_one = inputs.latents()[:, cfg.step]  # the paper's 1000 x dz matrix

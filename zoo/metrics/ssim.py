@@ -104,7 +104,7 @@ def video_ssim(pred, true, horizons: Sequence[int] = DEFAULT_HORIZONS, data_rang
     return video_ssim_from_scores(video_ssim_per_frame(pred, true, data_range), horizons)
 
 
-@METRICS.register("ssim", config=HorizonsConfig, keys=("video/ssim@*",))
+@METRICS.register("ssim", config=HorizonsConfig, keys=("video/ssim@*",), higher=("video/ssim_*",))
 def ssim_family(inputs: EvalInputs, cfg: HorizonsConfig) -> FamilyResult:
     """SSIM of decoded rollout frames against the true frames (pixel decoders only)."""
     lam = inputs.lam

@@ -95,7 +95,7 @@ def utilization_chance(key: str) -> Chance | None:
 
 
 @METRICS.register("util", config=HorizonsConfig, keys=("util/U@*", "util/E_action@*", "util/E_constant@*"),
-                  chance=utilization_chance)
+                  chance=utilization_chance, higher=("util/U_*",))
 def utilization_family(inputs: EvalInputs, cfg: HorizonsConfig) -> FamilyResult:
     """Action utilization U(h): how much the inferred latents beat the mean latent in an h-step rollout."""
     if inputs.feats_train is None or len(inputs.feats_train) == 0:

@@ -227,6 +227,16 @@ def planning_chance(key: str) -> Chance | None:
     return None
 
 
+def planning_references(key: str) -> tuple[str, ...]:
+    """Beside a task's success: the random policy's and the Simulator's; beside the aggregate: the random one's."""
+    if key == "planning/aggregate_norm":
+        return (f"{key}{RANDOM}",)
+    task = key.removeprefix("planning/success_")
+    if task != key and not key.endswith(RANDOM):
+        return (f"{key}{RANDOM}", f"planning/sim_success_{task}")
+    return ()
+
+
 @torch.enable_grad()  # it fits the adapter and finetunes a copy of the model
 def planning_family(inputs: EvalInputs, pc: PlanConfig) -> FamilyResult:
     """Visual planning: MPPI with the model on shapes/Push-T tasks, success normalised by the Simulator's."""

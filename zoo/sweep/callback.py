@@ -14,8 +14,8 @@ from ray.tune import Callback
 
 from zoo.config import load_config, resolved
 from zoo.faults import fault
+from zoo.metrics import higher_is_better
 from zoo.sweep.spec import trial_count, trial_overrides
-from zoo.table import higher_is_better
 from zoo.tracking import (
     CHECKPOINT_ARTIFACT,
     flatten,

@@ -1,4 +1,6 @@
-"""`zoo sweep`: Ray Tune runs the trials, the driver logs them to MLflow (parent run + one child per trial)."""
+"""`zoo sweep`: the driver. Ray Tune runs the trials (zoo/sweep/worker.py), after the pretrain stage if the file has
+one (zoo/sweep/pretrain.py); this process alone logs them to MLflow (parent run + one child per trial,
+zoo/sweep/callback.py), so SQLite never races."""
 from __future__ import annotations
 
 import contextlib
@@ -10,347 +12,13 @@ import time
 from pathlib import Path
 
 from registry import ConfigError
-from zoo import cache_dir, state_root
-from zoo.config import build_lam, load_config
-from zoo.faults import fault
-from zoo.sweep.names import search_name
-from zoo.sweep.spec import (
-    SweepSpec,
-    Trial,
-    base_overrides,
-    load_trials,
-    spec_hash,
-    trial_count,
-    trial_overrides,
-    trial_steps,
-    trials,
-)
+from zoo import cache_dir
+from zoo.config import build_lam
+from zoo.sweep.pretrain import pretrain_stage
+from zoo.sweep.spec import SweepSpec, Trial, load_trials, spec_hash, trial_count, trials
+from zoo.sweep.tuner import trial_name, trial_resources, tune_objects
+from zoo.sweep.worker import trial_fn
 from zoo.tracking import SESSION_METRIC, init_store, resolve_uri, store_id
-
-
-class TuneReporter:
-    """The trial side of tracking: buffers what `train` logs and hands it to Tune; the driver writes MLflow."""
-
-    def __init__(self):
-        self.history: list[tuple[dict, int, int]] = []  # (values, step, ms since the epoch when measured)
-        self.latest: dict[str, float] = {}  # carried across reports: schedulers read their metric from every one
-        self.figures: dict[str, bytes] = {}
-        self.texts: dict[str, str] = {}
-        self.tags: dict[str, str] = {"zoo.node_ip": node_ip(), **gpu_tags()}
-
-    def start(self, cfg, run_name, run_id=None):
-        return run_id
-
-    def tag(self, key: str, value: str) -> None:
-        self.tags[key] = value
-
-    def metrics(self, values: dict, step: int) -> None:
-        self.history.append((dict(values), step, int(time.time() * 1000)))
-        if any(k.startswith("val/") for k in values):
-            self._report(step)  # at every validation: live curves in the UI, and what schedulers compare
-
-    def figure(self, name: str, png: bytes) -> None:
-        self.figures[name] = png
-
-    def text(self, name: str, text: str) -> None:
-        self.texts[name] = text
-
-    def dataset(self, name: str, digest: str, source: str) -> None:
-        self.tags["zoo.dataset"] = json.dumps({"name": name, "digest": digest, "source": source})
-
-    def checkpointed(self, path: Path, step: int) -> None:
-        from ray import tune
-
-        self._report(step, checkpoint=tune.Checkpoint.from_directory(str(path)))
-        fault("trial_after_checkpoint")
-
-    def finish(self, status: str = "FINISHED", message: str | None = None) -> None:
-        if status == "FINISHED":
-            self._report(None, done=True)
-
-    def _report(self, step, checkpoint=None, done=False):
-        from ray import tune
-
-        for values, *_ in self.history:
-            self.latest.update(values)
-        result = {**self.latest, "zoo_step": step if step is not None else (self.history[-1][1] if self.history else 0),
-                  "zoo_history": json.dumps(self.history), "zoo_done": done, "zoo_tags": dict(self.tags)}
-        if done:
-            result["zoo_figures"] = {k: v.hex() for k, v in self.figures.items()}
-            result["zoo_texts"] = dict(self.texts)
-        self.history = []
-        tune.report(result, checkpoint=checkpoint)
-
-
-def node_ip() -> str:
-    """The address of the Ray node this worker runs on (tagged on each run: where it trained). Not
-    ray.util.get_node_ip_address(): in a worker that is the host's outward address, whatever --node-ip-address says."""
-    import ray
-
-    node = ray.get_runtime_context().get_node_id()
-    return next((n["NodeManagerAddress"] for n in ray.nodes() if n["NodeID"] == node), ray.util.get_node_ip_address())
-
-
-def gpu_tags() -> dict[str, str]:
-    """The GPUs Ray gave this worker, as run tags: Ray's ids and the CUDA_VISIBLE_DEVICES it set (none on CPU)."""
-    import ray
-
-    ids = ray.get_gpu_ids()
-    if not ids:
-        return {}
-    return {"zoo.gpu_ids": ",".join(str(i) for i in ids), "zoo.cuda_visible_devices":
-            os.environ.get("CUDA_VISIBLE_DEVICES", "")}
-
-
-def worker_device(requested: str) -> str:
-    """The device a worker trains on. ZOO_FAKE_GPUS=1 on a node (tests: a cluster that declares GPUs it does not
-    have) trains on the CPU what Ray scheduled on a GPU share, so the scheduling is exercised without a GPU."""
-    import torch
-
-    if requested == "cuda" and os.environ.get("ZOO_FAKE_GPUS") == "1" and not torch.cuda.is_available():
-        return "cpu"
-    return requested
-
-
-def trial_fn(config: dict) -> None:
-    """One Tune trial: compose its config, resume from Tune's last checkpoint if any, train, report."""
-    import torch
-    from ray import tune
-
-    from zoo.train import train
-
-    torch.set_num_threads(max(1, int(config["threads"])))
-    # The node's own state folder when it set one (`ZOO_HOME` in the worker's environment), else the driver's: Tune
-    # runs trials in their own folders, where the default (the working directory's project) would be wrong.
-    os.environ.setdefault("ZOO_HOME", config["home"])
-    overrides = trial_overrides(config)
-    trial_dir = Path(tune.get_context().get_trial_dir())
-    cfg = load_config(overrides + [f"train.run_dir='{trial_dir / 'checkpoints'}'",
-                                   f"device={worker_device(config['device'])}",
-                                   f"train.threads={max(1, int(config['threads']))}"])  # Tune's CPUs for this trial
-    ckpt = tune.get_checkpoint()
-    with ckpt.as_directory() if ckpt else contextlib.nullcontext(None) as restored:
-        # Tune's checkpoint when it has one; else our own in the trial dir (Tune may not have recorded the newest
-        # before the driver died).
-        train(cfg, TuneReporter(), resume=Path(restored) if restored else True, progress=False)
-
-
-def _pretrain(spec: SweepSpec, parent_id: str, uri: str, resources: dict, device: str, slots: int) -> list[str]:
-    """Train the shared stage once per resolved config, return the overrides every trial adds.
-
-    It runs as a Ray task with the resources of the `slots` trials it holds up (one GPU when the cluster has GPUs),
-    on whichever node Ray picks; it logs
-    its own child run and checkpoint artifact, and is cached in the store: a FINISHED pretrain run with the same
-    config key is reused. Trials fetch its checkpoint by run id, so no node needs another's disk."""
-    import ray
-
-    from zoo.train import run_key
-
-    cfg = load_config(base_overrides(spec) + spec.pretrain.overrides)
-    key = f"{run_key(cfg)}-{cfg.train.steps}steps"  # run_key leaves steps out (for --resume)
-    run_id = cached_pretrain(uri, key)
-    if run_id:
-        print(f"[sweep] reusing the pretrained stage: run {run_id}", flush=True)
-    else:
-        print(f"[sweep] pretraining {cfg.preset} once, as a Ray task on {device}", flush=True)
-        # a killed task (a preempted node) is retried as trials are; it resumes from its node's last checkpoint
-        cpus = min(resources["cpu"] * slots, max(1.0, max(n.get("CPU", 0) for n in _alive_nodes())))
-        gpus = min(1.0, resources["gpu"] * slots)
-        task = ray.remote(num_cpus=cpus, num_gpus=gpus, max_retries=spec.max_failures,
-                          retry_exceptions=False)(pretrain_task)
-        job = {"overrides": base_overrides(spec) + list(spec.pretrain.overrides), "parent_id": parent_id,
-               "sweep": spec.name, "uri": uri, "home": str(state_root()), "key": key, "device": device,
-               "threads": max(1, int(cpus))}
-        try:
-            run_id, note = ray.get(_with_progress(task.remote(job), uri, parent_id, int(cfg.train.steps)))
-        except ray.exceptions.RayError as err:
-            cause = getattr(err, "cause", None) or err
-            raise ConfigError(f"the pretrain stage failed: {str(cause).strip().splitlines()[-1]}; its run is a "
-                              f"child of {parent_id} (zoo ui), `zoo sweep {spec.name} --resume` continues it") from None
-        if note:
-            print(f"[sweep] {note}", flush=True)
-    _check_checkpoint(uri, run_id)
-    parts = list(spec.pretrain.freeze)  # loaded from the pretrained checkpoint and kept fixed in every trial
-    return [f"train.init_from=runs:/{run_id}", f"tracking.uri='{uri}'", f"train.init_parts=[{','.join(parts)}]",
-            f"train.freeze=[{','.join(parts)}]"]
-
-
-def _with_progress(ref, uri: str, parent_id: str, steps: int, every: float = 15.0, share: float = 0.05):
-    """Wait for the pretrain task, printing its step, loss and ETA (read back from its run in the store, so it works
-    wherever the task runs) each time it has gone `share` of its steps further; -> `ref`."""
-    import mlflow
-    import ray
-
-    client = mlflow.MlflowClient(tracking_uri=uri)
-    experiments = [e.experiment_id for e in client.search_experiments()]
-    first, shown = None, -1.0
-    while not ray.wait([ref], timeout=every)[0]:
-        found = client.search_runs(experiments, f"tags.`mlflow.parentRunId` = '{parent_id}' and "
-                                                "tags.`zoo.role` = 'pretrain'", max_results=1)
-        history = client.get_metric_history(found[0].info.run_id, "train/loss") if found else []
-        if not history:
-            continue
-        step, loss, now = history[-1].step, history[-1].value, time.time()
-        first = first or (now, step)
-        if step - shown < share * steps:
-            continue
-        shown = step
-        pace = (now - first[0]) / (step - first[1]) if step > first[1] else None
-        eta = f"{(steps - step) * pace / 60:.1f} min" if pace else "?"
-        print(f"[sweep] pretrain: step {step}/{steps}, loss {loss:.4f} | ETA {eta}", flush=True)
-    return ref
-
-
-def _check_checkpoint(uri: str, run_id: str) -> None:
-    """Every trial loads the pretrained parts from this run's artifact: it must be there before any trial starts."""
-    import mlflow
-
-    from zoo.tracking import CHECKPOINT_ARTIFACT
-
-    if not mlflow.MlflowClient(tracking_uri=uri).list_artifacts(run_id, CHECKPOINT_ARTIFACT):
-        raise ConfigError(f"the pretrain run {run_id} has no {CHECKPOINT_ARTIFACT} artifact in {uri}, so no trial could "
-                          "load it; delete that run (zoo ui) and run the sweep again to pretrain afresh")
-
-
-def _alive_nodes() -> list[dict]:
-    """Each live node's total resources: a task asking for more CPUs than any one node has would wait forever."""
-    import ray
-
-    return [n["Resources"] for n in ray.nodes() if n.get("Alive")]
-
-
-def cached_pretrain(uri: str, key: str) -> str | None:
-    """A FINISHED pretrain run with this config key and its checkpoint artifact, from any earlier sweep."""
-    import mlflow
-
-    from zoo.tracking import CHECKPOINT_ARTIFACT
-
-    client = mlflow.MlflowClient(tracking_uri=uri)
-    experiments = [e.experiment_id for e in client.search_experiments()]
-    for run in client.search_runs(experiments, f"tags.`zoo.pretrain_key` = '{key}' and attributes.status = 'FINISHED'",
-                                  order_by=["attributes.start_time DESC"]):
-        if client.list_artifacts(run.info.run_id, CHECKPOINT_ARTIFACT):
-            return run.info.run_id
-    return None
-
-
-def pretrain_task(job: dict) -> tuple[str, str | None]:
-    """The pretrain stage in a Ray worker: train into this node's cache, log to the store; -> its run id and a
-    line to print when the node's cache held another store's run (not resumed)."""
-    import torch
-
-    from zoo.tracking import MlflowTracker
-    from zoo.train import train
-
-    torch.set_num_threads(job["threads"])
-    os.environ.setdefault("ZOO_HOME", job["home"])  # as in trial_fn: the node's own state root when it set one
-    cfg = load_config(job["overrides"] + [f"device={worker_device(job['device'])}"])
-    cfg.train.run_dir = str(cache_dir("pretrain", f"{job['key']}-{store_id(job['uri'])}"))  # one per store
-    cfg.train.threads = job["threads"]
-    tracker = _ChildTracker(MlflowTracker(job["uri"], cfg.tracking.experiment), job["parent_id"], job["sweep"],
-                            job["key"])
-    result = train(cfg, tracker, resume=True, progress=False)
-    return result.run_id, result.note
-
-
-class _ChildTracker:
-    """An MlflowTracker whose run is the pretrain child of the sweep's parent run."""
-
-    def __init__(self, tracker, parent_id: str, sweep: str, key: str):
-        self.tracker, self.parent_id, self.sweep, self.key = tracker, parent_id, sweep, key
-
-    def start(self, cfg, run_name, run_id=None):
-        tags = {"mlflow.parentRunId": self.parent_id, "zoo.sweep": self.sweep, "zoo.role": "pretrain",
-                "zoo.pretrain_key": self.key}
-        if run_id is not None and not self._ours(run_id):  # the node's cache holds a run of another sweep or store
-            run_id = None
-        if run_id is None:  # killed before it stored its id: the parent's one pretrain run, found by its tags
-            found = self.tracker.client.search_runs(
-                [self.tracker.experiment_id],
-                f"tags.`mlflow.parentRunId` = '{self.parent_id}' and tags.`zoo.role` = 'pretrain'", max_results=1)
-            run_id = found[0].info.run_id if found else None
-        run_id = self.tracker.start(cfg, "pretrain", run_id, tags=tags)  # tagged from its first moment
-        for key, value in {"zoo.node_ip": node_ip(), **gpu_tags()}.items():
-            self.tracker.tag(key, value)
-        fault("pretrain_before_checkpoint")
-        return run_id
-
-    def _ours(self, run_id: str) -> bool:
-        from mlflow.exceptions import MlflowException
-
-        try:
-            return self.tracker.client.get_run(run_id).data.tags.get("mlflow.parentRunId") == self.parent_id
-        except MlflowException:
-            return False
-
-    def __getattr__(self, name):
-        return getattr(self.tracker, name)
-
-
-def _resources(spec: SweepSpec, max_concurrent: int) -> tuple[dict, str]:
-    """Per-trial resources from what the cluster has; an explicit GPU request without GPUs fails up front."""
-    import ray
-
-    gpus = ray.cluster_resources().get("GPU", 0)
-    want = spec.resources.gpu
-    if want != "auto" and float(want) > 0 and gpus == 0:
-        raise ConfigError(f"sweep.resources.gpu={want} but the Ray cluster has no GPUs: use gpu: auto (GPU when "
-                          "present, else CPU)")
-    if want == "auto":
-        if gpus == 0:
-            print("[sweep] no GPUs in the cluster: trials run on CPU", flush=True)
-            want = 0
-        else:
-            want = min(1.0, gpus / max_concurrent)
-    return {"cpu": spec.resources.cpu, "gpu": float(want)}, ("cuda" if float(want) > 0 else "cpu")
-
-
-def _param_space(spec: SweepSpec, extra: list[str], threads: float, device: str) -> dict:
-    from ray import tune
-
-    base = base_overrides(spec) + extra
-    space = {"threads": threads, "device": device, "home": str(state_root())}
-    if spec.search is None:
-        points = [{"name": t.name, "overrides": base + t.overrides} for t in trials(spec)]
-        space["trial"] = tune.grid_search(points)
-        return space
-    space["overrides"] = base
-    space["search"] = {k: _distribution(p) for k, p in spec.search.space.items()}
-    return space
-
-
-def _distribution(p):
-    """A sweep file's search parameter as Tune's (int bounds inclusive, as the file states them)."""
-    from ray import tune
-
-    if p.type == "choice":
-        return tune.choice(p.values)
-    if p.type == "logint":
-        return tune.lograndint(int(p.low), int(p.high) + 1)
-    if p.type == "int":
-        return tune.qrandint(int(p.low), int(p.high), int(p.q)) if p.q else tune.randint(int(p.low), int(p.high) + 1)
-    if p.type == "loguniform":
-        return tune.loguniform(p.low, p.high)
-    return tune.quniform(p.low, p.high, p.q) if p.q else tune.uniform(p.low, p.high)
-
-
-def _sampler(name: str, seed: int):
-    import optuna
-
-    return {"tpe": optuna.samplers.TPESampler, "random": optuna.samplers.RandomSampler,
-            "cmaes": optuna.samplers.CmaEsSampler, "gp": optuna.samplers.GPSampler,
-            "qmc": optuna.samplers.QMCSampler}[name](seed=seed)
-
-
-def trial_name(config: dict) -> str:
-    if "trial" in config:
-        return config["trial"]["name"]
-    return search_name(config.get("search", {}))
-
-
-def tune_objects(spec: SweepSpec, concurrency: int, extra: list[str], threads: float, device: str):
-    """The param space and TuneConfig that `run` hands to Tune; built in --dry-run too, without starting Ray."""
-    return _param_space(spec, extra, threads, device), _tune_config(spec, concurrency)
 
 
 def dry_run(spec: SweepSpec, configs: list, concurrency: int) -> int:
@@ -436,7 +104,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
         raise ConfigError(f"cannot join the Ray cluster at {joining}: {str(err).strip().splitlines()[0]}; check "
                           "--address / RAY_ADDRESS (`ray status` on the head node)") from None
     try:
-        resources, device = _resources(spec, concurrency)
+        resources, device = trial_resources(spec, concurrency)
         if resume:
             exp_dir, parent_id = previous["exp_dir"], previous["parent_run_id"]
         else:
@@ -449,7 +117,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
         session_started = time.time()
         if resume and client.get_run(parent_id).data.tags.get("zoo.error"):
             client.delete_tag(parent_id, "zoo.error")  # the interruption it recorded is over
-        extra = _pretrain(spec, parent_id, uri, resources, device, concurrency) if spec.pretrain else []
+        extra = pretrain_stage(spec, parent_id, uri, resources, device, concurrency) if spec.pretrain else []
         trainable = tune.with_resources(trial_fn, resources)
         name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
         if resume and tune.Tuner.can_restore(exp_dir):
@@ -482,7 +150,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     finally:
         ray.shutdown()
     print(f"[sweep] {spec.name}: parent run {parent_id} in {uri}")
-    from zoo.table import print_table
+    from zoo.render.table import print_table
     from zoo.ui import save_view
 
     try:
@@ -580,38 +248,3 @@ def _one_line_trial_errors():
         yield
     finally:
         logger.removeFilter(drop)
-
-
-def _tune_config(spec: SweepSpec, concurrency: int):
-    from ray import tune
-
-    if spec.search is None:
-        # reuse_actors: a slot's worker process (torch, zoo and the config already imported) runs its next trial
-        return tune.TuneConfig(max_concurrent_trials=concurrency, trial_name_creator=lambda t: trial_name(t.config),
-                               trial_dirname_creator=lambda t: f"trial_{t.trial_id}", reuse_actors=True)
-    import optuna
-    from ray.tune.search.optuna import OptunaSearch
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)  # no "new study created" line per sweep
-
-    class FinalMetricOptuna(OptunaSearch):
-        """Our search metrics (probe, util) come with a trial's final result; intermediate ones carry losses."""
-
-        def on_trial_result(self, trial_id, result):
-            if self.metric in result:
-                super().on_trial_result(trial_id, result)
-
-    s = spec.search
-    scheduler = None
-    if s.scheduler is not None:
-        from ray.tune.schedulers import ASHAScheduler
-
-        scheduler = ASHAScheduler(metric=s.scheduler.metric, mode=s.scheduler.mode, time_attr="zoo_step",
-                                  max_t=trial_steps(spec), grace_period=s.scheduler.grace_period,
-                                  reduction_factor=s.scheduler.reduction_factor)
-    searcher = FinalMetricOptuna(metric=s.metric, mode=s.mode, sampler=_sampler(s.sampler, s.seed))
-    return tune.TuneConfig(search_alg=searcher, scheduler=scheduler,
-                           num_samples=s.num_samples, max_concurrent_trials=concurrency, reuse_actors=True,
-                           trial_name_creator=lambda t: trial_name(t.config),
-                           trial_dirname_creator=lambda t: f"trial_{t.trial_id}")
-

@@ -16,7 +16,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest, typed_config
 from zoo import SHIPPED_SWEEPS
-from zoo.claims import parse, resolve, row_names
+from zoo.analysis.claims import parse, resolve, row_names
 from zoo.config import build_lam, load_config
 from zoo.sweep.names import grid_name, row_label, value_text
 
@@ -88,7 +88,7 @@ class Report:
     table: str = ""  # the paper table the sweep reproduces (zoo table)
     rows: list[str] = dataclasses.field(default_factory=list)  # config keys naming a row; default: the grid keys
     paper: Paper | None = None
-    claims: list[str] = dataclasses.field(default_factory=list)  # zoo.claims: e.g. "at > adaln on util/U@15"
+    claims: list[str] = dataclasses.field(default_factory=list)  # zoo.analysis.claims: e.g. "at > adaln on util/U@15"
     note: str = ""  # how this sweep differs from the paper's setting (zoo results prints it)
 
 

@@ -25,9 +25,10 @@ from scipy import stats
 
 from registry import ConfigError
 from zoo.analysis.chance import RULE, at_chance
+from zoo.analysis.facts import MetricFacts
 from zoo.analysis.power import POWER, detectable_d, holm
+from zoo.metrics.keys import metric_key
 from zoo.sweep.names import trial_params
-from zoo.tracking import metric_key
 
 ALPHA, MIN_SEEDS = 0.05, 3
 HOLDS, FAILS, INCONCLUSIVE, NOT_TESTED = "holds", "does not hold", "inconclusive", "not tested"
@@ -157,12 +158,10 @@ def compare(x: np.ndarray, y: np.ndarray, op: str, deterministic: bool = False) 
     return diff, diff / pooled, sign * float(t), float(p), 1.0 - float(p)
 
 
-def chance_rows(claim: Claim, runs: pd.DataFrame, names: dict[str, str]) -> list[str]:
+def chance_rows(claim: Claim, runs: pd.DataFrame, names: dict[str, str], facts: MetricFacts) -> list[str]:
     """One line per row of the claim at chance on its metric family (zoo.analysis.chance), or whose chance cannot
     be told; empty when every row learned, or the metric has no chance reference (losses, params, FLOPs)."""
-    from zoo.metrics import chance_of
-
-    ref = chance_of(claim.metric)
+    ref = facts.chance_of(claim.metric)
     if ref is None:
         return []
     out = []
@@ -173,11 +172,11 @@ def chance_rows(claim: Claim, runs: pd.DataFrame, names: dict[str, str]) -> list
     return out
 
 
-def judge(claim: Claim, runs: pd.DataFrame, alpha: float = ALPHA, names: dict[str, str] | None = None) -> Verdict:
+def judge(claim: Claim, runs: pd.DataFrame, facts: MetricFacts, alpha: float = ALPHA,
+          names: dict[str, str] | None = None) -> Verdict:
     """`runs`: one row per trial with a `config` column (the table row) and metric columns as MLflow logs them;
+    `facts`: the metric registry's chance references and which metrics are deterministic (zoo.metrics.FACTS);
     `names`: a claim's row name -> its `config` label (row_names), when they differ."""
-    from zoo.metrics import is_deterministic
-
     key = metric_key(claim.metric)
     names = names or {}
     labels = set(runs["config"]) if "config" in runs else set()
@@ -191,12 +190,12 @@ def judge(claim: Claim, runs: pd.DataFrame, alpha: float = ALPHA, names: dict[st
     missing = [r for r, v in values.items() if len(v) == 0]
     if missing:
         return Verdict(claim, INCONCLUSIVE, f"no trial of {', '.join(missing)} logged {claim.metric}", [])
-    if guard := chance_rows(claim, runs, names):
+    if guard := chance_rows(claim, runs, names, facts):
         return Verdict(claim, NOT_TESTED, "; ".join(guard), [])
     few = [f"{r} ({len(v)})" for r, v in values.items() if len(v) < MIN_SEEDS]
     if few:
         return Verdict(claim, INCONCLUSIVE, f"fewer than {MIN_SEEDS} seeds: {', '.join(few)}", [])
-    fixed = is_deterministic(claim.metric)
+    fixed = facts.is_deterministic(claim.metric)
     pairs = [Pair(a, b, *compare(values[a], values[b], claim.op, fixed), (len(values[a]), len(values[b])))
              for a, b in claim.pairs]
     if fixed:
@@ -213,11 +212,11 @@ def judge(claim: Claim, runs: pd.DataFrame, alpha: float = ALPHA, names: dict[st
     return Verdict(claim, INCONCLUSIVE, reason if fixed else f"not significant at α = {alpha}", pairs)
 
 
-def judge_report(report: dict, runs: pd.DataFrame, alpha: float = ALPHA) -> list[Verdict]:
+def judge_report(report: dict, runs: pd.DataFrame, facts: MetricFacts, alpha: float = ALPHA) -> list[Verdict]:
     """Every claim of a sweep's report block (as logged), against its trials (`config` names each row). A claim
     holds only if its weakest pair's p survives Holm's correction across the file's tested claims."""
     names = row_names(list(dict.fromkeys(runs["config"]))) if "config" in runs else {}
-    verdicts = [judge(parse(text), runs, alpha, names) for text in report.get("claims") or []]
+    verdicts = [judge(parse(text), runs, facts, alpha, names) for text in report.get("claims") or []]
     tested = [v for v in verdicts if v.pairs and v.weakest is not None and not math.isnan(v.weakest.t)]
     for v, adjusted in zip(tested, holm([v.weakest.p for v in tested]), strict=True):
         v.p_holm = adjusted

@@ -13,71 +13,23 @@ import numpy as np
 import pandas as pd
 
 from registry import ConfigError
-from zoo.claims import TEST, Verdict, judge_report, row_names
-from zoo.results import SweepRuns, child_runs, open_sweep
+from zoo.analysis.claims import TEST, Verdict, judge_report, row_names
+from zoo.analysis.summary import best_rows, summarise
+from zoo.metrics import FACTS, higher_is_better, is_reference, references
+from zoo.metrics.keys import metric_key
 from zoo.sweep.names import trial_params
-from zoo.tracking import metric_key
+from zoo.sweep.stored import SweepRuns, child_runs, open_sweep
 
-HIGHER_IS_BETTER = ("util/U_", "spectrum/rankme", "eff/frames_per_s", "planning/success", "planning/coverage",
-                    "planning/aggregate")
 FORMATS = {"md": ".md", "latex": ".tex", "csv": ".csv", "html": ".html"}
-# A model's number and the references that give it meaning: chance (a re-initialised IDM, random actions) and the
-# ceiling (a linear readout of raw Δf, planning on the true simulator). Reference columns follow their metric and
-# are never bold.
-REFERENCES = {"probe/r2": ("probe/r2_random_idm", "probe/r2_delta_f"),
-              "spectrum/rankme": ("spectrum/rankme_random_idm",),
-              "planning/aggregate_norm": ("planning/aggregate_norm_random_actions",)}
-RANDOM_ACTIONS = "_random_actions"  # zoo/planning/run.py's random-policy references
-REFERENCE_SUFFIXES = ("_random_idm", "_delta_f", RANDOM_ACTIONS)
-
-
-def higher_is_better(metric: str) -> bool:
-    key = metric_key(metric)
-    return key.startswith(HIGHER_IS_BETTER) or key.rsplit("/", 1)[-1].startswith("r2")
-
-
-def is_reference(metric: str) -> bool:
-    return metric.endswith(REFERENCE_SUFFIXES) or metric.startswith("planning/sim_")
 
 
 def with_references(metrics: list[str], logged) -> list[str]:
-    """`metrics` with each one's logged reference columns after it (probe/mse brings probe/r2 and its own)."""
+    """`metrics` with each one's logged reference columns after it (the metric registry names them: chance, a
+    re-initialised IDM, random actions; the ceiling, raw Δf, the Simulator). Reference columns are never bold."""
     out = []
     for m in metrics:
-        prefix = m[: -len("mse")] if m.startswith("probe/") and m.endswith("/mse") else None
-        refs = REFERENCES.get(m, ())
-        if prefix is not None:  # probe/mse, probe/<data>/mse
-            refs = (f"{prefix}r2", *(r.replace("probe/", prefix, 1) for r in REFERENCES["probe/r2"]))
-        if m.startswith("planning/success_") and not is_reference(m):  # a task's success: random actions, Simulator
-            refs = (f"{m}{RANDOM_ACTIONS}", m.replace("planning/", "planning/sim_", 1))
-        out += [m, *(r for r in refs if r not in metrics and metric_key(r) in logged)]
+        out += [m, *(r for r in references(m) if r not in metrics and metric_key(r) in logged)]
     return list(dict.fromkeys(out))
-
-
-def summarise(runs: pd.DataFrame, metrics: list[str]) -> pd.DataFrame:
-    """Mean, std and count over seeds per configuration; columns (metric as named, 'mean'|'std'|'n')."""
-    present = [m for m in metrics if metric_key(m) in runs]
-    if not present:
-        have = sorted(c for c in runs.columns if "/" in c)
-        raise ConfigError(f"none of the metrics {', '.join(metrics)} was logged by this sweep's trials "
-                          f"(logged: {', '.join(have) or 'none'}); pick some with --metrics")
-    values = runs[["config", *[metric_key(m) for m in present]]].set_axis(["config", *present], axis=1)
-    grouped = values.groupby("config", sort=False)[present]
-    out = pd.concat({"mean": grouped.mean(), "std": grouped.std(ddof=1), "n": grouped.count()}, axis=1)
-    return out.swaplevel(axis=1).sort_index(axis=1, level=0, sort_remaining=False)[present]
-
-
-def best_rows(summary: pd.DataFrame) -> dict[str, set[str]]:
-    """The configurations with the best mean per metric (lower is better unless HIGHER_IS_BETTER); ties all win."""
-    best = {}
-    for m in dict.fromkeys(summary.columns.get_level_values(0)):
-        if is_reference(m):
-            continue
-        means = summary[(m, "mean")]
-        if means.notna().any():
-            top = means.max() if higher_is_better(m) else means.min()
-            best[m] = set(means.index[np.isclose(means, top, rtol=1e-9, atol=0)])
-    return best
 
 
 def row_header(rows: list[str]) -> tuple[str, list[str]]:
@@ -107,7 +59,7 @@ def format_table(summary: pd.DataFrame, fmt: str = "md", digits: int = 3,
         raise ConfigError(f"--format {fmt}: choose from {', '.join(FORMATS)}")
     metrics = list(dict.fromkeys(summary.columns.get_level_values(0)))
     rows = list(summary.index)
-    best = best_rows(summary)
+    best = best_rows(summary, higher_is_better, is_reference)
     papers = {m: col for m in metrics if (col := paper_column(paper, rows, m))}
     header, labels = row_header(rows)
     if fmt == "csv":
@@ -183,7 +135,7 @@ def format_claims(verdicts: list[Verdict], fmt: str = "md") -> str:
 
 
 def claims_table(sweep: SweepRuns, fmt: str = "md") -> str:
-    return format_claims(judge_report(sweep.report, sweep.runs), fmt)
+    return format_claims(judge_report(sweep.report, sweep.runs, FACTS), fmt)
 
 
 def table_metrics(sweep: SweepRuns, metrics: list[str] | None = None) -> list[str]:

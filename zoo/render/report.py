@@ -19,21 +19,14 @@ import pandas as pd
 from mlflow.exceptions import MlflowException
 
 from zoo import state_root
-from zoo.analysis import mismatch as analysis
-from zoo.analysis.mismatch import REC, RULE, conclusion
-from zoo.claims import judge_report
+from zoo.analysis.claims import judge_report
+from zoo.analysis.mismatch import REC, RULE, conclusion, mismatch
+from zoo.metrics import FACTS
 from zoo.metrics.common import figure_png, new_figure
-from zoo.results import SweepRuns, open_sweep
-from zoo.table import FORMATS, claims_table, higher_is_better, sweep_table, title
+from zoo.render.table import FORMATS, claims_table, sweep_table, title
+from zoo.sweep.stored import SweepRuns, open_sweep
 
 CURVES = ("val/rec_loss", "val/grid_loss", "val/action_loss")
-
-
-def mismatch(runs: pd.DataFrame, named: list[str] = ()) -> pd.DataFrame:
-    """zoo.analysis.mismatch with the metric registry's chance references and the tables' directions."""
-    from zoo.metrics import chance_of
-
-    return analysis.mismatch(runs, chance_of, higher_is_better, named)
 
 
 # ------------------------------------------------------------------------------------------------------------ figures
@@ -165,7 +158,7 @@ td:first-child,th:first-child,td:last-child{text-align:left}img{max-width:100%}f
 
 
 def build(sweep: SweepRuns, client, table: pd.DataFrame) -> str:
-    """The page; `table` is `mismatch(sweep.runs)`."""
+    """The page; `table` is `zoo.analysis.mismatch.mismatch(sweep.runs, FACTS)`."""
     runs = sweep.runs
     parent = sweep.parent
     curves = _histories(client, runs)
@@ -208,7 +201,7 @@ def main(target: str, out: str | None, tracking_uri: str | None) -> int:
 
     sweep = open_sweep(target, tracking_uri)
     client = mlflow.MlflowClient(sweep.uri)
-    table = mismatch(sweep.runs, sweep.report.get("metrics") or [])
+    table = mismatch(sweep.runs, FACTS, sweep.report.get("metrics") or [])
     page = build(sweep, client, table)
     path = Path(out) if out else state_root() / "reports" / f"{sweep.name}.html"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -216,7 +209,7 @@ def main(target: str, out: str | None, tracking_uri: str | None) -> int:
     client.log_text(sweep.parent_id, page, f"report/{sweep.name}{FORMATS['html']}")
     print(f"report of sweep {sweep.name} ({len(sweep.runs)} trials): {path}")
     print(conclusion(table))
-    for v in judge_report(sweep.report, sweep.runs):
+    for v in judge_report(sweep.report, sweep.runs, FACTS):
         print(f"claim {v.claim.text}: {v.verdict} ({v.statistic() if v.pairs else v.reason})")
     if len(table):
         print(table[["metric", "n", "presets", "alignment", "low", "high", "verdict"]].to_string(

@@ -1,7 +1,7 @@
 """`zoo results`: RESULTS.md from the MLflow store, one section per sweep that states the paper's numbers or claims.
 
 Each section reads the newest run of its sweep: the table with the paper's column, the claims with their verdicts
-(zoo.claims), the rank correlations of the reconstruction-action mismatch, and what it takes to reproduce it. A sweep
+(zoo.analysis.claims), the rank correlations of the reconstruction-action mismatch, and what it takes to reproduce it. A sweep
 with no run yet is listed with the command that runs it. A copy is logged to the store as a `zoo.role=results` run.
 """
 from __future__ import annotations
@@ -15,12 +15,12 @@ import mlflow
 
 from registry import ConfigError
 from zoo import state_root
-from zoo.analysis.mismatch import REC, RULE, conclusion
-from zoo.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, TEST, VERDICTS, judge_report
-from zoo.report import mismatch
-from zoo.results import SweepRuns, open_sweep
+from zoo.analysis.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, TEST, VERDICTS, judge_report
+from zoo.analysis.mismatch import REC, RULE, conclusion, mismatch
+from zoo.metrics import FACTS
+from zoo.render.table import format_claims, sweep_table
 from zoo.sweep.spec import load, spec_hash, sweep_names
-from zoo.table import format_claims, sweep_table
+from zoo.sweep.stored import SweepRuns, open_sweep
 from zoo.tracking import SESSION_METRIC, init_store, require_store, resolve_uri, shown_uri
 
 
@@ -85,7 +85,7 @@ def correlations(sweep: SweepRuns) -> str:
     named = sweep.report.get("metrics") or []
     if REC not in named:
         return ""
-    table = mismatch(sweep.runs, named)
+    table = mismatch(sweep.runs, FACTS, named)
     if not len(table):
         return ""
     lines = [(f"Reconstruction against action quality across {int(table['n'].max())} trials of "
@@ -111,7 +111,7 @@ def section(name: str, uri: str) -> Section:
     except ConfigError:  # never run in this store
         text = f'<a id="{name}"></a>\n\n## {name}\n\n{spec.description}\n\nNot run in this store yet: `zoo sweep {name}`.\n'
         return Section(name, text, {}, False)
-    verdicts = judge_report(sweep.report, sweep.runs)
+    verdicts = judge_report(sweep.report, sweep.runs, FACTS)
     counts = {v: sum(x.verdict == v for x in verdicts) for v in VERDICTS}
     paper = sweep.report.get("paper") or {}
     table = sweep.report.get("table")
