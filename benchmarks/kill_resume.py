@@ -22,21 +22,24 @@ from pathlib import Path
 import mlflow
 import yaml
 
+from zoo.tracking import Tag
+
 FEW = ["train.steps=30", "train.val_every=5", "train.ckpt_every=5"]
+
 
 
 def check(uri: str) -> list[str]:
     client = mlflow.MlflowClient(uri)
     runs = client.search_runs([client.get_experiment_by_name("lam-zoo").experiment_id], max_results=1000)
     problems = []
-    roles = sorted(r.data.tags.get("zoo.role", "?") for r in runs)
+    roles = sorted(r.data.tags.get(Tag.ROLE, "?") for r in runs)
     if roles != ["parent", "pretrain", "trial", "trial", "trial", "trial"]:
         problems.append(f"runs: {roles}")
     for r in runs:
         if r.info.status != "FINISHED":
             problems.append(f"{r.info.run_name}: {r.info.status}")
-        if "zoo.error" in r.data.tags:
-            problems.append(f"{r.info.run_name}: zoo.error={r.data.tags['zoo.error']}")
+        if Tag.ERROR in r.data.tags:
+            problems.append(f"{r.info.run_name}: zoo.error={r.data.tags[Tag.ERROR]}")
         for key in r.data.metrics:
             steps = [m.step for m in client.get_metric_history(r.info.run_id, key)]
             if len(steps) != len(set(steps)):

@@ -9,6 +9,7 @@ import subprocess
 import tempfile
 import time
 from pathlib import Path
+from typing import Protocol
 
 from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
@@ -19,6 +20,36 @@ from zoo.metrics.keys import metric_key
 EXPERIMENT = "lam-zoo"
 CHECKPOINT_ARTIFACT = "checkpoint"  # a finished run's final checkpoint (safetensors + state.json), in MLflow
 SESSION_METRIC = "sweep/session_min"  # a parent run's minutes per `zoo sweep` session (one point per --resume)
+class Tag:
+    """The zoo's own MLflow tags, named once (filters: `tag_filter`)."""
+
+    ROLE = "zoo.role"  # parent (a sweep), trial, pretrain (a sweep's shared stage), results (zoo results' copy)
+    SWEEP = "zoo.sweep"  # the sweep's name, on its parent and children
+    ERROR = "zoo.error"  # why a run failed or was interrupted, and the command that continues it
+    COMMAND = "zoo.command"  # the command line that reproduces the run or sweep
+    OVERRIDES = "zoo.overrides"  # zoo train's overrides, as JSON
+    SPEC_HASH = "zoo.spec_hash"  # a sweep file's content hash, on its parent
+    CONFIG_HASH = "zoo.config_hash"  # a trial's resolved config hash
+    TRIAL_ID = "zoo.trial_id"  # Tune's trial id: a resumed sweep reopens the same child run
+    PRETRAIN_KEY = "zoo.pretrain_key"  # the pretrain stage's config key: a later sweep reuses the run
+    RUN_DIR = "zoo.run_dir"  # where the run's checkpoints are
+    DEVICE = "zoo.device"  # what it trained on
+    DATASET = "zoo.dataset"  # a sweep trial's dataset (name, digest, source), logged as an MLflow dataset input
+    NODE_IP = "zoo.node_ip"  # the Ray node it ran on
+    GPU_IDS = "zoo.gpu_ids"  # the GPUs Ray gave it
+    CUDA_VISIBLE_DEVICES = "zoo.cuda_visible_devices"
+    BASE_PRESET = "zoo.base_preset"  # a run that overrides a preset's slots: the preset, and what changed
+    CHANGED = "zoo.changed"
+    STOPPED_EARLY = "zoo.stopped_early"  # a trial ASHA stopped
+    PARENT = "mlflow.parentRunId"  # MLflow's own: a sweep's children
+
+
+def tag_filter(tags: dict[str, str], status: str | None = None) -> str:
+    """An MLflow search filter for runs with every one of these tags (and this status)."""
+    parts = [f"tags.`{key}` = '{value}'" for key, value in tags.items()]
+    return " and ".join(parts + ([f"attributes.status = '{status}'"] if status else []))
+
+
 RUN_ID = re.compile(r"^(runs:/)?([0-9a-f]{32})(/checkpoint)?/?$")
 
 
@@ -211,7 +242,7 @@ def run_tags(cfg: DictConfig) -> dict[str, str]:
     return {
         **system_tags(),
         "preset": "custom" if changed else preset,
-        **({"zoo.base_preset": preset, "zoo.changed": " ".join(f"{k}={v}" for k, v in changed.items())}
+        **({Tag.BASE_PRESET: preset, Tag.CHANGED: " ".join(f"{k}={v}" for k, v in changed.items())}
            if changed else {}),
         **{slot: str(cfg[slot].name) for slot in MODEL_SLOTS if slot in cfg},
         "scale": str(cfg.scale),
@@ -252,6 +283,63 @@ def new_metrics(values: dict[str, float], step: int, logged: set[tuple[str, int]
     return fresh
 
 
+def create_run(client, experiment_id: str, cfg: DictConfig, run_name: str, tags: dict[str, str]) -> str:
+    """A new run of this config: tagged from its first moment (the config's slots, then `tags`), its params
+    (write-once) and its resolved config.yaml. Every run the zoo creates for a config is created here."""
+    from mlflow.entities import Param
+
+    from zoo.config import resolved
+
+    run_id = client.create_run(experiment_id, run_name=run_name,
+                               tags={"mlflow.runName": run_name, **run_tags(cfg), **tags}).info.run_id
+    params = [Param(k, v) for k, v in flatten(cfg).items()]
+    for i in range(0, len(params), 100):  # MLflow's batch limit
+        client.log_batch(run_id, params=params[i:i + 100])
+    client.log_text(run_id, OmegaConf.to_yaml(resolved(cfg)), "config.yaml")
+    return run_id
+
+
+def reopen_run(client, run_id: str) -> set[tuple[str, int]]:
+    """A resumed run: RUNNING again, the interruption it recorded cleared; -> the (metric, step) points it holds."""
+    client.update_run(run_id, status="RUNNING")
+    if client.get_run(run_id).data.tags.get(Tag.ERROR):
+        client.delete_tag(run_id, Tag.ERROR)
+    return logged_steps(client, run_id)
+
+
+class Tracker(Protocol):
+    """What `train` logs into: MlflowTracker (zoo train), a sweep trial's TuneReporter (zoo/sweep/worker.py), the
+    pretrain stage's child tracker, or NullTracker."""
+
+    def start(self, cfg: DictConfig, run_name: str, run_id: str | None = None) -> str | None:
+        """The run this training logs into: `run_id` reopened, or a new one."""
+
+    def tag(self, key: str, value: str) -> None: ...
+    def metrics(self, values: dict[str, float], step: int) -> None: ...
+    def figure(self, name: str, png: bytes) -> None: ...
+    def text(self, name: str, text: str) -> None: ...
+    def dataset(self, name: str, digest: str, source: str) -> None: ...
+    def checkpointed(self, path: Path, step: int) -> None: ...
+    def finish(self, status: str = "FINISHED", message: str | None = None) -> None: ...
+
+
+class NullTracker:
+    """Logs nothing: training outside any store (tests, benchmarks, a library user's own loop)."""
+
+    uri = None
+
+    def start(self, cfg, run_name, run_id=None):
+        return run_id
+
+    def tag(self, key, value): pass
+    def metrics(self, values, step): pass
+    def figure(self, name, png): pass
+    def text(self, name, text): pass
+    def dataset(self, name, digest, source): pass
+    def checkpointed(self, path, step): pass
+    def finish(self, status="FINISHED", message=None): pass
+
+
 class MlflowTracker:
     """Logs one run. Used by `zoo train`; sweeps log from the driver instead (zoo/sweep)."""
 
@@ -268,26 +356,12 @@ class MlflowTracker:
     def start(self, cfg: DictConfig, run_name: str, run_id: str | None = None, tags: dict | None = None) -> str:
         """A new run (with `tags` from its first moment), or the given one reopened (resume). Params are written
         once, on creation."""
-        from mlflow.entities import Param
-
         if run_id and not self.holds(run_id):
             run_id = None  # a run of another (or a deleted) store: this store gets a new one
         if run_id:  # resumed: the steps between its last checkpoint and the interruption are already logged
-            self.client.update_run(run_id, status="RUNNING")
-            if self.client.get_run(run_id).data.tags.get("zoo.error"):
-                self.client.delete_tag(run_id, "zoo.error")
-            self.run_id = run_id
-            self.logged = logged_steps(self.client, run_id)
+            self.run_id, self.logged = run_id, reopen_run(self.client, run_id)
             return run_id
-        run = self.client.create_run(self.experiment_id, run_name=run_name,
-                                     tags={"mlflow.runName": run_name, **run_tags(cfg), **self.tags, **(tags or {})})
-        self.run_id = run.info.run_id
-        params = [Param(k, v) for k, v in flatten(cfg).items()]
-        for i in range(0, len(params), 100):  # MLflow's batch limit
-            self.client.log_batch(self.run_id, params=params[i:i + 100])
-        from zoo.config import resolved
-
-        self.client.log_text(self.run_id, OmegaConf.to_yaml(resolved(cfg)), "config.yaml")
+        self.run_id = create_run(self.client, self.experiment_id, cfg, run_name, {**self.tags, **(tags or {})})
         return self.run_id
 
     def holds(self, run_id: str) -> bool:
@@ -328,7 +402,7 @@ class MlflowTracker:
         if status == "FINISHED" and getattr(self, "last_checkpoint", None):
             self.client.log_artifacts(self.run_id, str(self.last_checkpoint), CHECKPOINT_ARTIFACT)
         if message:
-            self.client.set_tag(self.run_id, "zoo.error", message[:5000])
+            self.client.set_tag(self.run_id, Tag.ERROR, message[:5000])
         self.client.set_terminated(self.run_id, status=status)
 
 
@@ -355,7 +429,7 @@ def fetch_checkpoint(run_id: str, uri: str | None) -> Path:
         run = client.get_run(run_id)
     except MlflowException:
         raise ConfigError(f"runs:/{run_id}: no such run in {uri}; check the id, or pass --tracking-uri") from None
-    local = run.data.tags.get("zoo.run_dir")
+    local = run.data.tags.get(Tag.RUN_DIR)
     if local and Path(local).is_dir():
         found = checkpoint.latest(Path(local))
         if found is not None and checkpoint.read_state(found).get("run_id") in (run_id, None):  # None: a trial's

@@ -26,7 +26,7 @@ from zoo import cache_dir, checkpoint
 from zoo.config import build_lam, load_config, loss_config, resolved, run_name
 from zoo.cores import CoreShare
 from zoo.data.feature_data import FeatureData
-from zoo.tracking import run_reference, store_id
+from zoo.tracking import NullTracker, Tag, Tracker, run_reference, store_id
 
 log = logging.getLogger("zoo.train")
 VAL_KEYS = ("rec_loss", "grid_loss", "action_loss")
@@ -122,9 +122,11 @@ def validate(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device)
     return values
 
 
-def train(cfg: DictConfig, tracker=None, resume: bool | Path = False, progress: bool = True) -> RunResult:
-    """Train one model; `tracker` (zoo.tracking.MlflowTracker or a sweep's reporter) receives everything logged.
-    `resume`: True continues from the run directory's last checkpoint, a path from that checkpoint."""
+def train(cfg: DictConfig, tracker: Tracker | None = None, resume: bool | Path = False,
+          progress: bool = True) -> RunResult:
+    """Train one model; `tracker` (zoo.tracking.MlflowTracker, a sweep's reporter; none: NullTracker) receives
+    everything logged. `resume`: True continues from the run directory's last checkpoint, a path from that one."""
+    tracker = tracker if tracker is not None else NullTracker()
     t = cfg.train
     share = None if t.threads else CoreShare()  # 0: this process's share of the cores, among the trainers running
     torch.set_num_threads(int(t.threads) or share.threads())
@@ -149,31 +151,28 @@ def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss
     # The run these checkpoints belong to: the checkpoint's record, else the run dir's (killed before the first one).
     previous = (last and checkpoint.read_state(last).get("run_id")) or (
         checkpoint.owner(run_dir)["run_id"] if resume is True else None)
-    run_id, note = previous, None
-    if tracker is not None:
-        run_id = tracker.start(cfg, run_name(cfg), previous)
-        if resume is True and previous and run_id != previous:
-            # The store is the record and a run dir only its cache: this one caches a run the store does not hold
-            # (the store was deleted or is another one, or the run is another sweep's), so it is not resumed.
-            note = (f"{run_dir} caches run {previous} of {checkpoint.owner(run_dir)['store'] or 'another store'}, "
-                    f"not this store's run {run_id}: training afresh")
-            log.warning(note)
-            last = None
+    note = None
+    run_id = tracker.start(cfg, run_name(cfg), previous)
+    if resume is True and previous and run_id != previous:
+        # The store is the record and a run dir only its cache: this one caches a run the store does not hold
+        # (the store was deleted or is another one, or the run is another sweep's), so it is not resumed.
+        note = (f"{run_dir} caches run {previous} of {checkpoint.owner(run_dir)['store'] or 'another store'}, "
+                f"not this store's run {run_id}: training afresh")
+        log.warning(note)
+        last = None
     if last is None:
         checkpoint.clear(run_dir)  # a fresh run: older checkpoints here (newer by step) must not shadow its own
-    if tracker is not None:
-        if run_id:
-            checkpoint.set_owner(run_dir, run_id, getattr(tracker, "uri", None))  # now, so a kill resumes this run
-        tracker.tag("zoo.run_dir", str(run_dir))
-        tracker.tag("zoo.device", str(device))  # what it trained on (a sweep's params hold what was asked)
-        store = data.splits.store
-        if hasattr(tracker, "dataset"):
-            tracker.dataset(store.name, store.content_hash, str(store.path))
+    if run_id:
+        checkpoint.set_owner(run_dir, run_id, getattr(tracker, "uri", None))  # now, so a kill resumes this run
+    tracker.tag(Tag.RUN_DIR, str(run_dir))
+    tracker.tag(Tag.DEVICE, str(device))  # what it trained on (a sweep's params hold what was asked)
+    store = data.splits.store
+    tracker.dataset(store.name, store.content_hash, str(store.path))
     step = 0
     if last is not None:
         step = checkpoint.load(last, lam, opt)["step"]
         log.info("resuming %s from step %d", run_dir, step)
-    if tracker is not None and last is not None and step >= t.steps:
+    if last is not None and step >= t.steps:
         tracker.checkpointed(last, step)  # finished before it was logged: its artifact still goes to the run
 
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(t.bf16) and device.type == "cuda")
@@ -205,37 +204,32 @@ def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss
             step += 1
             bar.update(1)
             bar.set_postfix(loss=f"{loss_value:.4f}", rec=f"{float(terms['rec_loss'].detach()):.4f}", refresh=False)
-            if tracker is not None and (step % 10 == 0 or step == t.steps):
+            if step % 10 == 0 or step == t.steps:
                 tracker.metrics({"train/loss": loss_value, "train/grad_norm": float(grad_norm),
                                  **{f"train/{k}": float(v.detach()) for k, v in terms.items()}}, step)
             if step % t.val_every == 0 or step == t.steps:
-                values = validate(lam, data, cfg, device)
-                if tracker is not None:
-                    tracker.metrics(values, step)
+                tracker.metrics(validate(lam, data, cfg, device), step)
             if step % t.ckpt_every == 0 or step == t.steps:
                 saved = checkpoint.save(run_dir, lam, opt, step, {"run_id": run_id, "config": OmegaConf.to_container(cfg)})
-                if tracker is not None:
-                    tracker.checkpointed(saved, step)
+                tracker.checkpointed(saved, step)
         bar.close()
         metrics = final_metrics(lam, data, cfg, device, tracker)
     except TrainingDiverged as err:
         bar.close()
-        if tracker is not None:
-            tracker.finish("FAILED", str(err))
+        tracker.finish("FAILED", str(err))
         raise
     except BaseException as err:
         bar.close()
-        if tracker is not None:  # a crash or Ctrl-C: the run is marked, the checkpoints stay for --resume
-            interrupted = isinstance(err, KeyboardInterrupt)
-            tracker.finish("KILLED" if interrupted else "FAILED",
-                           f"interrupted at step {step}" if interrupted else f"{type(err).__name__}: {err}")
+        interrupted = isinstance(err, KeyboardInterrupt)  # the run is marked, the checkpoints stay for --resume
+        tracker.finish("KILLED" if interrupted else "FAILED",
+                       f"interrupted at step {step}" if interrupted else f"{type(err).__name__}: {err}")
         raise
-    if tracker is not None:
-        tracker.finish("FINISHED")
+    tracker.finish("FINISHED")
     return RunResult(run_id, run_dir, step, metrics, note)
 
 
-def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device, tracker) -> dict[str, float]:
+def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device,
+                  tracker: Tracker) -> dict[str, float]:
     """The metric families `eval.metrics` names (docs/design.md section 4) on held-out windows, each logged at the last
     step as soon as it is done (planning takes minutes; what came before it is kept if it fails)."""
     if not cfg.eval.metrics:
@@ -249,10 +243,9 @@ def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.de
     def log_family(name, result):
         for note in result.notes:
             log.info("eval: %s", note)
-        if tracker is not None:
-            tracker.metrics(result.values, step)
-            for fig, png in result.figures.items():
-                tracker.figure(fig, png)
+        tracker.metrics(result.values, step)
+        for fig, png in result.figures.items():
+            tracker.figure(fig, png)
 
     values, _, notes = evaluate(
         lam,
@@ -267,7 +260,7 @@ def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.de
         run_config=cfg,
         on_family=log_family,
     )
-    if tracker is not None and notes:
+    if notes:
         tracker.text("eval_notes.txt", "\n".join(notes))
     if cfg.eval.get("probe_data") and "probe" in cfg.eval.metrics:
         values.update(probe_elsewhere(lam, cfg, str(cfg.eval.probe_data), device, tracker))
@@ -279,7 +272,7 @@ def eval_configs(cfg: DictConfig) -> dict:
     return {name: cfg.eval.get(name) for name in cfg.eval.metrics}
 
 
-def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, tracker) -> dict[str, float]:
+def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, tracker: Tracker) -> dict[str, float]:
     """The linear probe on another dataset's held-out windows, never seen in training (paper App. B.1)."""
     from zoo.metrics import evaluate
 
@@ -295,8 +288,7 @@ def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, 
                             metrics=["probe"], device=device, episodes_test=test.episode[test_idx],
                             configs={"probe": cfg.eval.get("probe")})
     values = {k.replace("probe/", f"probe/{name}/"): v for k, v in values.items()}
-    if tracker is not None:
-        tracker.metrics(values, int(cfg.train.steps))
+    tracker.metrics(values, int(cfg.train.steps))
     return values
 
 
@@ -308,8 +300,8 @@ def main(overrides: list[str], resume: bool = False, tracking_uri: str | None = 
     if print_cfg == "job":
         print(OmegaConf.to_yaml(resolved(cfg)), end="")
         return 0
-    command = {"zoo.command": shlex.join(["zoo", "train", *overrides, *(["--resume"] if resume else [])]),
-               "zoo.overrides": json.dumps(list(overrides))}
+    command = {Tag.COMMAND: shlex.join(["zoo", "train", *overrides, *(["--resume"] if resume else [])]),
+               Tag.OVERRIDES: json.dumps(list(overrides))}
     tracker = MlflowTracker(tracking_uri or cfg.tracking.uri, cfg.tracking.experiment, tags=command)
     try:
         result = train(cfg, tracker, resume=resume)

@@ -20,7 +20,7 @@ import urllib.request
 from zoo.metrics.keys import metric_key
 from zoo.sweep.names import trial_params
 from zoo.sweep.stored import child_runs, logged_spec, sweep_parents
-from zoo.tracking import artifact_root, init_store, resolve_uri
+from zoo.tracking import Tag, artifact_root, init_store, resolve_uri, tag_filter
 
 VIEW_TAG = "mlflow.sharedViewState."
 TAGGED = {"data": "dataset", **{k: k for k in ("preset", "idm", "fdm", "processor", "scale")}}  # grid key -> tag
@@ -36,7 +36,7 @@ def view_state(sweep: str, names: list[str], metrics: list[str], grouped: bool =
     columns = ["attributes.`Run Name`", "attributes.`Created`", "attributes.`Duration`"]
     columns += [f"tags.`{TAGGED[k]}`" if k in TAGGED else f"params.`{k}`" for k in keys] + ["tags.`seed`"]
     columns += [f"metrics.`{metric_key(m)}`" for m in dict.fromkeys([*metrics, "val/rec_loss"])]
-    state = {"searchFilter": f"tags.`zoo.sweep` = '{sweep}'", "orderByKey": "attributes.start_time",
+    state = {"searchFilter": tag_filter({Tag.SWEEP: sweep}), "orderByKey": "attributes.start_time",
              "orderByAsc": True, "selectedColumns": columns}
     if grouped and keys:
         state["groupBy"] = {"aggregateFunction": "average", "groupByKeys": [
@@ -47,7 +47,7 @@ def view_state(sweep: str, names: list[str], metrics: list[str], grouped: bool =
 def save_view(client, parent) -> str:
     """Write the sweep's view onto its experiment; returns the view's share key (the sweep name)."""
 
-    sweep = parent.data.tags["zoo.sweep"]
+    sweep = parent.data.tags[Tag.SWEEP]
     spec = logged_spec(client, parent.info.run_id) or {}
     names = list(child_runs(client, parent.info.run_id)["name"])
     state = view_state(sweep, names, (spec.get("report") or {}).get("metrics") or [], not spec.get("search"))
@@ -61,11 +61,11 @@ def urls(base: str, client) -> list[tuple[str, str]]:
         return [("no sweep in this store yet; the UI", f"{base}/#/experiments")]
     latest = {}
     for p in parents:  # newest first: keep each sweep's latest parent
-        latest.setdefault(p.data.tags["zoo.sweep"], p)
+        latest.setdefault(p.data.tags[Tag.SWEEP], p)
     for p in latest.values():
         save_view(client, p)
     parent = parents[0]
-    exp, sweep = parent.info.experiment_id, parent.data.tags["zoo.sweep"]
+    exp, sweep = parent.info.experiment_id, parent.data.tags[Tag.SWEEP]
     query = urllib.parse.urlencode({"viewStateShareKey": sweep, "workflowType": "machine_learning"})
     ids = list(child_runs(client, parent.info.run_id)["run_id"])
     compact = {"separators": (",", ":")}

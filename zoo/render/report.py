@@ -25,6 +25,7 @@ from zoo.metrics import FACTS
 from zoo.metrics.common import figure_png, new_figure
 from zoo.render.table import FORMATS, claims_table, sweep_table, title
 from zoo.sweep.stored import SweepRuns, open_sweep
+from zoo.tracking import Tag, tag_filter
 
 CURVES = ("val/rec_loss", "val/grid_loss", "val/action_loss")
 
@@ -103,7 +104,7 @@ def _child_figures(client, sweep: SweepRuns, name: str) -> dict[str, bytes]:
     """One logged figure (figures/<name>) per configuration, from its first seed that has it; when no trial logged
     it, the sweep's pretrain stage's (its IDM is shared by every trial)."""
     pretrain = client.search_runs([sweep.parent.info.experiment_id],
-                                  f"tags.`mlflow.parentRunId` = '{sweep.parent_id}' and tags.`zoo.role` = 'pretrain'")
+                                  tag_filter({Tag.PARENT: sweep.parent_id, Tag.ROLE: "pretrain"}))
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for stage in (zip(sweep.runs["config"], sweep.runs["run_id"]),

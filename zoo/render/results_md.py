@@ -21,7 +21,7 @@ from zoo.metrics import FACTS
 from zoo.render.table import format_claims, sweep_table
 from zoo.sweep.spec import load, spec_hash, sweep_names
 from zoo.sweep.stored import SweepRuns, open_sweep
-from zoo.tracking import SESSION_METRIC, init_store, require_store, resolve_uri, shown_uri
+from zoo.tracking import SESSION_METRIC, Tag, init_store, require_store, resolve_uri, shown_uri
 
 
 def paper_sweeps() -> list[str]:
@@ -63,17 +63,17 @@ def run_facts(sweep: SweepRuns, name: str, spec) -> list[str]:
     done = sweep.runs[sweep.runs["status"] == "FINISHED"]
     seeds = done.groupby("config").size() if len(done) else None
     facts = [
-        f"Reproduce: `{sweep.parent.data.tags.get('zoo.command', f'zoo sweep {name}')}`",
+        f"Reproduce: `{sweep.parent.data.tags.get(Tag.COMMAND, f'zoo sweep {name}')}`",
         (f"Run: parent `{sweep.parent_id}`, {info.status.lower()}, {finished} of {len(sweep.runs)} trials finished, "
         f"started {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime(info.start_time / 1000))}, wall time {wall}"),
         f"Commit `{commit[:12]}`, scale `{base.get('scale', '?')}`, data `{base.get('data', '?')}`, "
         + (f"finished seeds per row: {seeds.min()}" + (f"–{seeds.max()}" if seeds.max() != seeds.min() else "")
            if seeds is not None else "no finished trials"),
     ]
-    if sweep.parent.data.tags.get("zoo.error"):
-        facts.append(f"Not complete: {sweep.parent.data.tags['zoo.error']}")
+    if sweep.parent.data.tags.get(Tag.ERROR):
+        facts.append(f"Not complete: {sweep.parent.data.tags[Tag.ERROR]}")
     now = spec_hash(spec)
-    logged = sweep.parent.data.tags.get("zoo.spec_hash")
+    logged = sweep.parent.data.tags.get(Tag.SPEC_HASH)
     if logged and logged != now:
         facts.append(f"The sweep file changed after this run (spec hash {logged} then, {now} now): the run's own "
                      f"spec is its parent's `sweep.json`; rerun to measure the file as it is")
@@ -159,7 +159,7 @@ def main(names: list[str] | None, out: str | None, tracking_uri: str | None) -> 
     path = Path(out) if out else state_root() / "RESULTS.md"
     path.write_text(text)
     client = mlflow.MlflowClient(uri)
-    run = client.create_run(init_store(uri), run_name="results", tags={"zoo.role": "results"})
+    run = client.create_run(init_store(uri), run_name="results", tags={Tag.ROLE: "results"})
     client.log_text(run.info.run_id, text, "RESULTS.md")
     client.set_terminated(run.info.run_id, "FINISHED")
     ran = sum(s.ran for s in sections)

@@ -9,31 +9,31 @@ import json
 import time
 from pathlib import Path
 
-from omegaconf import OmegaConf
 from ray.tune import Callback
 
-from zoo.config import load_config, resolved
+from zoo.config import load_config
 from zoo.faults import fault
 from zoo.metrics import higher_is_better
 from zoo.sweep.spec import trial_count, trial_overrides
 from zoo.tracking import (
     CHECKPOINT_ARTIFACT,
-    flatten,
+    Tag,
+    create_run,
     log_dataset,
     log_png,
-    logged_steps,
     new_metrics,
-    run_tags,
+    reopen_run,
     system_tags,
+    tag_filter,
 )
 from zoo.train import run_key
 
 
-def find_or_create_parent(client, experiment_id: str, spec, spec_hash: str, command: str) -> str:
+def create_parent(client, experiment_id: str, spec, spec_hash: str, command: str) -> str:
     """`command`: the `zoo sweep ...` line that reproduces this sweep (zoo results prints it)."""
     run = client.create_run(experiment_id, run_name=f"sweep {spec.name}",
-                            tags={**system_tags(), "zoo.sweep": spec.name, "zoo.role": "parent",
-                                  "zoo.spec_hash": spec_hash, "zoo.command": command,
+                            tags={**system_tags(), Tag.SWEEP: spec.name, Tag.ROLE: "parent",
+                                  Tag.SPEC_HASH: spec_hash, Tag.COMMAND: command,
                                   "mlflow.note.content": spec.description or spec.name})
     client.log_text(run.info.run_id, json.dumps(dataclasses.asdict(spec), indent=1, default=str), "sweep.json")
     return run.info.run_id
@@ -73,34 +73,19 @@ class MlflowSweepCallback(Callback):
             return self.runs[trial.trial_id]
         found = self.client.search_runs(
             [self.experiment_id],
-            f"tags.`zoo.trial_id` = '{trial.trial_id}' and tags.`mlflow.parentRunId` = '{self.parent_id}'",
+            tag_filter({Tag.TRIAL_ID: trial.trial_id, Tag.PARENT: self.parent_id}),
             max_results=1)
         if found:  # a resumed trial: the same run, and no (metric, step) logged twice
             run_id = found[0].info.run_id
-            self.client.update_run(run_id, status="RUNNING")
-            if found[0].data.tags.get("zoo.error"):
-                self.client.delete_tag(run_id, "zoo.error")
-            self.logged[run_id] = logged_steps(self.client, run_id)
+            self.logged[run_id] = reopen_run(self.client, run_id)
         else:
-            run_id = self._create(trial)
+            cfg = load_config(trial_overrides(trial.config))
+            run_id = create_run(self.client, self.experiment_id, cfg, self.name_of(trial.config), {
+                Tag.PARENT: self.parent_id, Tag.SWEEP: self.spec.name, Tag.TRIAL_ID: trial.trial_id,
+                Tag.CONFIG_HASH: run_key(cfg), "seed": str(cfg.seed), Tag.ROLE: "trial"})
             self.logged[run_id] = set()
         self.runs[trial.trial_id] = run_id
         return run_id
-
-    def _create(self, trial) -> str:
-        from mlflow.entities import Param
-
-        cfg = load_config(trial_overrides(trial.config))
-        name = self.name_of(trial.config)
-        tags = {**run_tags(cfg), "mlflow.runName": name, "mlflow.parentRunId": self.parent_id,
-                "zoo.sweep": self.spec.name, "zoo.trial_id": trial.trial_id, "zoo.config_hash": run_key(cfg),
-                "seed": str(cfg.seed), "zoo.role": "trial"}
-        run = self.client.create_run(self.experiment_id, run_name=name, tags=tags)
-        params = [Param(k, v) for k, v in flatten(cfg).items()]
-        for i in range(0, len(params), 100):
-            self.client.log_batch(run.info.run_id, params=params[i:i + 100])
-        self.client.log_text(run.info.run_id, OmegaConf.to_yaml(resolved(cfg)), "config.yaml")
-        return run.info.run_id
 
     def on_trial_start(self, iteration, trials, trial, **info):
         self._child(trial)
@@ -116,7 +101,7 @@ class MlflowSweepCallback(Callback):
             self.client.log_batch(run_id, metrics=metrics[i:i + 1000])
             fault("metric_batch")
         for key, value in result.get("zoo_tags", {}).items():
-            if key == "zoo.dataset":  # the trial's data, as an MLflow dataset input
+            if key == Tag.DATASET:  # the trial's data, as an MLflow dataset input
                 log_dataset(self.client, run_id, **json.loads(value))
             self.client.set_tag(run_id, key, value)
         if result.get("zoo_done"):
@@ -133,7 +118,7 @@ class MlflowSweepCallback(Callback):
         run_id = self._child(trial)
         last = trial.last_result or {}
         if not last.get("zoo_done"):  # the scheduler stopped it: its final metrics were never computed
-            self.client.set_tag(run_id, "zoo.stopped_early", f"by the scheduler at step {last.get('zoo_step', '?')}: "
+            self.client.set_tag(run_id, Tag.STOPPED_EARLY, f"by the scheduler at step {last.get('zoo_step', '?')}: "
                                 "no final metrics")
         self.client.set_terminated(run_id, status="FINISHED")
         self._progress(trials)
@@ -141,7 +126,7 @@ class MlflowSweepCallback(Callback):
     def on_trial_error(self, iteration, trials, trial, **info):
         run_id = self._child(trial)
         message = _error_text(trial)
-        self.client.set_tag(run_id, "zoo.error", message[:5000])
+        self.client.set_tag(run_id, Tag.ERROR, message[:5000])
         self.client.set_terminated(run_id, status="FAILED")
         where = getattr(trial, "error_file", None)
         print(f"[sweep] trial {self.name_of(trial.config)} failed: {message}" + (f" (traceback: {where})" if where else ""),

@@ -11,7 +11,7 @@ from zoo.config import load_config
 from zoo.faults import fault
 from zoo.sweep.spec import SweepSpec, base_overrides
 from zoo.sweep.worker import gpu_tags, node_ip, worker_device
-from zoo.tracking import store_id
+from zoo.tracking import Tag, store_id, tag_filter
 
 
 def pretrain_stage(spec: SweepSpec, parent_id: str, uri: str, resources: dict, device: str, slots: int) -> list[str]:
@@ -64,8 +64,8 @@ def with_progress(ref, uri: str, parent_id: str, steps: int, every: float = 15.0
     experiments = [e.experiment_id for e in client.search_experiments()]
     first, shown = None, -1.0
     while not ray.wait([ref], timeout=every)[0]:
-        found = client.search_runs(experiments, f"tags.`mlflow.parentRunId` = '{parent_id}' and "
-                                                "tags.`zoo.role` = 'pretrain'", max_results=1)
+        found = client.search_runs(experiments, tag_filter({Tag.PARENT: parent_id, Tag.ROLE: "pretrain"}),
+                                   max_results=1)
         history = client.get_metric_history(found[0].info.run_id, "train/loss") if found else []
         if not history:
             continue
@@ -106,7 +106,7 @@ def cached_pretrain(uri: str, key: str) -> str | None:
 
     client = mlflow.MlflowClient(tracking_uri=uri)
     experiments = [e.experiment_id for e in client.search_experiments()]
-    for run in client.search_runs(experiments, f"tags.`zoo.pretrain_key` = '{key}' and attributes.status = 'FINISHED'",
+    for run in client.search_runs(experiments, tag_filter({Tag.PRETRAIN_KEY: key}, "FINISHED"),
                                   order_by=["attributes.start_time DESC"]):
         if client.list_artifacts(run.info.run_id, CHECKPOINT_ARTIFACT):
             return run.info.run_id
@@ -139,17 +139,17 @@ class _ChildTracker:
         self.tracker, self.parent_id, self.sweep, self.key = tracker, parent_id, sweep, key
 
     def start(self, cfg, run_name, run_id=None):
-        tags = {"mlflow.parentRunId": self.parent_id, "zoo.sweep": self.sweep, "zoo.role": "pretrain",
-                "zoo.pretrain_key": self.key}
+        tags = {Tag.PARENT: self.parent_id, Tag.SWEEP: self.sweep, Tag.ROLE: "pretrain",
+                Tag.PRETRAIN_KEY: self.key}
         if run_id is not None and not self._ours(run_id):  # the node's cache holds a run of another sweep or store
             run_id = None
         if run_id is None:  # killed before it stored its id: the parent's one pretrain run, found by its tags
             found = self.tracker.client.search_runs(
                 [self.tracker.experiment_id],
-                f"tags.`mlflow.parentRunId` = '{self.parent_id}' and tags.`zoo.role` = 'pretrain'", max_results=1)
+                tag_filter({Tag.PARENT: self.parent_id, Tag.ROLE: "pretrain"}), max_results=1)
             run_id = found[0].info.run_id if found else None
         run_id = self.tracker.start(cfg, "pretrain", run_id, tags=tags)  # tagged from its first moment
-        for key, value in {"zoo.node_ip": node_ip(), **gpu_tags()}.items():
+        for key, value in {Tag.NODE_IP: node_ip(), **gpu_tags()}.items():
             self.tracker.tag(key, value)
         fault("pretrain_before_checkpoint")
         return run_id
@@ -158,7 +158,7 @@ class _ChildTracker:
         from mlflow.exceptions import MlflowException
 
         try:
-            return self.tracker.client.get_run(run_id).data.tags.get("mlflow.parentRunId") == self.parent_id
+            return self.tracker.client.get_run(run_id).data.tags.get(Tag.PARENT) == self.parent_id
         except MlflowException:
             return False
 

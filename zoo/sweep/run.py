@@ -18,7 +18,7 @@ from zoo.sweep.pretrain import pretrain_stage
 from zoo.sweep.spec import SweepSpec, Trial, load_trials, spec_hash, trial_count, trials
 from zoo.sweep.tuner import trial_name, trial_resources, tune_objects
 from zoo.sweep.worker import trial_fn
-from zoo.tracking import SESSION_METRIC, init_store, resolve_uri, store_id
+from zoo.tracking import SESSION_METRIC, Tag, init_store, resolve_uri, store_id, tag_filter
 
 
 def dry_run(spec: SweepSpec, configs: list, concurrency: int) -> int:
@@ -82,7 +82,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     import ray
     from ray import tune
 
-    from zoo.sweep.callback import MlflowSweepCallback, find_or_create_parent
+    from zoo.sweep.callback import MlflowSweepCallback, create_parent
 
     ray_dir = cache_dir("ray")
     previous = _previous_session(ray_dir, spec.name, tracking_uri) if resume else None
@@ -110,13 +110,13 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
         else:
             exp_dir = f"{storage.rstrip('/')}/{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
             command = shlex.join(["zoo", "sweep", file, *overrides])
-            parent_id = find_or_create_parent(client, experiment_id, spec, spec_hash(spec), command)
+            parent_id = create_parent(client, experiment_id, spec, spec_hash(spec), command)
             _save_session(ray_dir, spec.name, {"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri,
                                                "storage": storage})
         client.update_run(parent_id, status="RUNNING")
         session_started = time.time()
-        if resume and client.get_run(parent_id).data.tags.get("zoo.error"):
-            client.delete_tag(parent_id, "zoo.error")  # the interruption it recorded is over
+        if resume and client.get_run(parent_id).data.tags.get(Tag.ERROR):
+            client.delete_tag(parent_id, Tag.ERROR)  # the interruption it recorded is over
         extra = pretrain_stage(spec, parent_id, uri, resources, device, concurrency) if spec.pretrain else []
         trainable = tune.with_resources(trial_fn, resources)
         name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
@@ -225,13 +225,13 @@ def _record_interruption(client, parent_id: str, spec: SweepSpec, ended: int | N
     from mlflow.entities import ViewType
 
     children = client.search_runs([client.get_run(parent_id).info.experiment_id],
-                                  f"tags.`mlflow.parentRunId` = '{parent_id}' and attributes.status = 'RUNNING'",
+                                  tag_filter({Tag.PARENT: parent_id}, "RUNNING"),
                                   run_view_type=ViewType.ACTIVE_ONLY, max_results=10000)
     for child in children:
-        client.set_tag(child.info.run_id, "zoo.error", "interrupted with its sweep")
+        client.set_tag(child.info.run_id, Tag.ERROR, "interrupted with its sweep")
         client.set_terminated(child.info.run_id, status="KILLED")
     done = "" if ended is None else f" after {ended} of {trial_count(spec)} trials"
-    client.set_tag(parent_id, "zoo.error", f"interrupted{done}; `zoo sweep {spec.name} --resume` continues it")
+    client.set_tag(parent_id, Tag.ERROR, f"interrupted{done}; `zoo sweep {spec.name} --resume` continues it")
     client.set_terminated(parent_id, status="KILLED")
 
 

@@ -20,7 +20,7 @@ from omegaconf.errors import OmegaConfBaseException
 from registry import ConfigError, closest
 from zoo.sweep.names import row_label
 from zoo.sweep.spec import sweep_names
-from zoo.tracking import check_server, require_store, resolve_uri
+from zoo.tracking import Tag, check_server, require_store, resolve_uri, tag_filter
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # no tqdm bars per downloaded file
 RUN_ID = re.compile(r"^[0-9a-f]{32}$")
@@ -35,7 +35,7 @@ class SweepRuns:
 
     @property
     def name(self) -> str:
-        return self.parent.data.tags.get("zoo.sweep", self.spec.get("name", "sweep"))
+        return self.parent.data.tags.get(Tag.SWEEP, self.spec.get("name", "sweep"))
 
     @property
     def parent_id(self) -> str:
@@ -49,11 +49,11 @@ class SweepRuns:
 def child_runs(client, parent_id: str, row_keys: list[str] | None = None) -> pd.DataFrame:
     """One row per trial run, in the order the sweep started them, with its latest metric values."""
     parent = client.get_run(parent_id)
-    runs = client.search_runs([parent.info.experiment_id], f"tags.`mlflow.parentRunId` = '{parent_id}'",
+    runs = client.search_runs([parent.info.experiment_id], tag_filter({Tag.PARENT: parent_id}),
                               max_results=5000)
     runs = sorted(runs, key=lambda r: r.info.start_time)
     rows = [{"run_id": r.info.run_id, "name": r.data.tags.get("mlflow.runName", r.info.run_id),
-             "role": r.data.tags.get("zoo.role", "trial"), "status": r.info.status, **r.data.metrics} for r in runs]
+             "role": r.data.tags.get(Tag.ROLE, "trial"), "status": r.info.status, **r.data.metrics} for r in runs]
     df = pd.DataFrame(rows, columns=["run_id", "name", "role", "status"] if not rows else None)
     df = df[df["role"] == "trial"].reset_index(drop=True)
     df.insert(2, "config", [row_label(n, row_keys) for n in df["name"]])
@@ -62,13 +62,13 @@ def child_runs(client, parent_id: str, row_keys: list[str] | None = None) -> pd.
 
 def known_sweeps(client) -> list[str]:
     files = set(sweep_names())
-    stored = {r.data.tags["zoo.sweep"] for r in sweep_parents(client, None)}
+    stored = {r.data.tags[Tag.SWEEP] for r in sweep_parents(client, None)}
     return sorted(files | stored)
 
 
 def sweep_parents(client, name: str | None) -> list:
     experiments = [e.experiment_id for e in client.search_experiments()]
-    query = "tags.`zoo.role` = 'parent'" + (f" and tags.`zoo.sweep` = '{name}'" if name else "")
+    query = tag_filter({Tag.ROLE: "parent", **({Tag.SWEEP: name} if name else {})})
     return client.search_runs(experiments, query, order_by=["attributes.start_time DESC"], max_results=1000)
 
 
@@ -101,9 +101,9 @@ def open_sweep(target: str, tracking_uri: str | None = None) -> SweepRuns:
             parent = client.get_run(target)
         except MlflowException:
             raise ConfigError(f"run {target} is not in {uri}; pass --tracking-uri for another store") from None
-        if parent.data.tags.get("zoo.role") != "parent":
+        if parent.data.tags.get(Tag.ROLE) != "parent":
             raise ConfigError(f"run {target} is not a sweep's parent run (its tag zoo.role is "
-                              f"'{parent.data.tags.get('zoo.role', 'unset')}'); pass the parent's id or the sweep name")
+                              f"'{parent.data.tags.get(Tag.ROLE, 'unset')}'); pass the parent's id or the sweep name")
     else:
         path = Path(target)
         name = _spec_name(path) if path.suffix in (".yaml", ".yml") and path.is_file() else target
@@ -115,7 +115,7 @@ def open_sweep(target: str, tracking_uri: str | None = None) -> SweepRuns:
                                   "--tracking-uri for another store")
             raise ConfigError(f"unknown sweep '{target}': {closest(target, known)}")
         parent = found[0]
-    name = parent.data.tags.get("zoo.sweep", "")
+    name = parent.data.tags.get(Tag.SWEEP, "")
     spec = logged_spec(client, parent.info.run_id) or _file_spec(name)
     rows = (spec.get("report") or {}).get("rows") or None
     return SweepRuns(uri, parent, spec, child_runs(client, parent.info.run_id, rows))

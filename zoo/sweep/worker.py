@@ -11,6 +11,7 @@ from pathlib import Path
 from zoo.config import load_config
 from zoo.faults import fault
 from zoo.sweep.spec import trial_overrides
+from zoo.tracking import Tag
 
 
 class TuneReporter:
@@ -21,7 +22,7 @@ class TuneReporter:
         self.latest: dict[str, float] = {}  # carried across reports: schedulers read their metric from every one
         self.figures: dict[str, bytes] = {}
         self.texts: dict[str, str] = {}
-        self.tags: dict[str, str] = {"zoo.node_ip": node_ip(), **gpu_tags()}
+        self.tags: dict[str, str] = {Tag.NODE_IP: node_ip(), **gpu_tags()}
 
     def start(self, cfg, run_name, run_id=None):
         return run_id
@@ -41,7 +42,7 @@ class TuneReporter:
         self.texts[name] = text
 
     def dataset(self, name: str, digest: str, source: str) -> None:
-        self.tags["zoo.dataset"] = json.dumps({"name": name, "digest": digest, "source": source})
+        self.tags[Tag.DATASET] = json.dumps({"name": name, "digest": digest, "source": source})
 
     def checkpointed(self, path: Path, step: int) -> None:
         from ray import tune
@@ -83,7 +84,7 @@ def gpu_tags() -> dict[str, str]:
     ids = ray.get_gpu_ids()
     if not ids:
         return {}
-    return {"zoo.gpu_ids": ",".join(str(i) for i in ids), "zoo.cuda_visible_devices":
+    return {Tag.GPU_IDS: ",".join(str(i) for i in ids), Tag.CUDA_VISIBLE_DEVICES:
             os.environ.get("CUDA_VISIBLE_DEVICES", "")}
 
 
