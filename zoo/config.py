@@ -112,24 +112,25 @@ def load_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = 
 
 @dataclasses.dataclass
 class TrainConfig:
-    """The `train` node, typed: a wrong type or range fails at config time, naming the key."""
+    """The `train` node, typed: a wrong type or range fails at config time, naming the key. Its defaults are in
+    zoo/conf/config.yaml (with what each key means) and the scales, nowhere else."""
 
-    steps: int = 2000
-    batch_size: int = 16
-    lr: float = 1e-4
-    betas: list[float] = dataclasses.field(default_factory=lambda: [0.9, 0.999])
-    weight_decay: float = 1e-5
-    grad_clip: float = 1.0
-    val_every: int = 200
-    val_windows: int = 256
-    ckpt_every: int = 200
-    bf16: bool = False
-    compile: bool = False
-    threads: int = 0
-    run_dir: str | None = None
-    init_from: str | None = None
-    init_parts: list[str] = dataclasses.field(default_factory=list)
-    freeze: list[str] = dataclasses.field(default_factory=list)
+    steps: int
+    batch_size: int
+    lr: float
+    betas: list[float]
+    weight_decay: float
+    grad_clip: float
+    val_every: int
+    val_windows: int
+    ckpt_every: int
+    bf16: bool
+    compile: bool
+    threads: int
+    run_dir: str | None
+    init_from: str | None
+    init_parts: list[str]
+    freeze: list[str]
 
     def __post_init__(self):
         for key in ("steps", "batch_size", "val_every", "val_windows", "ckpt_every"):

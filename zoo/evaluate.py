@@ -56,7 +56,7 @@ def main(target: str, metrics: list[str] | None, tracking_uri: str | None) -> in
     lam, cfg, _, path, run_id, device = load_trained(target, tracker, "eval")
     if metrics:
         cfg.eval.metrics = list(metrics)
-    values = final_metrics(lam, FeatureData(cfg, lam.encoder), cfg, device, tracker)
+    values = final_metrics(lam, FeatureData(cfg.data, cfg.dims.frames, cfg.seed, lam.encoder), cfg, device, tracker)
     if not run_id:
         tracker.finish("FINISHED")
     print(f"evaluated {path} -> run {tracker.run_id}")

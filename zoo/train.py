@@ -4,6 +4,7 @@
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import logging
@@ -19,11 +20,11 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from components.lam import LAM, PARTS
-from components.losses import lam_loss
+from components.lam import LAM
+from components.losses import LossConfig, lam_loss
 from registry import ConfigError
 from zoo import cache_dir, checkpoint
-from zoo.config import build_lam, load_config, loss_config, resolved, run_name
+from zoo.config import TrainConfig, build_lam, load_config, loss_config, resolved, run_name, train_config
 from zoo.cores import CoreShare
 from zoo.data.feature_data import FeatureData
 from zoo.tracking import NullTracker, Tag, Tracker, run_reference, store_id
@@ -71,39 +72,34 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def _prepare(cfg: DictConfig, device: torch.device) -> tuple[LAM, torch.optim.Optimizer]:
+def _prepare(cfg: DictConfig, t: TrainConfig, device: torch.device) -> tuple[LAM, torch.optim.Optimizer]:
     lam = build_lam(cfg)
-    if cfg.train.init_from:
-        source = cfg.train.init_from
+    if t.init_from:
+        source = t.init_from
         if run_reference(source):  # runs:/<id>: that run's checkpoint, from this machine or the store
             from zoo.tracking import fetch_checkpoint
 
             source = fetch_checkpoint(run_reference(source), cfg.tracking.uri)
-        checkpoint.init_parts(lam, source, list(cfg.train.init_parts))
-    for part in cfg.train.freeze:
-        if part not in PARTS:
-            raise ConfigError(f"train.freeze: unknown part '{part}' (parts: {', '.join(PARTS)})")
-    lam.freeze(list(cfg.train.freeze))
+        checkpoint.init_parts(lam, source, t.init_parts)
+    lam.freeze(t.freeze)  # its parts were checked by TrainConfig
     lam.to(device)
     params = [p for p in lam.parameters() if p.requires_grad]
     if not params:
         raise ConfigError("train.freeze leaves nothing to train: unfreeze at least one part")
-    t = cfg.train
     opt = torch.optim.AdamW(params, lr=t.lr, betas=tuple(t.betas), weight_decay=t.weight_decay)
     return lam, opt
 
 
 @torch.no_grad()
-def validate(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device) -> dict[str, float]:
+def validate(lam: LAM, data: FeatureData, t: TrainConfig, loss_cfg: LossConfig, device: torch.device) -> dict[str, float]:
     """The losses on the fixed val windows, and `val/probe_r2`: a ridge probe of their latents on the true actions
     (split by episode; seconds), an action metric a search or scheduler can rank trials by as they train."""
     lam.eval()
-    loss_cfg = loss_config(cfg)
-    n = min(data.size("val"), cfg.train.val_windows)
+    n = min(data.size("val"), t.val_windows)
     sums = dict.fromkeys(VAL_KEYS, 0.0)
     latents = []
-    for start in range(0, n, cfg.train.batch_size):
-        idx = np.arange(start, min(start + cfg.train.batch_size, n))
+    for start in range(0, n, t.batch_size):
+        idx = np.arange(start, min(start + t.batch_size, n))
         out = lam(data.batch("val", idx).to(device))
         _, terms = lam_loss(out, loss_cfg)
         latents.append(out.z.cpu())
@@ -127,26 +123,44 @@ def train(cfg: DictConfig, tracker: Tracker | None = None, resume: bool | Path =
     """Train one model; `tracker` (zoo.tracking.MlflowTracker, a sweep's reporter; none: NullTracker) receives
     everything logged. `resume`: True continues from the run directory's last checkpoint, a path from that one."""
     tracker = tracker if tracker is not None else NullTracker()
-    t = cfg.train
+    t = train_config(cfg)
     share = None if t.threads else CoreShare()  # 0: this process's share of the cores, among the trainers running
     torch.set_num_threads(int(t.threads) or share.threads())
     device = pick_device(cfg.device)
     store = getattr(tracker, "uri", None)  # one run dir per config and store: stores never share a cache
     run_dir = Path(t.run_dir) if t.run_dir else cache_dir("runs", run_key(cfg) + (f"-{store_id(store)}" if store else ""))
     seed_everything(cfg.seed)
-    lam, opt = _prepare(cfg, device)
-    data = FeatureData(cfg, lam.encoder)
+    lam, opt = _prepare(cfg, t, device)
+    data = FeatureData(cfg.data, cfg.dims.frames, cfg.seed, lam.encoder)
     held = checkpoint.lock(run_dir)  # one process per run dir, or their checkpoints overwrite each other
     try:
-        return _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss_config(cfg), share)
+        return _train(_Session(cfg, t, loss_config(cfg), tracker, device, run_dir, lam, opt, data, share), resume,
+                      progress)
     finally:
         held.release()
         if share is not None:
             share.release()
 
 
-def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss_cfg, share=None) -> RunResult:
-    t = cfg.train
+@dataclasses.dataclass
+class _Session:
+    """What one training run is made of, built by `train`."""
+
+    cfg: DictConfig
+    t: TrainConfig
+    loss: LossConfig
+    tracker: Tracker
+    device: torch.device
+    run_dir: Path
+    lam: LAM
+    opt: torch.optim.Optimizer
+    data: FeatureData
+    share: CoreShare | None
+
+
+def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
+    cfg, t, loss_cfg, tracker, device, run_dir = s.cfg, s.t, s.loss, s.tracker, s.device, s.run_dir
+    lam, opt, data, share = s.lam, s.opt, s.data, s.share
     last = checkpoint.resolve(resume) if isinstance(resume, Path) else checkpoint.latest(run_dir) if resume else None
     # The run these checkpoints belong to: the checkpoint's record, else the run dir's (killed before the first one).
     previous = (last and checkpoint.read_state(last).get("run_id")) or (
@@ -208,7 +222,7 @@ def _train(cfg, tracker, resume, progress, device, run_dir, lam, opt, data, loss
                 tracker.metrics({"train/loss": loss_value, "train/grad_norm": float(grad_norm),
                                  **{f"train/{k}": float(v.detach()) for k, v in terms.items()}}, step)
             if step % t.val_every == 0 or step == t.steps:
-                tracker.metrics(validate(lam, data, cfg, device), step)
+                tracker.metrics(validate(lam, data, t, loss_cfg, device), step)
             if step % t.ckpt_every == 0 or step == t.steps:
                 saved = checkpoint.save(run_dir, lam, opt, step, {"run_id": run_id, "config": OmegaConf.to_container(cfg)})
                 tracker.checkpointed(saved, step)
@@ -278,7 +292,7 @@ def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, 
 
     other = load_config([f"data={name}", f"scale={cfg.scale}"]).data
     other.image_size = cfg.data.image_size  # the frozen encoder fixes the resolution
-    data = FeatureData(OmegaConf.merge(cfg, {"data": other}), lam.encoder)
+    data = FeatureData(other, cfg.dims.frames, cfg.seed, lam.encoder)
     test = data.splits.test
     if test.actions is None:
         raise ConfigError(f"eval.probe_data={name}: that dataset has no actions to probe")

@@ -86,7 +86,7 @@ def cache_epochs(repeats: int = 3, threads: int = 1, scale: str = "cpu") -> dict
     try:
         cfg = load_config([f"scale={scale}"])
         lam = build_lam(cfg)
-        data = FeatureData(cfg, lam.encoder)
+        data = FeatureData(cfg.data, cfg.dims.frames, cfg.seed, lam.encoder)
         windows = data.splits.train
         batch = int(cfg.train.batch_size)
         order = np.random.default_rng(0).permutation(len(windows))

@@ -12,8 +12,9 @@ from zoo.data import features, load_splits
 class FeatureData:
     """Windows of cached encoder features: a batch is one fancy-index into the memory-mapped cache."""
 
-    def __init__(self, cfg: DictConfig, encoder):
-        self.splits = load_splits(cfg.data, frames=cfg.dims.frames, seed=cfg.seed, root=state_root())
+    def __init__(self, data: DictConfig, frames: int, seed: int, encoder):
+        """`data`: the run's data node; `frames`: frames per window; `seed`: the run's (the splits' windows)."""
+        self.splits = load_splits(data, frames=frames, seed=seed, root=state_root())
         self.feats = features(self.splits, encoder, cache_dir("features"))
         # torch wraps the same pages (copy-on-write, so writable, and never written): one gather per batch, and
         # torch's fp16 -> fp32 conversion, which is several times faster than numpy's

@@ -78,12 +78,12 @@ def plan_config(cfg: DictConfig, **overrides) -> PlanConfig:
 def _data(cfg: DictConfig, source: str, lam: LAM):
     """Feature windows of the environment's dataset at the model's resolution (pusht: the delta action space)."""
     if cfg.data.get("source") == source and (source != "pusht" or cfg.data.get("action") == "delta"):
-        return FeatureData(cfg, lam.encoder)
+        return FeatureData(cfg.data, cfg.dims.frames, cfg.seed, lam.encoder)
     other = load_config([f"data={source}", f"scale={cfg.scale}"]).data
     other.image_size = cfg.data.image_size  # the frozen encoder fixes the resolution
     if source == "pusht":
         other.action = "delta"
-    return FeatureData(OmegaConf.merge(cfg, {"data": other}), lam.encoder)
+    return FeatureData(other, cfg.dims.frames, cfg.seed, lam.encoder)
 
 
 def adapt(lam: LAM, cfg: DictConfig, pc: PlanConfig, source: str, device) -> tuple[LatentWorldModel, dict]:
