@@ -108,11 +108,16 @@ def test_a_failed_trial_does_not_stop_the_others(tmp_path, capsys):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = _sweep(tmp_path, "t_fail", grid={"train.lr": [0.001, 1e30]})  # a valid config whose loss diverges
     assert run(str(path), tracking_uri=uri) == 1
-    _, _, children = _runs(uri)
+    client, _, children = _runs(uri)
     status = {r.info.run_name: r.info.status for r in children}
     assert status == {"train.lr=0.001": "FINISHED", "train.lr=1e+30": "FAILED"}
     failed = next(r for r in children if r.info.status == "FAILED")
     assert "loss is" in failed.data.tags["zoo.error"]
+    logs = {a.path for a in client.list_artifacts(failed.info.run_id, "logs")}
+    assert "logs/error.txt" in logs  # Tune's traceback, and the trial's own output, kept with its run
+    error_txt = client.download_artifacts(failed.info.run_id, "logs/error.txt", str(tmp_path / "dl"))
+    with open(error_txt) as text:
+        assert "TrainingDiverged" in text.read()
     out, err = capsys.readouterr()
     assert "train.lr=1e+30" in err and "Traceback" not in out + err  # one line per failed trial, and its error file
     line = next(x for x in out.splitlines() if x.startswith("[sweep] trial train.lr=1e+30 failed"))
@@ -237,3 +242,26 @@ def test_the_eta_of_a_resumed_sweep_counts_only_the_trials_it_ended(tmp_path, ca
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[0].endswith("ETA ?") and lines[1].startswith("[sweep] 7/10 done, 1 running"), lines
     assert lines[1].endswith("ETA 6.0 min"), lines
+
+
+def test_seeds_inside_a_search_and_the_best_trial_on_the_parent(tmp_path):
+    """grid: {seed: [...]} with a search: each sampled point trains once per seed (Tune's Repeater tells Optuna the
+    mean); the parent run names its best trial and that trial's sampled values."""
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    path = _sweep(tmp_path, "t_seeded_search", grid={"seed": [0, 1]}, search={
+        "metric": "val/probe_r2", "mode": "max", "num_samples": 2, "sampler": "random",
+        "space": {"loss.lambda_g": {"type": "uniform", "low": 0.01, "high": 0.5}}})
+    assert run(str(path), tracking_uri=uri) == 0
+    _, parents, children = _runs(uri)
+    assert len(children) == 4
+    by_point = {}
+    for r in children:
+        point, seed = r.info.run_name.rsplit(" seed=", 1)
+        assert r.data.params["seed"] == seed and r.data.tags["seed"] == seed
+        by_point.setdefault(point, set()).add((seed, r.data.params["loss.lambda_g"]))
+    assert len(by_point) == 2 and all(len(s) == 2 and len({g for _, g in s}) == 1 for s in by_point.values())
+    tags = parents[0].data.tags
+    best = next(r for r in children if r.info.run_id == tags["zoo.best_run_id"])
+    assert tags["zoo.best_trial"] == best.info.run_name
+    assert tags["zoo.best.loss.lambda_g"] == best.data.params["loss.lambda_g"]
+    assert parents[0].data.metrics["best/val/probe_r2"] == max(r.data.metrics["val/probe_r2"] for r in children)

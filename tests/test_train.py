@@ -26,6 +26,8 @@ def test_tiny_train_logs_every_metric(tiny, tmp_path):
                 "eff/params_trainable", "eff/params_frozen", "eff/gflops_per_frame", "eff/peak_mem_mb",
                 "eff/frames_per_s"):
         assert key in m, key
+    # the first training log carries the machine's use, under the names of the MLflow UI's System metrics tab
+    assert 0 <= m["system/cpu_utilization_percentage"] <= 100 and m["system/process_memory_rss_megabytes"] > 0
     artifacts = {a.path for a in mlflow.MlflowClient(_store(tmp_path)).list_artifacts(result.run_id)}
     assert "config.yaml" in artifacts and "eval_notes.txt" in artifacts  # notes say why U@8 etc. are absent
     figures = {a.path for a in mlflow.MlflowClient(_store(tmp_path)).list_artifacts(result.run_id, "figures")}

@@ -41,6 +41,9 @@ class Tag:
     BASE_PRESET = "zoo.base_preset"  # a run that overrides a preset's slots: the preset, and what changed
     CHANGED = "zoo.changed"
     STOPPED_EARLY = "zoo.stopped_early"  # a trial ASHA stopped
+    BEST_TRIAL = "zoo.best_trial"  # on a sweep's parent: its best trial so far on its search or first report metric
+    BEST_RUN = "zoo.best_run_id"
+    BEST_VALUE = "zoo.best"  # zoo.best.<key>: the best trial's sampled value of each searched key
     PARENT = "mlflow.parentRunId"  # MLflow's own: a sweep's children
 
 

@@ -4,7 +4,6 @@
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import logging
@@ -27,6 +26,7 @@ from zoo import cache_dir, checkpoint
 from zoo.config import TrainConfig, build_lam, load_config, loss_config, resolved, run_name, train_config
 from zoo.cores import CoreShare
 from zoo.data.feature_data import FeatureData
+from zoo.system_metrics import SystemSampler
 from zoo.tracking import NullTracker, Tag, Tracker, run_reference, store_id
 
 log = logging.getLogger("zoo.train")
@@ -142,7 +142,7 @@ def train(cfg: DictConfig, tracker: Tracker | None = None, resume: bool | Path =
             share.release()
 
 
-@dataclasses.dataclass
+@dataclass
 class _Session:
     """What one training run is made of, built by `train`."""
 
@@ -189,6 +189,7 @@ def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
     if last is not None and step >= t.steps:
         tracker.checkpointed(last, step)  # finished before it was logged: its artifact still goes to the run
 
+    system = SystemSampler(cfg.tracking.get("system_metrics", 0))
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(t.bf16) and device.type == "cuda")
     forward = torch.compile(lam) if t.compile else lam  # shares lam's weights; checkpoints still save lam
     bar = tqdm(total=t.steps, initial=step, disable=not progress, dynamic_ncols=True, file=sys.stderr, desc="train",
@@ -220,7 +221,8 @@ def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
             bar.set_postfix(loss=f"{loss_value:.4f}", rec=f"{float(terms['rec_loss'].detach()):.4f}", refresh=False)
             if step % 10 == 0 or step == t.steps:
                 tracker.metrics({"train/loss": loss_value, "train/grad_norm": float(grad_norm),
-                                 **{f"train/{k}": float(v.detach()) for k, v in terms.items()}}, step)
+                                 **{f"train/{k}": float(v.detach()) for k, v in terms.items()},
+                                 **system.sample()}, step)
             if step % t.val_every == 0 or step == t.steps:
                 tracker.metrics(validate(lam, data, t, loss_cfg, device), step)
             if step % t.ckpt_every == 0 or step == t.steps:

@@ -64,3 +64,4 @@ eval:
 tracking:
   uri: null            # null = sqlite:///<project>/mlruns/mlflow.db; or any MLflow URI, e.g. http://host:5000
   experiment: lam-zoo
+  system_metrics: 10   # seconds between CPU/memory/GPU samples (the MLflow UI's System metrics tab); 0: off

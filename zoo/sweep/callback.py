@@ -14,6 +14,7 @@ from ray.tune import Callback
 from zoo.config import load_config
 from zoo.faults import fault
 from zoo.metrics import higher_is_better
+from zoo.metrics.keys import metric_key
 from zoo.sweep.spec import trial_count, trial_overrides
 from zoo.tracking import (
     CHECKPOINT_ARTIFACT,
@@ -129,6 +130,7 @@ class MlflowSweepCallback(Callback):
         self.client.set_tag(run_id, Tag.ERROR, message[:5000])
         self.client.set_terminated(run_id, status="FAILED")
         where = getattr(trial, "error_file", None)
+        self._log_failure(run_id, trial, where)
         print(f"[sweep] trial {self.name_of(trial.config)} failed: {message}" + (f" (traceback: {where})" if where else ""),
               flush=True)
         try:
@@ -138,6 +140,17 @@ class MlflowSweepCallback(Callback):
         for line in frames:
             print(f"    {line}", flush=True)
         self._progress(trials)
+
+    def _log_failure(self, run_id: str, trial, error_file: str | None) -> None:
+        """A failed trial's traceback (Tune's error.txt) and its stdout/stderr, as the run's `logs/` artifacts: they
+        stay with the run when Tune's folders are gone or on another node."""
+        folder = Path(getattr(trial, "local_path", None) or "")
+        for path in [Path(error_file)] if error_file else []:
+            if path.is_file():
+                self.client.log_artifact(run_id, str(path), "logs")
+        for name in ("stdout", "stderr"):
+            if folder.name and (folder / name).is_file() and (folder / name).stat().st_size:
+                self.client.log_artifact(run_id, str(folder / name), "logs")
 
     def _log_checkpoint(self, run_id: str, trial) -> None:
         """The trial's final checkpoint (from Tune's storage, wherever it ran) as the run's checkpoint artifact."""
@@ -156,6 +169,16 @@ class MlflowSweepCallback(Callback):
         maximise = (self.spec.search.mode == "max") if self.spec.search else higher_is_better(metric)
         if self.best is None or (value > self.best[0] if maximise else value < self.best[0]):
             self.best = (value, self.name_of(trial.config))
+            self._tag_best(trial, metric, value)
+
+    def _tag_best(self, trial, metric: str, value: float) -> None:
+        """The parent run names its best trial so far (a search: its sampled values too), as Tune's best result."""
+        run_id = self._child(trial)
+        tags = {Tag.BEST_TRIAL: self.name_of(trial.config), Tag.BEST_RUN: run_id,
+                **{f"{Tag.BEST_VALUE}.{key}": str(v) for key, v in trial.config.get("search", {}).items()}}
+        for key, text in tags.items():
+            self.client.set_tag(self.parent_id, key, text)
+        self.client.log_metric(self.parent_id, f"best/{metric_key(metric)}", value)
 
     def _progress(self, trials):
         """One line whenever the counts or the best value change."""

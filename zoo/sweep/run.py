@@ -15,7 +15,7 @@ from registry import ConfigError
 from zoo import cache_dir
 from zoo.config import build_lam
 from zoo.sweep.pretrain import pretrain_stage
-from zoo.sweep.spec import SweepSpec, Trial, load_trials, spec_hash, trial_count, trials
+from zoo.sweep.spec import SweepSpec, Trial, load_trials, search_seeds, spec_hash, trial_count, trials
 from zoo.sweep.tuner import trial_name, trial_resources, tune_objects
 from zoo.sweep.worker import trial_fn
 from zoo.tracking import SESSION_METRIC, Tag, init_store, resolve_uri, store_id, tag_filter
@@ -33,13 +33,15 @@ def dry_run(spec: SweepSpec, configs: list, concurrency: int) -> int:
         with torch.device("meta"):
             params = sum(build_lam(cfg).part_params().values())
         rows.append((t.name, cfg.idm.name, cfg.fdm.name, cfg.processor.name, params))
-    print(f"sweep {spec.name}: {len(rows)} trial(s){'' if spec.search is None else f' x {spec.search.num_samples}'}"
+    seeds = search_seeds(spec)
+    times = f" x {spec.search.num_samples}" + (f" points x {len(seeds)} seeds" if seeds else "") if spec.search else ""
+    print(f"sweep {spec.name}: {len(rows)} trial(s){times}"
           f"{', after a pretrain stage' if spec.pretrain else ''}")
     print(f"  {'trial':<32} {'idm':<10} {'fdm':<8} {'processor':<10} {'params':>9}")
     for name, idm, fdm, proc, params in rows:
         print(f"  {name:<32} {idm:<10} {fdm:<8} {proc:<10} {params / 1e6:>8.2f}M")
     searcher, scheduler = tune_config.search_alg, tune_config.scheduler
-    print(f"  tune: {type(searcher).__name__ if searcher else 'grid search'}"
+    print(f"  tune: {type(getattr(searcher, 'searcher', searcher)).__name__ if searcher else 'grid search'}"
           + (f" ({spec.search.sampler}, seed {spec.search.seed}) on {spec.search.metric} ({spec.search.mode})"
              if searcher else "")
           + (f", ASHA on {scheduler.metric} (grace {spec.search.scheduler.grace_period}, max_t {scheduler._max_t})"
@@ -128,6 +130,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             tuner = tune.Tuner(trainable, param_space=space, tune_config=tune_config,
                                run_config=tune.RunConfig(
                                    name=name, storage_path=storage, verbose=0,
+                                   log_to_file=True,  # each trial's stdout/stderr: a failed one's go to its run
                                    callbacks=[MlflowSweepCallback(uri, experiment_id, parent_id, spec, trial_name)],
                                    # the final checkpoint is the run's artifact; one before it covers a retry
                                    checkpoint_config=tune.CheckpointConfig(num_to_keep=2),

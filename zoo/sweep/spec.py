@@ -113,6 +113,9 @@ class Trial:
     params: dict[str, Any]  # the grid point
 
 
+TRIAL_INDEX = "__trial_index__"  # Tune's Repeater: which repeat (seed) of a sampled point a trial is
+
+
 def sweep_dirs() -> list[Path]:
     """Where a bare sweep name is looked up: the user's ./sweeps first, then the sweeps shipped with zoo."""
     return [Path("sweeps"), SHIPPED_SWEEPS]
@@ -208,7 +211,13 @@ def base_overrides(spec: SweepSpec) -> list[str]:
 
 
 def trial_count(spec: SweepSpec) -> int:
-    return spec.search.num_samples if spec.search else len(trials(spec))
+    return spec.search.num_samples * max(1, len(search_seeds(spec))) if spec.search else len(trials(spec))
+
+
+def search_seeds(spec: SweepSpec) -> list:
+    """A search's seeds (its `grid: {seed: [...]}`): each sampled point trains once per seed, and the searcher is
+    told the mean over them. Empty for a grid sweep, or a search without a seed axis."""
+    return list(spec.grid.get("seed", [])) if spec.search is not None else []
 
 
 def trials(spec: SweepSpec) -> list[Trial]:
@@ -238,7 +247,8 @@ def trials(spec: SweepSpec) -> list[Trial]:
 def trial_overrides(config: dict) -> list[str]:
     """A Tune trial config's overrides: the grid point's, or the base plus Optuna's sampled values."""
     overrides = config["trial"]["overrides"] if "trial" in config else config["overrides"]
-    return list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()]
+    seed = [f"seed={config['seeds'][config[TRIAL_INDEX]]}"] if config.get("seeds") else []  # a point's repeat
+    return list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()] + seed
 
 
 def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
@@ -253,9 +263,10 @@ def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
             raise ConfigError(f"sweep.grid.{key} lists {repeated!r} twice: identical trials would count as two seeds or "
                               "rows; list each value once")
     if spec.search is not None:
-        if spec.grid:
-            raise ConfigError("sweep.grid and sweep.search cannot be combined: put categorical axes (seeds too) in "
-                              "search.space as {type: choice, values: [...]}")
+        if set(spec.grid) - {"seed"}:
+            raise ConfigError("sweep.grid and sweep.search combine only on a seed axis (grid: {seed: [0, 1, 2]}: each "
+                              "sampled point runs once per seed); put other categorical axes in search.space as "
+                              "{type: choice, values: [...]}")
         if not spec.search.space:
             raise ConfigError("sweep.search.space is empty: name at least one key to search")
         if spec.search.num_samples < 1:
@@ -285,7 +296,8 @@ def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
     # inconsistent sizes fail here, before any trial starts.
     import torch
 
-    configs = [load_config(base_overrides(spec) + trial.overrides + _search_probe(spec)) for trial in trials(spec)]
+    points = trials(spec) if spec.search is None else trials(spec)[:1]  # a search: its first seed stands for all
+    configs = [load_config(base_overrides(spec) + trial.overrides + _search_probe(spec)) for trial in points]
     with torch.device("meta"):
         for cfg in configs:
             build_lam(cfg)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from registry import ConfigError
 from zoo import state_root
 from zoo.sweep.names import search_name
-from zoo.sweep.spec import SweepSpec, base_overrides, trial_steps, trials
+from zoo.sweep.spec import TRIAL_INDEX, SweepSpec, base_overrides, search_seeds, trial_count, trial_steps, trials
 
 
 def trial_resources(spec: SweepSpec, max_concurrent: int) -> tuple[dict, str]:
@@ -37,6 +37,7 @@ def _param_space(spec: SweepSpec, extra: list[str], threads: float, device: str)
         return space
     space["overrides"] = base
     space["search"] = {k: _distribution(p) for k, p in spec.search.space.items()}
+    space["seeds"] = search_seeds(spec)
     return space
 
 
@@ -66,7 +67,8 @@ def _sampler(name: str, seed: int):
 def trial_name(config: dict) -> str:
     if "trial" in config:
         return config["trial"]["name"]
-    return search_name(config.get("search", {}))
+    seed = f" seed={config['seeds'][config[TRIAL_INDEX]]}" if config.get("seeds") else ""
+    return search_name(config.get("search", {})) + seed
 
 
 def tune_objects(spec: SweepSpec, concurrency: int, extra: list[str], threads: float, device: str):
@@ -102,7 +104,12 @@ def _tune_config(spec: SweepSpec, concurrency: int):
                                   max_t=trial_steps(spec), grace_period=s.scheduler.grace_period,
                                   reduction_factor=s.scheduler.reduction_factor)
     searcher = FinalMetricOptuna(metric=s.metric, mode=s.mode, sampler=_sampler(s.sampler, s.seed))
+    seeds = search_seeds(spec)
+    if seeds:  # each point once per seed, in a row; Optuna is told the mean over the seeds
+        from ray.tune.search import Repeater
+
+        searcher = Repeater(searcher, repeat=len(seeds), set_index=True)
     return tune.TuneConfig(search_alg=searcher, scheduler=scheduler,
-                           num_samples=s.num_samples, max_concurrent_trials=concurrency, reuse_actors=True,
+                           num_samples=trial_count(spec), max_concurrent_trials=concurrency, reuse_actors=True,
                            trial_name_creator=lambda t: trial_name(t.config),
                            trial_dirname_creator=lambda t: f"trial_{t.trial_id}")
