@@ -42,8 +42,9 @@ def log_sweep():
     return make_sweep
 
 
-def make_sweep(uri, name, trials, report=None, histories=None, figures=None, tags=None):
-    """Log one sweep into the store at `uri` as `zoo sweep` does; `tags`: extra tags per run name."""
+def make_sweep(uri, name, trials, report=None, histories=None, figures=None, tags=None, search=None):
+    """Log one sweep into the store at `uri` as `zoo sweep` does; `tags`: extra tags per run name; `search`: the
+    spec's search block."""
     import dataclasses
     import json
 
@@ -55,7 +56,8 @@ def make_sweep(uri, name, trials, report=None, histories=None, figures=None, tag
 
     client = mlflow.MlflowClient(uri)
     experiment = init_store(uri)
-    spec = typed_config(SweepSpec, {"name": name, "report": report or {}}, "sweep")
+    spec = typed_config(SweepSpec, {"name": name, "report": report or {}, **({"search": search} if search else {})},
+                        "sweep")
     parent = client.create_run(experiment, run_name=f"sweep {name}",
                                tags={"zoo.sweep": name, "zoo.role": "parent"}).info.run_id
     client.log_text(parent, json.dumps(dataclasses.asdict(spec)), "sweep.json")

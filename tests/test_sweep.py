@@ -33,6 +33,22 @@ def _runs(uri):
     return client, parents, children
 
 
+def _check_saved_view(client, parent, children):
+    """The sweep's saved MLflow view (zoo/ui.py) names only columns its trials have, and groups by tags they have."""
+    import json
+
+    experiment = client.get_experiment(parent.info.experiment_id)
+    state = json.loads(experiment.tags[f"mlflow.sharedViewState.{parent.data.tags['zoo.sweep']}"])
+    kinds = {"params": lambda r: r.data.params, "tags": lambda r: r.data.tags, "metrics": lambda r: r.data.metrics}
+    for column in state["selectedColumns"]:
+        kind, _, key = column.partition(".")
+        if kind in kinds:
+            assert all(key.strip("`") in kinds[kind](r) for r in children), f"no trial has {column}"
+    for group in (state.get("groupBy") or {}).get("groupByKeys", []):
+        assert group["mode"] == "tag" and all(group["groupByData"] in r.data.tags for r in children), group
+    return state
+
+
 def test_grid_sweep_one_parent_four_children(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = _sweep(tmp_path, "t_grid", grid={"fdm": ["add", "at"], "seed": [0, 1]},
@@ -52,6 +68,8 @@ def test_grid_sweep_one_parent_four_children(tmp_path):
         assert len(r.inputs.dataset_inputs) == 1 and r.data.tags["mlflow.source.name"] == "zoo"
     tables = [a.path for a in client.list_artifacts(parents[0].info.run_id, "tables")]
     assert tables == ["tables/t_grid.md"]
+    assert _check_saved_view(client, parents[0], children)["groupBy"]["groupByKeys"] == [
+        {"mode": "tag", "groupByData": "fdm"}]
 
 
 def test_optuna_search_logs_sampled_weights(tmp_path):
@@ -252,8 +270,9 @@ def test_seeds_inside_a_search_and_the_best_trial_on_the_parent(tmp_path):
         "metric": "val/probe_r2", "mode": "max", "num_samples": 2, "sampler": "random",
         "space": {"loss.lambda_g": {"type": "uniform", "low": 0.01, "high": 0.5}}})
     assert run(str(path), tracking_uri=uri) == 0
-    _, parents, children = _runs(uri)
+    client, parents, children = _runs(uri)
     assert len(children) == 4
+    assert "params.`loss.lambda_g`" in _check_saved_view(client, parents[0], children)["selectedColumns"]
     by_point = {}
     for r in children:
         point, seed = r.info.run_name.rsplit(" seed=", 1)
@@ -265,3 +284,15 @@ def test_seeds_inside_a_search_and_the_best_trial_on_the_parent(tmp_path):
     assert tags["zoo.best_trial"] == best.info.run_name
     assert tags["zoo.best.loss.lambda_g"] == best.data.params["loss.lambda_g"]
     assert parents[0].data.metrics["best/val/probe_r2"] == max(r.data.metrics["val/probe_r2"] for r in children)
+
+
+def test_a_multi_objective_search(tmp_path, capsys):
+    """metric and mode as lists: Optuna searches both objectives, the table marks the Pareto front."""
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    path = _sweep(tmp_path, "t_pareto", search={
+        "metric": ["val/rec_loss", "val/probe_r2"], "mode": ["min", "max"], "num_samples": 2, "sampler": "random",
+        "space": {"loss.lambda_g": {"type": "uniform", "low": 0.01, "high": 0.5}}})
+    assert run(str(path), tracking_uri=uri) == 0
+    _, _, children = _runs(uri)
+    assert len(children) == 2 and all(r.info.status == "FINISHED" for r in children)
+    assert "Pareto front on val/rec_loss (min), val/probe_r2 (max): " in capsys.readouterr().out

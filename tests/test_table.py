@@ -140,3 +140,18 @@ def test_row_labels_drop_the_seed_and_keep_spaced_values():
         'eval.metrics=["util", "probe"] loss.lambda_v=0.1'
     assert row_label("preset=act_lam seed=2 fdm=at", keys=["preset"]) == "preset=act_lam"
     assert row_label("seed=0") == "(base)"
+
+
+def test_a_multi_objective_search_marks_its_pareto_front(fake_sweep, capsys):
+    trials = {f"lambda_g={g} seed={s}": {"val/rec_loss": rec + s / 100, "val/probe_r2": r2}
+              for g, rec, r2 in ((0.1, 1.0, 0.5), (0.2, 2.0, 0.9), (0.3, 2.5, 0.4)) for s in (0, 1)}
+    search = {"metric": ["val/rec_loss", "val/probe_r2"], "mode": ["min", "max"],
+              "space": {"loss.lambda_g": {"type": "uniform", "low": 0.0, "high": 1.0}}}
+    uri, _, _ = fake_sweep("pareto", trials, {"metrics": ["val/rec_loss"]}, search=search)
+    out = _table(capsys, "pareto", "--tracking-uri", uri)
+    # 0.3 loses to 0.1 on both; 0.1 (lower loss) and 0.2 (higher R²) trade off
+    assert ("Pareto front on val/rec_loss (min), val/probe_r2 (max): lambda_g=0.1; lambda_g=0.2 (no other row is "
+            "at least as good on every one).") in out
+    assert "val/probe_r2 ↑" in out  # every objective is a column
+    csv = pd.read_csv(io.StringIO(_table(capsys, "pareto", "--tracking-uri", uri, "--format", "csv")))
+    assert list(csv["pareto"]) == [True, True, False]

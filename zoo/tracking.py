@@ -44,6 +44,7 @@ class Tag:
     BEST_TRIAL = "zoo.best_trial"  # on a sweep's parent: its best trial so far on its search or first report metric
     BEST_RUN = "zoo.best_run_id"
     BEST_VALUE = "zoo.best"  # zoo.best.<key>: the best trial's sampled value of each searched key
+    GRID = "grid"  # grid.<axis>: a grid trial's value of each axis as its name spells it (named values too)
     PARENT = "mlflow.parentRunId"  # MLflow's own: a sweep's children
 
 

@@ -30,18 +30,20 @@ def free_port() -> int:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
-def view_state(sweep: str, names: list[str], metrics: list[str], grouped: bool = True) -> dict:
-    """The runs-table view of one sweep: filtered to it, grouped by what its trials vary, metrics as columns."""
-    keys = list(dict.fromkeys(k for n in names for k in trial_params(n) if k != "seed"))
+def view_state(sweep: str, names: list[str], metrics: list[str], searched: list[str] = ()) -> dict:
+    """The runs-table view of one sweep: filtered to it, metrics as columns, and what its trials vary: a grid's
+    axes (grouped, by tag), or a search's keys (its params, ungrouped: every point is its own)."""
+    keys = list(dict.fromkeys(k for n in names for k in trial_params(n) if k != "seed")) if not searched else []
+    grouped = bool(keys)
     columns = ["attributes.`Run Name`", "attributes.`Created`", "attributes.`Duration`"]
-    columns += [f"tags.`{TAGGED[k]}`" if k in TAGGED else f"params.`{k}`" for k in keys] + ["tags.`seed`"]
+    columns += [f"tags.`{TAGGED.get(k, f'{Tag.GRID}.{k}')}`" for k in keys]
+    columns += [f"params.`{k}`" for k in searched] + ["tags.`seed`"]
     columns += [f"metrics.`{metric_key(m)}`" for m in dict.fromkeys([*metrics, "val/rec_loss"])]
     state = {"searchFilter": tag_filter({Tag.SWEEP: sweep}), "orderByKey": "attributes.start_time",
              "orderByAsc": True, "selectedColumns": columns}
-    if grouped and keys:
+    if grouped:
         state["groupBy"] = {"aggregateFunction": "average", "groupByKeys": [
-            {"mode": "tag", "groupByData": TAGGED[k]} if k in TAGGED else {"mode": "param", "groupByData": k}
-            for k in keys]}
+            {"mode": "tag", "groupByData": TAGGED.get(k, f"{Tag.GRID}.{k}")} for k in keys]}
     return state
 
 def save_view(client, parent) -> str:
@@ -50,7 +52,8 @@ def save_view(client, parent) -> str:
     sweep = parent.data.tags[Tag.SWEEP]
     spec = logged_spec(client, parent.info.run_id) or {}
     names = list(child_runs(client, parent.info.run_id)["name"])
-    state = view_state(sweep, names, (spec.get("report") or {}).get("metrics") or [], not spec.get("search"))
+    searched = list(((spec.get("search") or {}).get("space")) or {})
+    state = view_state(sweep, names, (spec.get("report") or {}).get("metrics") or [], searched)
     client.set_experiment_tag(parent.info.experiment_id, VIEW_TAG + sweep, json.dumps(state))
     return sweep
 

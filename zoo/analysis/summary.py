@@ -36,3 +36,17 @@ def best_rows(summary: pd.DataFrame, higher_is_better: Callable[[str], bool],
             top = means.max() if higher_is_better(m) else means.min()
             best[m] = set(means.index[np.isclose(means, top, rtol=1e-9, atol=0)])
     return best
+
+
+def pareto_front(summary: pd.DataFrame, objectives: list[tuple[str, str]]) -> list[str]:
+    """The rows no other row beats on every objective (means over seeds; `objectives`: (metric, min|max)), in the
+    summary's order. A row missing an objective is left out."""
+    present = [(m, mode) for m, mode in objectives if (m, "mean") in summary.columns]
+    if len(present) < len(objectives):
+        return []
+    # as losses: lower is better on every column
+    points = pd.DataFrame({m: summary[(m, "mean")] * (-1 if mode == "max" else 1) for m, mode in present}).dropna()
+    values = points.to_numpy()
+    front = [row for row, v in zip(points.index, values)
+             if not ((values <= v).all(axis=1) & (values < v).any(axis=1)).any()]
+    return front

@@ -204,7 +204,8 @@ def probe_references(key: str) -> tuple[str, ...]:
     return refs if match.group(2) == "r2" else (f"{prefix}r2", *refs)
 
 
-@METRICS.register("probe", config=ProbeConfig, keys=("probe/*",), chance=probe_chance, higher=("probe/*r2*",),
+@METRICS.register("probe", config=ProbeConfig, keys=("probe/*",), chance=probe_chance,
+                  higher=("probe/*r2*", "val/probe_r2"),  # val/probe_r2: train.py's probe at each validation
                   references=probe_references, reference_keys=("probe/*_random_idm", "probe/*_delta_f"))
 def probe_family(inputs: EvalInputs, cfg: ProbeConfig) -> FamilyResult:
     """Linear probe z -> true action (MSE, R²), beside a re-initialised IDM's R² and raw Δf's."""

@@ -6,6 +6,7 @@ Rows are the sweep's configurations (its grid keys other than seed, or `report.r
 from __future__ import annotations
 
 import html
+import io
 import sys
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import pandas as pd
 
 from registry import ConfigError
 from zoo.analysis.claims import TEST, Verdict, judge_report, row_names
-from zoo.analysis.summary import best_rows, summarise
+from zoo.analysis.summary import best_rows, pareto_front, summarise
 from zoo.metrics import FACTS, higher_is_better, is_reference, references
 from zoo.metrics.keys import metric_key
 from zoo.sweep.names import trial_params
@@ -152,8 +153,34 @@ def title(sweep: SweepRuns) -> str:
 def sweep_table(sweep: SweepRuns, fmt: str = "md", metrics: list[str] | None = None) -> str:
     if sweep.runs.empty:
         raise ConfigError(f"sweep '{sweep.name}' (parent run {sweep.parent_id}) has no trial runs yet")
-    summary = summarise(sweep.runs, with_references(table_metrics(sweep, metrics), sweep.runs))
-    return format_table(summary, fmt, paper=paper_rows(sweep))
+    objectives = search_objectives(sweep)
+    wanted = table_metrics(sweep, metrics)
+    wanted += [m for m, _ in objectives if m not in wanted] if len(objectives) > 1 else []
+    summary = summarise(sweep.runs, with_references(wanted, sweep.runs))
+    text = format_table(summary, fmt, paper=paper_rows(sweep))
+    if len(objectives) < 2:
+        return text
+    front = pareto_front(summary, objectives)
+    if fmt == "csv":  # a column, so the front can be filtered on
+        table = pd.read_csv(io.StringIO(text))
+        table.insert(1, "pareto", [row in front for row in summary.index])
+        return table.to_csv(index=False)
+    on = ", ".join(f"{m} ({mode})" for m, mode in objectives)
+    note = f"Pareto front on {on}: {'; '.join(front) or 'none'} (no other row is at least as good on every one)."
+    if fmt == "latex":
+        return f"{text}\n% {note}"
+    return f"{text}\n\n" + (f"<p>{html.escape(note)}</p>" if fmt == "html" else note)
+
+
+def search_objectives(sweep: SweepRuns) -> list[tuple[str, str]]:
+    """A search sweep's objectives as logged: [(metric, min|max)], [] for a grid."""
+    search = sweep.spec.get("search") or {}
+    if not search:
+        return []
+    metrics, modes = search.get("metric"), search.get("mode")
+    metrics = metrics if isinstance(metrics, list) else [metrics]
+    modes = modes if isinstance(modes, list) else [modes] * len(metrics)
+    return list(zip(metrics, modes))
 
 
 def print_table(client, parent_id: str, spec, fmt: str = "md") -> str:

@@ -15,6 +15,7 @@ from zoo.config import load_config
 from zoo.faults import fault
 from zoo.metrics import higher_is_better
 from zoo.metrics.keys import metric_key
+from zoo.sweep.names import trial_params
 from zoo.sweep.spec import trial_count, trial_overrides
 from zoo.tracking import (
     CHECKPOINT_ARTIFACT,
@@ -81,9 +82,11 @@ class MlflowSweepCallback(Callback):
             self.logged[run_id] = reopen_run(self.client, run_id)
         else:
             cfg = load_config(trial_overrides(trial.config))
-            run_id = create_run(self.client, self.experiment_id, cfg, self.name_of(trial.config), {
+            name = self.name_of(trial.config)
+            point = {f"{Tag.GRID}.{k}": v for k, v in trial_params(name).items() if k != "seed" and "trial" in trial.config}
+            run_id = create_run(self.client, self.experiment_id, cfg, name, {
                 Tag.PARENT: self.parent_id, Tag.SWEEP: self.spec.name, Tag.TRIAL_ID: trial.trial_id,
-                Tag.CONFIG_HASH: run_key(cfg), "seed": str(cfg.seed), Tag.ROLE: "trial"})
+                Tag.CONFIG_HASH: run_key(cfg), "seed": str(cfg.seed), Tag.ROLE: "trial", **point})
             self.logged[run_id] = set()
         self.runs[trial.trial_id] = run_id
         return run_id
@@ -162,11 +165,11 @@ class MlflowSweepCallback(Callback):
             self.client.log_artifacts(run_id, trial.checkpoint.to_directory(tmp), CHECKPOINT_ARTIFACT)
 
     def _track_best(self, trial, result):
-        metric = self.spec.search.metric if self.spec.search else (self.spec.report.metrics or [None])[0]
+        metric = self._best_metric()
         if metric is None or metric not in result:
             return
         value = float(result[metric])
-        maximise = (self.spec.search.mode == "max") if self.spec.search else higher_is_better(metric)
+        maximise = (self.spec.search.objectives[0][1] == "max") if self.spec.search else higher_is_better(metric)
         if self.best is None or (value > self.best[0] if maximise else value < self.best[0]):
             self.best = (value, self.name_of(trial.config))
             self._tag_best(trial, metric, value)
@@ -197,7 +200,10 @@ class MlflowSweepCallback(Callback):
             print(f"[sweep] {done}/{total} done, {running} running, {failed} failed{best} | ETA {eta}", flush=True)
 
     def _best_metric(self):
-        return self.spec.search.metric if self.spec.search else self.spec.report.metrics[0]
+        """A search's (first) objective, else the table's first metric."""
+        if self.spec.search:
+            return self.spec.search.objectives[0][0]
+        return (self.spec.report.metrics or [None])[0]
 
 
 def _error_text(trial) -> str:

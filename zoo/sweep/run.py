@@ -26,7 +26,8 @@ def dry_run(spec: SweepSpec, configs: list, concurrency: int) -> int:
 
     space, tune_config = tune_objects(spec, concurrency, [], 1.0, "cpu")
     if tune_config.search_alg is not None:  # converts the space to Optuna's distributions, as the Tuner will
-        tune_config.search_alg.set_search_properties(spec.search.metric, spec.search.mode, space)
+        searcher = tune_config.search_alg
+        searcher.set_search_properties(searcher.metric, searcher.mode, space)
     rows = []
     named = trials(spec) if spec.search is None else [Trial("(sampled by Optuna)", [], {})]
     for t, cfg in zip(named, configs, strict=True):  # composed once, by load_trials
@@ -42,7 +43,8 @@ def dry_run(spec: SweepSpec, configs: list, concurrency: int) -> int:
         print(f"  {name:<32} {idm:<10} {fdm:<8} {proc:<10} {params / 1e6:>8.2f}M")
     searcher, scheduler = tune_config.search_alg, tune_config.scheduler
     print(f"  tune: {type(getattr(searcher, 'searcher', searcher)).__name__ if searcher else 'grid search'}"
-          + (f" ({spec.search.sampler}, seed {spec.search.seed}) on {spec.search.metric} ({spec.search.mode})"
+          + (f" ({spec.search.sampler}, seed {spec.search.seed}) on "
+             + ", ".join(f"{m} ({mode})" for m, mode in spec.search.objectives)
              if searcher else "")
           + (f", ASHA on {scheduler.metric} (grace {spec.search.scheduler.grace_period}, max_t {scheduler._max_t})"
              if scheduler else "") + f", {concurrency} at once")

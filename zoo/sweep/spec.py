@@ -57,10 +57,18 @@ class Scheduler:
 
 @dataclasses.dataclass
 class Search:
-    """An Optuna sampler (TPE by default) over `space`; `num_samples` trials."""
+    """An Optuna sampler (TPE by default) over `space`; `num_samples` trials. Several objectives: `metric` and
+    `mode` as lists of one length (e.g. [val/rec_loss, val/probe_r2], [min, max]); Optuna then searches the Pareto
+    front, and the table marks its points."""
 
-    metric: str = "probe/mse"
-    mode: str = "min"
+    metric: Any = "probe/mse"  # one key, or a list of keys
+    mode: Any = "min"  # min | max, or one per metric
+
+    @property
+    def objectives(self) -> list[tuple[str, str]]:
+        metrics = list(self.metric) if isinstance(self.metric, (list, tuple, ListConfig)) else [self.metric]
+        modes = list(self.mode) if isinstance(self.mode, (list, tuple, ListConfig)) else [self.mode] * len(metrics)
+        return list(zip(metrics, modes)) if len(metrics) == len(modes) else []
     num_samples: int = 8
     space: dict[str, Param] = dataclasses.field(default_factory=dict)
     scheduler: Scheduler | None = None
@@ -277,8 +285,15 @@ def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
             _check_param(key, p)
             if key.startswith("loss.lambda") and p.type != "choice" and p.low < 0:
                 raise ConfigError(f"sweep.search.space.{key}.low={p.low} is negative: loss weights must be >= 0")
-        if spec.search.mode not in ("min", "max"):
-            raise ConfigError(f"sweep.search.mode='{spec.search.mode}': use min or max")
+        if len(spec.search.objectives) > 1 and search_seeds(spec):
+            raise ConfigError("sweep.search with several metrics cannot repeat points over seeds (Tune's Repeater "
+                              "averages one metric): drop grid.seed, or search one metric")
+        if not spec.search.objectives:
+            raise ConfigError(f"sweep.search: metric {spec.search.metric} and mode {spec.search.mode} differ in "
+                              "length: give one mode per metric")
+        for _, mode in spec.search.objectives:
+            if mode not in ("min", "max"):
+                raise ConfigError(f"sweep.search.mode='{mode}': use min or max")
     if spec.max_concurrent < 1:
         raise ConfigError("sweep.max_concurrent must be >= 1")
     if spec.max_failures < 0:
@@ -381,10 +396,11 @@ def _check_search(s: Search, cfg) -> None:
 
     families = list(cfg.eval.metrics)
     validation = [f"val/{k}" for k in VAL_KEYS] + [VAL_PROBE]
-    if not (produces(families, s.metric) or s.metric in validation):
-        raise ConfigError(f"sweep.search.metric='{s.metric}': no trial reports it (their eval.metrics: "
-                          f"{', '.join(families) or 'none'}); add the family that logs it to eval.metrics in "
-                          "base.overrides (`zoo list metrics`), or search on a val/ loss")
+    for metric, _ in s.objectives:
+        if not (produces(families, metric) or metric in validation):
+            raise ConfigError(f"sweep.search.metric='{metric}': no trial reports it (their eval.metrics: "
+                              f"{', '.join(families) or 'none'}); add the family that logs it to eval.metrics in "
+                              "base.overrides (`zoo list metrics`), or search on a val/ loss")
     if s.scheduler is None:
         return
     sc = s.scheduler

@@ -92,7 +92,7 @@ def _tune_config(spec: SweepSpec, concurrency: int):
         """Our search metrics (probe, util) come with a trial's final result; intermediate ones carry losses."""
 
         def on_trial_result(self, trial_id, result):
-            if self.metric in result:
+            if all(m in result for m in ([self.metric] if isinstance(self.metric, str) else self.metric)):
                 super().on_trial_result(trial_id, result)
 
     s = spec.search
@@ -103,7 +103,10 @@ def _tune_config(spec: SweepSpec, concurrency: int):
         scheduler = ASHAScheduler(metric=s.scheduler.metric, mode=s.scheduler.mode, time_attr="zoo_step",
                                   max_t=trial_steps(spec), grace_period=s.scheduler.grace_period,
                                   reduction_factor=s.scheduler.reduction_factor)
-    searcher = FinalMetricOptuna(metric=s.metric, mode=s.mode, sampler=_sampler(s.sampler, s.seed))
+    metrics, modes = (list(x) for x in zip(*s.objectives))
+    if len(metrics) == 1:
+        metrics, modes = metrics[0], modes[0]
+    searcher = FinalMetricOptuna(metric=metrics, mode=modes, sampler=_sampler(s.sampler, s.seed))
     seeds = search_seeds(spec)
     if seeds:  # each point once per seed, in a row; Optuna is told the mean over the seeds
         from ray.tune.search import Repeater
