@@ -89,3 +89,17 @@ def test_sweep_report_has_every_row_and_target():
     assert "of which 4.0 s come before" in text and "= 0.5 s per trial, 0.8% of a 60-second trial" in text
     assert "spread over the 4 trials 2.5%" in text
     assert "scaling 1 -> 2 concurrent trials: 1.76x" in text and "cached vs re-encoding = 10.0x" in text
+
+
+def test_tiny_flops_bench_has_both_steps_and_op_shares():
+    from zoo.bench import flops
+
+    m = flops.measure("tiny", rounds=1, top=4)
+    pretrain, trial = m["steps"]["pretrain"], m["steps"]["fdm trial"]
+    assert m["peak"] > 0 and pretrain["seconds"] > 0 and trial["seconds"] > 0
+    # the FDM trial trains the FDM alone, on L_grid: no decoder, no extra IDM passes, no gradients into frozen parts
+    assert 0 < trial["flops"] < pretrain["flops"]
+    for step in (pretrain, trial):
+        assert len(step["ops"]) == 4 and all(0 <= t <= 1 and 0 <= f <= 1 for _, t, f in step["ops"])
+    text = flops.report(m)
+    assert "of the matmul limit" in text and text.count("| pretrain |") == 1 and text.count("| fdm trial |") == 1

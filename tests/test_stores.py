@@ -166,3 +166,29 @@ def test_the_pretrain_prints_its_progress(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "[sweep] pretrain: step 10/40, loss 0.1000 | ETA ?" in out
     assert "[sweep] pretrain: step 30/40" in out and "min" in out.split("step 30/40")[1].splitlines()[0]
+
+
+@pytest.mark.slow
+def test_a_rerun_on_one_machine_gives_the_same_numbers(tmp_path, monkeypatch):
+    """The same sweep run twice on fresh stores (so the pretrain and every trial train again): every metric of
+    every run is equal, bit for bit. Batches and dropout are functions of (seed, step), the workers' thread counts
+    are fixed by the sweep's resources, and the pretrain's by the node's cores. System metrics and timings aside."""
+    monkeypatch.setenv("ZOO_HOME", str(tmp_path / "home"))
+    sweep = tmp_path / "t_rerun.yaml"
+    sweep.write_text(yaml.safe_dump({
+        "name": "t_rerun", "base": {"preset": "act_lam", "scale": "tiny", "overrides": ["eval.metrics=[util,probe]",
+                                                                                          *FEW]},
+        "pretrain": {"overrides": ["eval.metrics=[probe]", *FEW], "freeze": ["adapter", "idm"]},
+        "grid": {"fdm": ["add", "at"], "seed": [0, 1]}}))
+
+    def numbers(uri):
+        _, by_role, trials = _runs(uri)
+        return {r.info.run_name: {k: v for k, v in r.data.metrics.items() if not k.startswith("system/")}
+                for r in [by_role["pretrain"], *trials]}
+
+    runs = []
+    for store in ("first", "second"):
+        uri = f"sqlite:///{tmp_path / store / 'mlflow.db'}"
+        assert run(str(sweep), tracking_uri=uri) == 0
+        runs.append(numbers(uri))
+    assert len(runs[0]) == 5 and runs[0] == runs[1]

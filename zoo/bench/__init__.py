@@ -1,4 +1,4 @@
-"""`zoo bench efficiency|sweep|eval`: measured side by side in one run, written into BENCHMARKS.md."""
+"""`zoo bench efficiency|sweep|eval|flops`: measured side by side in one run, written into BENCHMARKS.md."""
 from __future__ import annotations
 
 import argparse
@@ -32,7 +32,11 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--windows", type=int, default=200, help="test windows per model (default 200)")
     ev.add_argument("--rounds", type=int, default=3, help="timed rounds, interleaved (default 3)")
     ev.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    for p in (eff, sw, ev):
+    fl = sub.add_parser("flops", help="a training step's achieved FLOP/s against this machine's matmul FLOP/s")
+    fl.add_argument("--scale", default="cpu", choices=["paper", "cpu", "tiny"])
+    fl.add_argument("--rounds", type=int, default=5, help="timed steps per kind (default 5)")
+    fl.add_argument("--threads", type=int, default=1, help="torch threads (default 1: a sweep trial's)")
+    for p in (eff, sw, ev, fl):
         p.add_argument("--out", type=Path, default=None, help="the Markdown file to update (default: BENCHMARKS.md in the project folder)")
         p.add_argument("--no-write", action="store_true", help="print only")
     return parser
@@ -70,6 +74,16 @@ def main(argv: list[str]) -> int:
             rows = evaluation.measure(args.scale, args.fdms, args.windows, args.rounds)
             body = evaluation.report(rows, args.scale, args.rounds)
             section = f"Evaluation: incremental, shared rollouts (issue 26), scale={args.scale}"
+        elif args.bench == "flops":
+            import torch
+
+            from zoo.bench import flops
+
+            if args.rounds < 1 or args.threads < 1:
+                raise ConfigError("bench flops: --rounds and --threads must be >= 1")
+            torch.set_num_threads(args.threads)
+            body = flops.report(flops.measure(args.scale, args.rounds))
+            section = f"Training FLOP/s against the matmul limit, scale={args.scale}, {args.threads} thread(s)"
         else:
             from zoo.bench import sweep
 

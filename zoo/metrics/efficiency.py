@@ -173,8 +173,10 @@ class TrainStep:
     def forward_backward(self, f) -> None:
         from components.losses import lam_loss
 
+        c = self.loss_cfg  # as the training loop: no extra IDM pass or decoder for a loss term weighted 0
         with self.autocast:
-            loss, _ = lam_loss(self.forward(f), self.loss_cfg)
+            out = self.forward(f, consistency=c.lambda_a > 0, symmetry=c.lambda_s > 0, reconstruct=c.lambda_r > 0)
+            loss, _ = lam_loss(out, c)
         if loss.requires_grad:
             loss.backward()
 
