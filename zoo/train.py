@@ -58,6 +58,12 @@ def run_key(cfg: DictConfig) -> str:
     return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
+def _terminal(stream) -> bool:
+    """Whether a stream is a terminal; Tune's per-trial log files wrap stdout/stderr in objects without isatty."""
+    isatty = getattr(stream, "isatty", None)
+    return bool(isatty and isatty())
+
+
 def pick_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -193,7 +199,7 @@ def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(t.bf16) and device.type == "cuda")
     forward = torch.compile(lam) if t.compile else lam  # shares lam's weights; checkpoints still save lam
     bar = tqdm(total=t.steps, initial=step, disable=not progress, dynamic_ncols=True, file=sys.stderr, desc="train",
-               mininterval=0.5 if sys.stderr.isatty() else 30)  # a log file gets a line every 30 s
+               mininterval=0.5 if _terminal(sys.stderr) else 30)  # a log file gets a line every 30 s
     lam.train()
     try:
         while step < t.steps:
