@@ -4,10 +4,10 @@ description: PlainLAM, PlainLAM w/o STT, Baseline, Baseline w/ AQ-IDM, Baseline 
 base:
   scale: cpu
   data: shapes
-  # Tab. 8 is a probe table. 400 steps: 82 minutes for 18 trials on 2 cores (measured 2026-12-17, beside the test
-  # suite). With the cpu recipe's per-frame L2 the DeepConv rows learn on 6 of 12 seeds at 400 steps, so the
-  # verdicts say "not tested" for them (docs/learning.md); 600+ steps is the next measurement
-  overrides: ["eval.metrics=[probe]", train.steps=400, train.val_every=200, train.ckpt_every=200]
+  # Tab. 8 is a probe table. The cpu scale's 1000 steps: the DeepConv rows learn on 6 of 12 seeds at 400 steps and
+  # the Baseline on 4 of 4 at 1000 (docs/learning.md). About 3.5 hours for 18 trials on 2 cores (400 steps took 82
+  # minutes); RESULTS.md still holds the 400-step run
+  overrides: ["eval.metrics=[probe]"]
 grid:
   variant:
     - {name: plain_lam, preset: plain_lam}
@@ -38,4 +38,4 @@ report:
     - act_lam_no_var < baseline_aq, baseline_at on probe/mse  # ACT-LAM w/o L_var 0.033 < 0.035, 0.050 (bold)
   note: >-
     The paper trains each row 50k steps on real video and probes on Block Pushing; here each row trains the cpu
-    scale's widths for 400 steps on the built-in shapes world and is probed on its held-out episodes.
+    scale's widths for 1000 steps on the built-in shapes world and is probed on its held-out episodes.

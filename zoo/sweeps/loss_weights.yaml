@@ -19,6 +19,6 @@ search:
     loss.lambda_a: {type: loguniform, low: 0.005, high: 0.5}
     loss.lambda_v: {type: loguniform, low: 0.001, high: 0.1}
     loss.lambda_s: {type: loguniform, low: 0.0001, high: 0.01}
-  scheduler: {type: asha, metric: val/probe_r2, mode: max, grace_period: 200, reduction_factor: 2}   # rungs at 200 and 400 of 600 steps
+  scheduler: {type: asha, metric: val/probe_r2, mode: max, grace_period: 200, reduction_factor: 2}   # rungs at 200, 400 and 800 of the cpu scale's 1000 steps
 report:
   metrics: [val/probe_r2, probe/mse, val/rec_loss]
