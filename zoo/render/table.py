@@ -140,9 +140,9 @@ def claims_table(sweep: SweepRuns, fmt: str = "md") -> str:
 
 
 def table_metrics(sweep: SweepRuns, metrics: list[str] | None = None) -> list[str]:
-    """--metrics, else the sweep's report.metrics, else every evaluation metric its trials logged."""
+    """--metrics, else the sweep's report.metrics, else every metric its trials logged but training and system use."""
     return list(metrics or sweep.report.get("metrics") or
-                sorted(c for c in sweep.runs.columns if "/" in c and not c.startswith("train/")))
+                sorted(c for c in sweep.runs.columns if "/" in c and not c.startswith(("train/", "system/"))))
 
 
 def title(sweep: SweepRuns) -> str:
