@@ -39,6 +39,7 @@ def _check_saved_view(client, parent, children):
 
     experiment = client.get_experiment(parent.info.experiment_id)
     state = json.loads(experiment.tags[f"mlflow.sharedViewState.{parent.data.tags['zoo.sweep']}"])
+    assert "tags.`zoo.role` = 'trial'" in state["searchFilter"]  # no parent or pretrain run among the groups
     kinds = {"params": lambda r: r.data.params, "tags": lambda r: r.data.tags, "metrics": lambda r: r.data.metrics}
     for column in state["selectedColumns"]:
         kind, _, key = column.partition(".")

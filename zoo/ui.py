@@ -39,7 +39,8 @@ def view_state(sweep: str, names: list[str], metrics: list[str], searched: list[
     columns += [f"tags.`{TAGGED.get(k, f'{Tag.GRID}.{k}')}`" for k in keys]
     columns += [f"params.`{k}`" for k in searched] + ["tags.`seed`"]
     columns += [f"metrics.`{metric_key(m)}`" for m in dict.fromkeys([*metrics, "val/rec_loss"])]
-    state = {"searchFilter": tag_filter({Tag.SWEEP: sweep}), "orderByKey": "attributes.start_time",
+    # the trials only: the parent and the pretrain run (which carries fdm=at too) stay out of the groups
+    state = {"searchFilter": tag_filter({Tag.SWEEP: sweep, Tag.ROLE: "trial"}), "orderByKey": "attributes.start_time",
              "orderByAsc": True, "selectedColumns": columns}
     if grouped:
         state["groupBy"] = {"aggregateFunction": "average", "groupByKeys": [
