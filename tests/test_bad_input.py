@@ -87,8 +87,10 @@ CASES = [
     ("sweep override typo", ["sweep", S, "base.scal=tiny"], sweep_file(), "base.scal"),
     ("sweep resume nothing", ["sweep", S, "--resume"], sweep_file(), "has no earlier run"),
     # zoo sweep: search
-    ("search and grid", ["sweep", S], sweep_file(search={"space": {"seed": {"type": "choice", "values": [0]}}}),
-     "cannot be combined"),
+    ("search and grid", ["sweep", S], sweep_file(grid={"fdm": ["at"]}, search={
+        "space": {"loss.lambda_g": {"type": "uniform", "low": 0.1, "high": 0.2}}}), "combine only on a seed axis"),
+    ("seed searched and repeated", ["sweep", S], sweep_file(search={
+        "space": {"seed": {"type": "choice", "values": [0]}}}), "seed is both a grid axis"),
     ("search num_samples", ["sweep", S], sweep_file(grid=None, search={
         "metric": "val/rec_loss", "num_samples": 0, "space": {"seed": {"type": "choice", "values": [0]}}}),
      "num_samples=0"),

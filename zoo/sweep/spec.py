@@ -285,6 +285,9 @@ def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
             _check_param(key, p)
             if key.startswith("loss.lambda") and p.type != "choice" and p.low < 0:
                 raise ConfigError(f"sweep.search.space.{key}.low={p.low} is negative: loss weights must be >= 0")
+        if search_seeds(spec) and "seed" in spec.search.space:
+            raise ConfigError("sweep: seed is both a grid axis (each point once per seed) and in search.space; keep "
+                              "one of them")
         if len(spec.search.objectives) > 1 and search_seeds(spec):
             raise ConfigError("sweep.search with several metrics cannot repeat points over seeds (Tune's Repeater "
                               "averages one metric): drop grid.seed, or search one metric")
