@@ -1,11 +1,10 @@
 """Golden outputs: `zoo table`, `zoo report` and `zoo results` on a fixed store, byte for byte.
 
 The store holds two made-up sweeps (a utilization table with paper values and claims, rows at chance among them, and
-a mismatch sweep across presets). Run ids, times and figure bytes differ per store, so they are replaced by
-placeholders before the comparison. A deliberate change of output: `ZOO_UPDATE_GOLDEN=1 pytest tests/test_golden.py`
+a mismatch sweep across presets). Run ids, times and figure bytes differ per store and machine, so they are
+replaced by placeholders before the comparison. A deliberate change of output: `ZOO_UPDATE_GOLDEN=1 pytest tests/test_golden.py`
 rewrites the files in tests/golden/, and the diff goes in the commit.
 """
-import hashlib
 import os
 import re
 from pathlib import Path
@@ -51,8 +50,8 @@ def store(tmp_path_factory, log_sweep):
 
 
 def _normalised(text: str) -> str:
-    text = re.sub(r"data:image/png;base64,[A-Za-z0-9+/=]+",
-                  lambda m: f"data:image/png;sha256,{hashlib.sha256(m.group().encode()).hexdigest()[:12]}", text)
+    # a figure's bytes follow the machine's fonts and freetype: the page's structure is what is compared
+    text = re.sub(r"data:image/png;base64,[A-Za-z0-9+/=]+", "data:image/png;base64,PNG", text)
     text = re.sub(r"\b[0-9a-f]{32}\b", "RUN_ID", text)
     text = re.sub(r"\d{4}-\d{2}-\d{2}[ T]\d{2}:\d{2}(:\d{2})?( UTC)?", "DATE", text)
     return re.sub(r"sqlite:///\S+?mlflow\.db", "STORE", text)
