@@ -13,12 +13,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from registry import ConfigError
+from registry import ConfigError, typed_config
 from zoo.analysis.claims import TEST, Verdict, judge_report, row_names
 from zoo.analysis.summary import best_rows, pareto_front, summarise
 from zoo.metrics import FACTS, higher_is_better, is_reference, references
 from zoo.metrics.keys import metric_key
 from zoo.sweep.names import trial_params
+from zoo.sweep.spec import Search
 from zoo.sweep.stored import SweepRuns, child_runs, open_sweep
 
 FORMATS = {"md": ".md", "latex": ".tex", "csv": ".csv", "html": ".html"}
@@ -174,13 +175,8 @@ def sweep_table(sweep: SweepRuns, fmt: str = "md", metrics: list[str] | None = N
 
 def search_objectives(sweep: SweepRuns) -> list[tuple[str, str]]:
     """A search sweep's objectives as logged: [(metric, min|max)], [] for a grid."""
-    search = sweep.spec.get("search") or {}
-    if not search:
-        return []
-    metrics, modes = search.get("metric"), search.get("mode")
-    metrics = metrics if isinstance(metrics, list) else [metrics]
-    modes = modes if isinstance(modes, list) else [modes] * len(metrics)
-    return list(zip(metrics, modes))
+    search = sweep.spec.get("search")
+    return typed_config(Search, search, "sweep.search").objectives if search else []
 
 
 def print_table(client, parent_id: str, spec, fmt: str = "md") -> str:

@@ -255,8 +255,14 @@ def trials(spec: SweepSpec) -> list[Trial]:
 def trial_overrides(config: dict) -> list[str]:
     """A Tune trial config's overrides: the grid point's, or the base plus Optuna's sampled values."""
     overrides = config["trial"]["overrides"] if "trial" in config else config["overrides"]
-    seed = [f"seed={config['seeds'][config[TRIAL_INDEX]]}"] if config.get("seeds") else []  # a point's repeat
-    return list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()] + seed
+    seed = repeat_seed(config)
+    return list(overrides) + [f"{k}={v}" for k, v in config.get("search", {}).items()] + (
+        [f"seed={seed}"] if seed is not None else [])
+
+
+def repeat_seed(config: dict):
+    """The seed of a search trial that repeats its sampled point once per seed; None otherwise."""
+    return config["seeds"][config[TRIAL_INDEX]] if config.get("seeds") else None
 
 
 def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:

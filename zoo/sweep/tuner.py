@@ -5,7 +5,7 @@ from __future__ import annotations
 from registry import ConfigError
 from zoo import state_root
 from zoo.sweep.names import search_name
-from zoo.sweep.spec import TRIAL_INDEX, SweepSpec, base_overrides, search_seeds, trial_count, trial_steps, trials
+from zoo.sweep.spec import SweepSpec, base_overrides, repeat_seed, search_seeds, trial_count, trial_steps, trials
 
 
 def trial_resources(spec: SweepSpec, max_concurrent: int) -> tuple[dict, str]:
@@ -67,8 +67,8 @@ def _sampler(name: str, seed: int):
 def trial_name(config: dict) -> str:
     if "trial" in config:
         return config["trial"]["name"]
-    seed = f" seed={config['seeds'][config[TRIAL_INDEX]]}" if config.get("seeds") else ""
-    return search_name(config.get("search", {})) + seed
+    seed = repeat_seed(config)
+    return search_name(config.get("search", {})) + ("" if seed is None else f" seed={seed}")
 
 
 def tune_objects(spec: SweepSpec, concurrency: int, extra: list[str], threads: float, device: str):
