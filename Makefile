@@ -1,8 +1,11 @@
 # Quickstart: `make run` (the main job: the utilization sweep on the built-in world), `make test` (the whole suite).
 PYTHON ?= python3
 VENV ?= .venv
-# The CPU build of torch; a CUDA user sets e.g. TORCH_SPEC="torch==2.13.0 --index-url <their CUDA index>".
-TORCH_SPEC ?= torch==2.13.0
+# The CPU build of torch, from PyTorch's CPU index (PyPI's torch is the CUDA build); a pip with a local wheel folder
+# takes it from there, and --retries 0 keeps a machine that cannot reach the index from waiting on it. A CUDA user
+# sets e.g. TORCH_INDEX=https://download.pytorch.org/whl/cu128 (tests/test_install.py checks the CPU path).
+TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
+TORCH_SPEC ?= torch==2.13.0 --index-url $(TORCH_INDEX) --retries 0
 BIN := $(VENV)/bin
 
 .PHONY: setup run test test-fast lint lock
@@ -25,8 +28,10 @@ lock:
 	printf 'torch==2.13.0\n' > $(VENV)/torch-pin.txt
 	$(BIN)/uv pip compile pyproject.toml --extra test --python-version 3.11 --python-platform x86_64-unknown-linux-gnu \
 		-c $(VENV)/torch-pin.txt $(if $(WHEELS),--find-links $(WHEELS)) --annotation-style line --no-header -o requirements.lock
-	sed -i -e 's/^torch==2.13.0+cpu /torch==2.13.0     /' -e '1i # The versions CI tests, as `make setup` constraints; `make lock` regenerates it from pyproject.toml.' \
-		requirements.lock   # torch: any build of 2.13.0 (CPU or CUDA)
+	# torch: any build of 2.13.0; the CUDA build's own packages are pinned by its wheel, not here (a CPU lock)
+	sed -i -e 's/^torch==2.13.0+cpu /torch==2.13.0     /' -e '/^\(nvidia-\|triton=\|cuda-\)/d' \
+		-e '1i # The versions CI tests, as `make setup` constraints; `make lock` regenerates it from pyproject.toml.' \
+		requirements.lock
 
 run: setup
 	$(BIN)/zoo sweep fdm_conditioning

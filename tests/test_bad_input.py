@@ -49,6 +49,7 @@ CASES = [
     ("ckpt every zero", TRAIN + ["train.ckpt_every=0"], None, "train.ckpt_every=0"),
     ("grad clip negative", TRAIN + ["train.grad_clip=-1"], None, "train.grad_clip=-1"),
     ("betas", TRAIN + ["train.betas=[1,2]"], None, "train.betas"),
+    ("schedule", TRAIN + ["train.schedule=linear"], None, "train.schedule=linear: one of constant, cosine"),
     ("seed text", TRAIN + ["seed=abc"], None, "seed='abc'"),
     ("seed float", TRAIN + ["seed=1.5"], None, "seed=1.5"),
     ("device", TRAIN + ["device=tpu"], None, "device='tpu'"),

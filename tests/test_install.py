@@ -1,5 +1,8 @@
-"""The package as a library: its state folder, the sweep lookup, and a wheel installed outside the checkout."""
+"""The package as a library: its state folder, the sweep lookup, a wheel installed outside the checkout, and
+`make setup` where pip has no local wheels."""
+import json
 import os
+import re
 import subprocess
 import sys
 import sysconfig
@@ -119,3 +122,45 @@ class MyIDM(nn.Module):
     def forward(self, s_prev, s_next):
         return self.net((s_next - s_prev).mean(dim=2))
 """
+
+
+def _simple_index(wheels: Path, root: Path) -> Path:
+    """A PEP 503 index of a folder of wheels: PyTorch's CPU index, played locally."""
+    for wheel in wheels.glob("*.whl"):
+        project = re.sub(r"[-_.]+", "-", wheel.name.split("-")[0]).lower()
+        (root / project).mkdir(parents=True, exist_ok=True)
+        (root / project / "index.html").write_text(f'<a href="{wheel.as_uri()}">{wheel.name}</a>\n')
+    return root
+
+
+@pytest.mark.slow
+def test_make_setup_on_a_pip_without_local_wheels_installs_the_cpu_build_of_torch(tmp_path):
+    """`make setup` as on a machine whose pip knows only PyPI and PyTorch's CPU index: torch is the +cpu build and
+    no CUDA package comes in (PyPI's torch would bring ~15 nvidia-* packages). The CPU index is played by a local
+    one holding the CPU wheel this machine's pip finds; everything else comes from PyPI."""
+    wheels = tmp_path / "wheels"
+    got = subprocess.run([sys.executable, "-m", "pip", "download", "-q", "-d", str(wheels), "torch==2.13.0"],
+                         check=False, capture_output=True, text=True, timeout=600)
+    if got.returncode != 0 or not list(wheels.glob("torch-2.13.0+cpu-*.whl")):
+        pytest.skip("this machine's pip has no CPU wheel of torch 2.13.0 to play PyTorch's CPU index with")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PIP_") and k not in ("ZOO_HOME", "PYTHONPATH")}
+    env["PIP_CONFIG_FILE"] = os.devnull  # no local wheel folder, mirror or constraint: PyPI only
+    if subprocess.run([sys.executable, "-m", "pip", "download", "-q", "--no-deps", "-d", str(tmp_path / "probe"),
+                       "six"], check=False, env=env, capture_output=True, timeout=120).returncode != 0:
+        pytest.skip("PyPI is not reachable from here: this test installs from it")
+    index = _simple_index(wheels, tmp_path / "simple")
+    env_dir = tmp_path / "venv"
+    out = subprocess.run(["make", "-C", str(REPO), "setup", f"VENV={env_dir}", f"TORCH_INDEX={index.as_uri()}"],
+                         check=False, env=env, capture_output=True, text=True, timeout=1200)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
+    python = str(env_dir / "bin" / "python")
+    version = subprocess.run([python, "-c", "import torch; print(torch.__version__)"], capture_output=True, text=True,
+                             check=True).stdout.strip()
+    assert version == "2.13.0+cpu"
+    listed = subprocess.run([python, "-m", "pip", "list", "--format", "json"], capture_output=True, text=True,
+                            check=True, env=env).stdout
+    cuda = [p["name"] for p in json.loads(listed) if p["name"].lower().startswith(("nvidia", "triton", "cuda"))]
+    assert not cuda, f"CUDA packages installed: {cuda}"
+    assert subprocess.run([python, "-m", "pip", "check"], check=False, env=env, capture_output=True).returncode == 0
+    assert "lam-zoo" in subprocess.run([str(env_dir / "bin" / "zoo"), "--version"], capture_output=True, text=True,
+                                       check=True).stdout

@@ -54,6 +54,35 @@ def test_resume_gives_the_same_weights_as_an_uninterrupted_run(tiny, tmp_path):
         torch.testing.assert_close(a[key], b[key], rtol=0, atol=0, msg=key)
 
 
+@pytest.mark.parametrize("schedule", ["constant", "cosine"])
+def test_a_run_killed_mid_schedule_resumes_to_the_same_weights(tiny, tmp_path, schedule):
+    import shutil
+
+    args = ("train.steps=12", "train.ckpt_every=4", f"train.schedule={schedule}", "eval.metrics=[]")
+    train(tiny(*args, f"train.run_dir={tmp_path / 'a'}"), progress=False)
+    shutil.copytree(tmp_path / "a", tmp_path / "b")
+    shutil.rmtree(tmp_path / "b" / "step-0000012")  # as if killed after step 8 of 12
+    (tmp_path / "b" / "latest").write_text("step-0000008")
+    assert train(tiny(*args, f"train.run_dir={tmp_path / 'b'}"), resume=True, progress=False).step == 12
+    a, b = _weights(tmp_path / "a"), _weights(tmp_path / "b")
+    for key in a:
+        torch.testing.assert_close(a[key], b[key], rtol=0, atol=0, msg=key)
+
+
+def test_the_cosine_schedule_decays_from_lr_to_zero_over_the_run():
+    from zoo.config import TrainConfig
+    from zoo.train import learning_rate
+
+    t = TrainConfig(steps=100, batch_size=1, lr=1e-3, betas=[0.9, 0.999], weight_decay=0, grad_clip=1,
+                    schedule="cosine", val_every=1, val_windows=1, ckpt_every=1, bf16=False, compile=False,
+                    threads=1, run_dir=None, init_from=None, init_parts=[], freeze=[])
+    lrs = [learning_rate(t, step) for step in range(101)]
+    assert lrs[0] == 1e-3 and lrs[50] == pytest.approx(5e-4) and lrs[100] == pytest.approx(0, abs=1e-12)
+    assert all(a > b for a, b in zip(lrs, lrs[1:]))
+    t.schedule = "constant"
+    assert {learning_rate(t, step) for step in range(101)} == {1e-3}
+
+
 def test_nan_loss_fails_the_run_and_keeps_the_checkpoint(tiny, tmp_path, monkeypatch):
     import zoo.train as zt
 

@@ -110,6 +110,9 @@ def load_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = 
     return cfg
 
 
+SCHEDULES = ("constant", "cosine")  # the learning rate over train.steps
+
+
 @dataclasses.dataclass
 class TrainConfig:
     """The `train` node, typed: a wrong type or range fails at config time, naming the key. Its defaults are in
@@ -121,6 +124,7 @@ class TrainConfig:
     betas: list[float]
     weight_decay: float
     grad_clip: float
+    schedule: str
     val_every: int
     val_windows: int
     ckpt_every: int
@@ -143,6 +147,8 @@ class TrainConfig:
             raise ValueError(f"train.weight_decay={self.weight_decay}: must be a finite number >= 0")
         if len(self.betas) != 2 or not all(0 <= b < 1 for b in self.betas):
             raise ValueError(f"train.betas={self.betas}: two numbers in [0, 1), e.g. [0.9, 0.999]")
+        if self.schedule not in SCHEDULES:
+            raise ValueError(f"train.schedule={self.schedule}: one of {', '.join(SCHEDULES)}")
         if self.threads < 0:
             raise ValueError(f"train.threads={self.threads}: 0 (a share of the cores) or more")
         for key in ("init_parts", "freeze"):

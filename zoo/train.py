@@ -51,11 +51,21 @@ def run_key(cfg: DictConfig) -> str:
     """Identifies a training run: the config without what may change across a resume (steps, threads, eval,
     tracking)."""
     c = OmegaConf.to_container(cfg, resolve=True)
-    for key in ("steps", "run_dir", "threads"):
+    # A decaying schedule's every step depends on the length, so only a constant one resumes into more steps; a
+    # constant one is also what every run had before train.schedule existed, so their keys (and caches) stay valid.
+    constant = ("steps", "schedule") if c["train"].get("schedule", "constant") == "constant" else ()
+    for key in (*constant, "run_dir", "threads"):
         c["train"].pop(key, None)
     for key in ("eval", "tracking"):
         c.pop(key, None)
     return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def learning_rate(t: TrainConfig, step: int) -> float:
+    """train.lr at a step: constant (the paper's), or cosine from train.lr at step 0 to 0 at train.steps."""
+    if t.schedule == "cosine":
+        return t.lr * 0.5 * (1 + math.cos(math.pi * step / t.steps))
+    return t.lr
 
 
 def _terminal(stream) -> bool:
@@ -221,12 +231,15 @@ def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
             opt.zero_grad(set_to_none=True)
             loss.backward()
             grad_norm = torch.nn.utils.clip_grad_norm_(lam.parameters(), t.grad_clip)
+            for group in opt.param_groups:  # a function of the step, so a resumed run keeps the schedule
+                group["lr"] = learning_rate(t, step)
             opt.step()
             step += 1
             bar.update(1)
             bar.set_postfix(loss=f"{loss_value:.4f}", rec=f"{float(terms['rec_loss'].detach()):.4f}", refresh=False)
             if step % 10 == 0 or step == t.steps:
                 tracker.metrics({"train/loss": loss_value, "train/grad_norm": float(grad_norm),
+                                 "train/lr": opt.param_groups[0]["lr"],
                                  **{f"train/{k}": float(v.detach()) for k, v in terms.items()},
                                  **system.sample()}, step)
             if step % t.val_every == 0 or step == t.steps:

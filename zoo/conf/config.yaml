@@ -25,6 +25,7 @@ train:
   betas: [0.9, 0.999]
   weight_decay: 1.0e-5
   grad_clip: 1.0
+  schedule: constant   # the paper's; cosine decays lr to 0 over train.steps (a run then resumes only at the same steps)
   val_every: 200
   val_windows: 256     # validation batches come from this many fixed val windows
   ckpt_every: 200

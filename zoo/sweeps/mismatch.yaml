@@ -7,10 +7,9 @@ base:
   # the strongest nuisance level where the minimal LAM and act_lam learn (gaps +0.90, +0.82) and raw Δf still reads
   # the action (0.65): docs/learning.md. On the hard level (data=shapes_nuisance) nothing learns (Δf 0.08)
   data: shapes_nuisance_mild
-  # 400 steps and 300 test windows (spread over the test episodes): 99 minutes measured for 18 trials on 2 cores
-  # (its first 70 minutes beside a low-priority CI run; alone, the last trials took about 7 minutes a pair)
-  overrides: ["eval.metrics=[probe,util,rollout]", eval.windows=300, train.steps=400, train.val_every=200,
-              train.ckpt_every=200]
+  # The cpu scale's 1000 steps (its DeepConv rows need them) and 300 test windows spread over the test episodes.
+  # The whole grid is about 4 hours on 2 cores; Fig. 1's caption needs only "grid.preset=[plain_lam,act_lam]"
+  overrides: ["eval.metrics=[probe,util,rollout]", eval.windows=300]
 grid:
   # plain_lam (with the STT) is Fig. 1's best reconstructor; plain_lam_no_stt is the same model as baseline.
   preset: [plain_lam, baseline, mformer, baseline_aq, baseline_at, act_lam]
