@@ -9,6 +9,7 @@ import json
 import time
 from pathlib import Path
 
+from mlflow.entities import RunTag
 from ray.tune import Callback
 
 from zoo.config import load_config
@@ -48,6 +49,7 @@ class MlflowSweepCallback(Callback):
         self._client = None
         self.runs: dict[str, str] = {}  # tune trial id -> MLflow run id
         self.logged: dict[str, set] = {}  # run id -> (metric key, step) already in the store
+        self.tagged: dict[str, dict] = {}  # run id -> the trial's tags already in the store
         self.started = time.time()
         self.best: tuple[float, str] | None = None
         self.shown = None
@@ -57,7 +59,7 @@ class MlflowSweepCallback(Callback):
     def setup(self, **info):
         self.started = time.time()  # also on resume, where Tune restores this callback from its pickle
         self.ended_before = None  # trials a resumed sweep found ended: the ETA counts this session's pace only
-        self.runs, self.logged = {}, {}  # a pickle may predate the last points logged: re-read them from the store
+        self.runs, self.logged, self.tagged = {}, {}, {}  # a pickle may predate the last points logged: re-read them from the store
 
     def __getstate__(self):  # Tune pickles its run config; the client is rebuilt on demand
         return {**self.__dict__, "_client": None}
@@ -104,10 +106,14 @@ class MlflowSweepCallback(Callback):
         for i in range(0, len(metrics), 1000):
             self.client.log_batch(run_id, metrics=metrics[i:i + 1000])
             fault("metric_batch")
-        for key, value in result.get("zoo_tags", {}).items():
-            if key == Tag.DATASET:  # the trial's data, as an MLflow dataset input
-                log_dataset(self.client, run_id, **json.loads(value))
-            self.client.set_tag(run_id, key, value)
+        # a report carries every tag the trial set so far: write only the new ones, in one transaction
+        tagged = self.tagged.setdefault(run_id, {})
+        new = {k: str(v) for k, v in result.get("zoo_tags", {}).items() if tagged.get(k) != str(v)}
+        if Tag.DATASET in new:  # the trial's data, as an MLflow dataset input
+            log_dataset(self.client, run_id, **json.loads(new[Tag.DATASET]))
+        if new:
+            self.client.log_batch(run_id, tags=[RunTag(k, v) for k, v in new.items()])
+            tagged.update(new)
         if result.get("zoo_done"):
             self._log_checkpoint(run_id, trial)
             for name, hexed in result.get("zoo_figures", {}).items():
