@@ -7,9 +7,11 @@ base:
   # the strongest nuisance level where the minimal LAM and act_lam learn (gaps +0.90, +0.82) and raw Δf still reads
   # the action (0.65): docs/learning.md. On the hard level (data=shapes_nuisance) nothing learns (Δf 0.08)
   data: shapes_nuisance_mild
-  # The cpu scale's 1000 steps (its DeepConv rows need them) and 300 test windows spread over the test episodes.
-  # The whole grid is about 4 hours on 2 cores; Fig. 1's caption needs only "grid.preset=[plain_lam,act_lam]"
-  overrides: ["eval.metrics=[probe,util,rollout]", eval.windows=300]
+  # 600 steps, not the cpu scale's 1000: plain_lam takes ~5 s a step on one thread (its STT), 85 minutes a trial at
+  # 1000; on this world its validation probe already clears its random IDM's by ~0.3 at step 200 (0.17 and 0.24
+  # against about -0.08, 2026-12-18). 300 test windows spread over the test episodes. Fig. 1's caption needs only
+  # "grid.preset=[plain_lam,act_lam]" (about 100 minutes on 2 cores); the whole grid about 3 hours.
+  overrides: ["eval.metrics=[probe,util,rollout]", eval.windows=300, train.steps=600]
 grid:
   # plain_lam (with the STT) is Fig. 1's best reconstructor; plain_lam_no_stt is the same model as baseline.
   preset: [plain_lam, baseline, mformer, baseline_aq, baseline_at, act_lam]
