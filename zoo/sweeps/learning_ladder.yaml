@@ -1,7 +1,7 @@
 # The learning ladder (docs/learning.md): start from a LAM that must learn, add the paper's parts back one at a time,
 # see which breaks learning, and check the fix. Every rung is probed on held-out episodes with its references
 # (probe/r2_random_idm: the same model with a re-initialised IDM; probe/r2_delta_f: a linear readout of raw Δf).
-#   zoo sweep learning_ladder            # 29 rungs x 2 seeds, ~150 min on 2 cores
+#   zoo sweep learning_ladder            # 30 rungs x 2 seeds, ~155 min on 2 cores
 #   zoo sweep learning_ladder "grid.rung=[minimal,+deepconv_idm]" "grid.seed=[0]"   # some rungs, by name
 name: learning_ladder
 description: From docs/design.md section 3's minimal LAM to act_lam, one factor per rung, on the clean shapes world.
@@ -33,6 +33,7 @@ grid:
     # the other IDMs (issue 24): into the minimal LAM, then the Baseline's parts one at a time around DeepConv
     - &deepconv {<<: *minimal, name: +deepconv_idm, idm: deepconv}
     - {<<: *minimal, name: +mformer_idm, idm: mformer}
+    - {<<: *minimal, name: +mformer_idm+difference, idm: mformer, idm.input: difference}   # CoMo's input
     - {<<: *deepconv, name: +deepconv_idm+adapter_decoder_32, adapter: mlp, decoder: initial_frame_fusion,
        dims.state: 32}
     - {<<: *deepconv, name: +deepconv_idm+dila_fdm, fdm: dila}
