@@ -131,3 +131,19 @@ def test_dry_run_rejects_bad_claims_and_paper_rows(claim, problem, capsys):
     assert zoo(["sweep", "fdm_conditioning", "--dry-run", "base.scale=tiny",
                 "report.paper.values={atfdm: {util/U@1: 1.0}}"]) == 2
     assert "sweep.report.paper.values: unknown row 'atfdm'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command, changed", [
+    ("zoo sweep fdm_conditioning 'grid.fdm=[add,at]'", False),  # a cut grid: the file as it ran
+    ("zoo sweep fdm_conditioning", True),  # the hash logged is not the file's as it is now
+])
+def test_results_names_a_changed_sweep_file_but_not_a_cut_grid(log_sweep, tmp_path, command, changed):
+    from zoo.sweep.spec import load, spec_hash
+
+    uri, parent, _ = log_sweep(f"sqlite:///{tmp_path / 'mlflow.db'}", "fdm_conditioning", TRIALS, REPORT)
+    client = mlflow.MlflowClient(uri)
+    client.set_tag(parent, "zoo.spec_hash", spec_hash(load("fdm_conditioning", ["grid.fdm=[add,at]"])))
+    client.set_tag(parent, "zoo.command", command)
+    out = tmp_path / "RESULTS.md"
+    assert zoo(["results", "fdm_conditioning", "--tracking-uri", uri, "--out", str(out)]) == 0
+    assert ("The sweep file changed after this run" in out.read_text()) is changed

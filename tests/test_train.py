@@ -1,4 +1,6 @@
 """`zoo train`: MLflow logging, resume equivalence, NaN handling."""
+import itertools
+
 import mlflow
 import pytest
 import torch
@@ -78,7 +80,7 @@ def test_the_cosine_schedule_decays_from_lr_to_zero_over_the_run():
                     threads=1, run_dir=None, init_from=None, init_parts=[], freeze=[])
     lrs = [learning_rate(t, step) for step in range(101)]
     assert lrs[0] == 1e-3 and lrs[50] == pytest.approx(5e-4) and lrs[100] == pytest.approx(0, abs=1e-12)
-    assert all(a > b for a, b in zip(lrs, lrs[1:]))
+    assert all(a > b for a, b in itertools.pairwise(lrs))
     t.schedule = "constant"
     assert {learning_rate(t, step) for step in range(101)} == {1e-3}
 

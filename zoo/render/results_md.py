@@ -7,6 +7,7 @@ with no run yet is listed with the command that runs it. A copy is logged to the
 from __future__ import annotations
 
 import dataclasses
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -72,12 +73,23 @@ def run_facts(sweep: SweepRuns, name: str, spec) -> list[str]:
     ]
     if sweep.parent.data.tags.get(Tag.ERROR):
         facts.append(f"Not complete: {sweep.parent.data.tags[Tag.ERROR]}")
-    now = spec_hash(spec)
+    now = spec_hash(_as_run(sweep, spec))
     logged = sweep.parent.data.tags.get(Tag.SPEC_HASH)
     if logged and logged != now:
         facts.append(f"The sweep file changed after this run (spec hash {logged} then, {now} now): the run's own "
                      f"spec is its parent's `sweep.json`; rerun to measure the file as it is")
     return facts
+
+
+def _as_run(sweep: SweepRuns, spec):
+    """The sweep file as it is now with the run's own command-line overrides (a cut grid is not a changed file)."""
+    parts = shlex.split(sweep.parent.data.tags.get(Tag.COMMAND, ""))
+    if len(parts) > 3 and parts[:2] == ["zoo", "sweep"]:
+        try:
+            return load(parts[2], parts[3:])
+        except ConfigError:  # the file moved, or its keys no longer take these overrides: compare the file alone
+            pass
+    return spec
 
 
 def correlations(sweep: SweepRuns) -> str:
