@@ -11,7 +11,8 @@ base:
   scale: cpu
   data: shapes
   # the trials: each FDM learns the frozen states' next step (L_grid alone, loss/state.yaml), scored on 200 test
-  # windows spread over the 80 test episodes (1000 would take 6 min a trial: 15-step rollouts recompute the context)
+  # windows spread over the 80 test episodes (all 1000 add ~1.5 min a trial, ~11 min to the job, for a change in U
+  # below a tenth of its seed spread: BENCHMARKS.md, docs/learning.md)
   overrides: ["eval.metrics=[util,rollout]", eval.windows=200, loss=state, train.steps=200, train.val_every=100,
               train.ckpt_every=100]
 pretrain:   # act_lam trained once with the paper's losses
