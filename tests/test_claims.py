@@ -147,3 +147,23 @@ def test_results_names_a_changed_sweep_file_but_not_a_cut_grid(log_sweep, tmp_pa
     out = tmp_path / "RESULTS.md"
     assert zoo(["results", "fdm_conditioning", "--tracking-uri", uri, "--out", str(out)]) == 0
     assert ("The sweep file changed after this run" in out.read_text()) is changed
+
+
+def test_results_shows_a_part_of_a_sweep_run_under_another_name(log_sweep, tmp_path):
+    """`zoo sweep FILE name=other "grid.fdm=[...]"` measures some rows on their own: RESULTS.md shows them in FILE's
+    section, whether or not the whole file has run, and the summary row points there."""
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    out = tmp_path / "RESULTS.md"
+    _, part, _ = log_sweep(uri, "fdm_long", {k: v for k, v in TRIALS.items() if k.startswith("fdm=at")}, REPORT)
+    client = mlflow.MlflowClient(uri)
+    client.set_tag(part, "zoo.command", "zoo sweep fdm_conditioning name=fdm_long 'grid.fdm=[at]'")
+    assert zoo(["results", "fdm_conditioning", "mismatch", "--tracking-uri", uri, "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "not run in this store yet: `zoo sweep fdm_conditioning`; [parts of it](#fdm_conditioning) were" in text
+    assert "### fdm_conditioning, run as `fdm_long`" in text and f"Run: parent `{part}`" in text
+    assert "| mismatch | not run in this store yet: `zoo sweep mismatch` |" in text  # no part of it ran
+    _, whole, _ = log_sweep(uri, "fdm_conditioning", TRIALS, REPORT)
+    assert zoo(["results", "fdm_conditioning", "--tracking-uri", uri, "--out", str(out)]) == 0
+    text = out.read_text()
+    assert f"Run: parent `{whole}`" in text and "Parts of this sweep run under other names:" in text
+    assert text.index(f"Run: parent `{whole}`") < text.index("### fdm_conditioning, run as `fdm_long`")

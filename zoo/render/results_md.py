@@ -2,7 +2,10 @@
 
 Each section reads the newest run of its sweep: the table with the paper's column, the claims with their verdicts
 (zoo.analysis.claims), the rank correlations of the reconstruction-action mismatch, and what it takes to reproduce it. A sweep
-with no run yet is listed with the command that runs it. A copy is logged to the store as a `zoo.role=results` run.
+with no run yet is listed with the command that runs it. Runs of a sweep's file under another name (`zoo sweep FILE
+name=other ...`: some rows, one factor changed) follow its section with their own tables, newest first, so a part
+of a table measured on its own is shown where the table is. A copy is logged to the store as a `zoo.role=results`
+run.
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ from zoo.analysis.mismatch import REC, RULE, conclusion, mismatch
 from zoo.metrics import FACTS
 from zoo.render.table import format_claims, sweep_table
 from zoo.sweep.spec import load, spec_hash, sweep_names
-from zoo.sweep.stored import SweepRuns, open_sweep
+from zoo.sweep.stored import SweepRuns, open_sweep, sweep_parents
 from zoo.tracking import SESSION_METRIC, Tag, init_store, require_store, resolve_uri, shown_uri
 
 
@@ -114,15 +117,39 @@ class Section:
     text: str
     counts: dict[str, int]  # verdict -> claims
     ran: bool
+    parts: bool = False  # runs of its file under other names are shown
+
+
+def renamed_runs(name: str, uri: str) -> list[SweepRuns]:
+    """The newest run of each other sweep name made from this file (its command `zoo sweep NAME name=...`), newest
+    first, each with at least one finished trial."""
+    client = mlflow.MlflowClient(uri)
+    newest: dict[str, object] = {}
+    for parent in sweep_parents(client, None):  # newest first
+        parts = shlex.split(parent.data.tags.get(Tag.COMMAND, ""))
+        stored = parent.data.tags.get(Tag.SWEEP)
+        if parts[:3] == ["zoo", "sweep", name] and stored not in (None, name) and stored not in newest:
+            newest[stored] = parent
+    sweeps = [open_sweep(p.info.run_id, uri) for p in newest.values()]
+    return [s for s in sweeps if (s.runs["status"] == "FINISHED").any()]
+
+
+def renamed_section(sweep: SweepRuns, file: str) -> str:
+    facts = "\n".join(f"- {f}" for f in run_facts(sweep, file, load(file)))
+    description = sweep.spec.get("description") or ""
+    return "\n\n".join(p for p in [f"### {file}, run as `{sweep.name}`", description, facts, sweep_table(sweep, "md")] if p)
 
 
 def section(name: str, uri: str) -> Section:
     spec = load(name)
+    parts_run = "\n\n".join(renamed_section(s, name) for s in renamed_runs(name, uri))
     try:
         sweep = open_sweep(name, uri)
     except ConfigError:  # never run in this store
-        text = f'<a id="{name}"></a>\n\n## {name}\n\n{spec.description}\n\nNot run in this store yet: `zoo sweep {name}`.\n'
-        return Section(name, text, {}, False)
+        text = (f'<a id="{name}"></a>\n\n## {name}\n\n{spec.description}\n\nNot run in this store yet: '
+                f'`zoo sweep {name}`.' + (f" Parts of it were, under other names:\n\n{parts_run}" if parts_run else "")
+                + "\n")
+        return Section(name, text, {}, False, bool(parts_run))
     verdicts = judge_report(sweep.report, sweep.runs, FACTS)
     counts = {v: sum(x.verdict == v for x in verdicts) for v in VERDICTS}
     paper = sweep.report.get("paper") or {}
@@ -138,7 +165,9 @@ def section(name: str, uri: str) -> Section:
         parts.append(format_claims(verdicts, "md").rsplit("\n\n", 1)[0])  # the test is stated once, at the top
     if corr := correlations(sweep):
         parts.append(corr)
-    return Section(name, "\n\n".join(p for p in parts if p) + "\n", counts, True)
+    if parts_run:
+        parts.append(f"Parts of this sweep run under other names:\n\n{parts_run}")
+    return Section(name, "\n\n".join(p for p in parts if p) + "\n", counts, True, bool(parts_run))
 
 
 def page(sections: list[Section], uri: str) -> str:
@@ -148,7 +177,8 @@ def page(sections: list[Section], uri: str) -> str:
             rows.append(f"| [{s.name}](#{s.name}) | {sum(s.counts.values())} | {s.counts[HOLDS]} | "
                         f"{s.counts[FAILS]} | {s.counts[INCONCLUSIVE]} | {s.counts[NOT_TESTED]} |")
         else:
-            rows.append(f"| {s.name} | not run in this store yet: `zoo sweep {s.name}` | | | | |")
+            shown = f"; [parts of it](#{s.name}) were" if s.parts else ""
+            rows.append(f"| {s.name} | not run in this store yet: `zoo sweep {s.name}`{shown} | | | | |")
     head = [
         "# Results: the paper's claims, measured",
         (f"Written by `zoo results` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} from the MLflow store "
