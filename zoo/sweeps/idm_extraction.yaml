@@ -8,7 +8,10 @@ base:
   data: shapes
   overrides: ["eval.metrics=[probe,spectrum]", eval.probe_data=pusht]   # also probed on Push-T windows
 grid:
-  idm: [deepconv, mformer, aq]
+  # M-Former on CoMo's input [s_t | SEP | s_{t+1} - s_t], the Motion Q-Former the paper's MFormer takes from CoMo:
+  # on the pair input (Moto's layout, the component's default) it cannot fit the action even when trained on it,
+  # and its row sat at chance (docs/learning.md)
+  idm: [deepconv, {name: mformer, idm: mformer, idm.input: difference}, aq]
   seed: [0, 1, 2]
 report:
   table: linear probing (paper Tab. 2 and Tab. 8)
