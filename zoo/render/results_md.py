@@ -134,15 +134,15 @@ def renamed_runs(name: str, uri: str) -> list[SweepRuns]:
     return [s for s in sweeps if (s.runs["status"] == "FINISHED").any()]
 
 
-def renamed_section(sweep: SweepRuns, file: str) -> str:
-    facts = "\n".join(f"- {f}" for f in run_facts(sweep, file, load(file)))
+def renamed_section(sweep: SweepRuns, file: str, spec) -> str:
+    facts = "\n".join(f"- {f}" for f in run_facts(sweep, file, spec))
     description = sweep.spec.get("description") or ""
     return "\n\n".join(p for p in [f"### {file}, run as `{sweep.name}`", description, facts, sweep_table(sweep, "md")] if p)
 
 
 def section(name: str, uri: str) -> Section:
     spec = load(name)
-    parts_run = "\n\n".join(renamed_section(s, name) for s in renamed_runs(name, uri))
+    parts_run = "\n\n".join(renamed_section(s, name, spec) for s in renamed_runs(name, uri))
     try:
         sweep = open_sweep(name, uri)
     except ConfigError:  # never run in this store
