@@ -27,9 +27,19 @@ class Attention(nn.Module):
                 mask: torch.Tensor | None = None) -> torch.Tensor:
         """`mask` (N,N) bool, True = may attend."""
         q, k, v = self.project(x, x if context is None else context)
-        # A context shared across leading dims (e.g. one first frame for all T) is projected once, then broadcast.
-        k, v = k.expand(*q.shape[:-2], *k.shape[-2:]), v.expand(*q.shape[:-2], *v.shape[-2:])
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal)
+        lead = q.shape[:-3]
+        # A context shared over the last leading dims (one first frame for all T) is projected once and those dims
+        # join the query length: each query still attends to the same keys, in one call on unexpanded keys.
+        shared = len(lead)
+        while (mask is None and not causal and k.dim() == q.dim() and shared > 0 and k.shape[shared - 1] == 1
+               and lead[shared - 1] != 1):
+            shared -= 1
+        if shared == len(lead):
+            y = attend(q, k, v, mask, causal)
+        else:
+            q = q.movedim(-3, shared).flatten(shared + 1, -2)  # (*lead[:shared], heads, prod(lead[shared:]) * N, d)
+            k, v = k.flatten(shared, -3), v.flatten(shared, -3)  # the shared size-1 dims merge into heads
+            y = attend(q, k, v).unflatten(-2, (*lead[shared:], -1)).movedim(shared, -3)  # (*lead, heads, N, d)
         return self.out(y.transpose(-2, -3).flatten(-2))
 
     def forward_cached(self, x: torch.Tensor, cache: KVCache) -> torch.Tensor:
@@ -41,8 +51,20 @@ class Attention(nn.Module):
         cache.k, cache.v = k, v
         n, total = q.shape[-2], k.shape[-2]
         mask = None if n == 1 else torch.ones(n, total, dtype=torch.bool, device=x.device).tril(total - n)
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+        y = attend(q, k, v, mask)
         return self.out(y.transpose(-2, -3).flatten(-2))
+
+
+def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None = None,
+           causal: bool = False) -> torch.Tensor:
+    """SDPA on (..., heads, N, head_dim) with any leading dims (k, v broadcast over q's). The leading dims are
+    flattened into one batch dim first: on CPU, SDPA's fused flash kernel takes 4-D inputs only, and a 5-D call
+    falls back to the unfused math path (the decoder's and AQ-IDM's attention: BENCHMARKS.md)."""
+    batch = q.shape[:-3]
+    k, v = k.expand(*batch, *k.shape[-3:]), v.expand(*batch, *v.shape[-3:])
+    q4, k4, v4 = (t.reshape(-1, *t.shape[-3:]) for t in (q, k, v))
+    y = F.scaled_dot_product_attention(q4, k4, v4, attn_mask=mask, is_causal=causal)
+    return y.reshape(*batch, *y.shape[-3:])
 
 
 class KVCache:

@@ -18,8 +18,9 @@ def _train(tmp_path, monkeypatch, *extra):
     return uri, client, run
 
 
-def test_a_run_reloads_from_the_store_alone(tmp_path, monkeypatch, capsys):
-    uri, client, run = _train(tmp_path, monkeypatch)
+@pytest.mark.parametrize("freeze", [[], ["adapter", "idm"]], ids=["all trained", "parts frozen"])
+def test_a_run_reloads_from_the_store_alone(tmp_path, monkeypatch, capsys, freeze):
+    uri, client, run = _train(tmp_path, monkeypatch, f"train.freeze=[{','.join(freeze)}]")
     assert {a.path for a in client.list_artifacts(run.info.run_id, "checkpoint")} == {
         "checkpoint/model.safetensors", "checkpoint/optim.safetensors", "checkpoint/state.json"}
     tags = run.data.tags
@@ -34,7 +35,8 @@ def test_a_run_reloads_from_the_store_alone(tmp_path, monkeypatch, capsys):
     assert main(["eval", f"runs:/{run.info.run_id}", "--metrics", "probe", "--tracking-uri", uri]) == 0
     assert (tmp_path / "second" / ".cache" / "downloads" / run.info.run_id / "checkpoint" / "state.json").is_file()
     history = client.get_metric_history(run.info.run_id, "probe/mse")
-    assert [m.value for m in history] == pytest.approx([probe, probe], abs=1e-6)  # the same model, re-evaluated
+    # the same model, re-evaluated to the bit: reloaded with its frozen parts frozen, it runs the same kernels
+    assert [m.value for m in history] == [probe, probe]
 
 
 def test_unknown_run_and_a_run_without_checkpoint_are_one_line(tmp_path, monkeypatch, capfd):

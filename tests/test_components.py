@@ -170,6 +170,46 @@ def test_aq_attention_maps_are_distributions_over_patches(tiny):
     torch.testing.assert_close(attn.sum(-1), torch.ones(attn.shape[:-1]))
 
 
+def test_aq_depthwise_conv_as_2d_time_taps_equals_the_3d_conv():
+    from components.idm.aq import ConvBlock
+
+    torch.manual_seed(0)
+    for kernel in (1, 3, 5):
+        block = ConvBlock(6, kernel, 2.0)
+        x = torch.randn(2, 5, 4, 4, 6, requires_grad=True)
+        fast = block.depthwise(x)
+        slow = block.conv(x.permute(0, 4, 1, 2, 3)).permute(0, 2, 3, 4, 1)
+        torch.testing.assert_close(fast, slow)
+        grads = [torch.autograd.grad(y.square().sum(), [x, block.conv.weight, block.conv.bias]) for y in (fast, slow)]
+        for g_fast, g_slow in zip(*grads):
+            torch.testing.assert_close(g_fast, g_slow, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("x_shape, context_shape, kwargs", [
+    ((2, 5, 7, 12), (2, 1, 9, 10), {}),  # one context shared over T (the decoder's first frame): folded
+    ((2, 5, 7, 12), (1, 1, 9, 10), {}),
+    ((2, 5, 7, 12), (2, 5, 9, 10), {}),
+    ((2, 5, 7, 12), (9, 10), {}),
+    ((4, 7, 12), (4, 9, 10), {}),
+    ((2, 5, 7, 12), None, {"causal": True}),
+    ((2, 5, 7, 12), None, {"mask": torch.eye(7, dtype=torch.bool) | torch.rand(7, 7).gt(0.5)}),
+])
+def test_attention_equals_sdpa_on_explicitly_broadcast_keys(x_shape, context_shape, kwargs):
+    """Attention flattens leading dims (and folds a shared context into the query length) for SDPA's fused kernel;
+    the numbers must be those of one plain SDPA call on the keys broadcast to every query."""
+    from components.layers import Attention
+
+    torch.manual_seed(0)
+    attn = Attention(12, 3, 4, context_dim=10 if context_shape else None)
+    x = torch.randn(*x_shape)
+    context = torch.randn(*context_shape) if context_shape else None
+    q, k, v = attn.project(x, x if context is None else context)
+    k, v = k.expand(*q.shape[:-2], *k.shape[-2:]), v.expand(*q.shape[:-2], *v.shape[-2:])
+    y = torch.nn.functional.scaled_dot_product_attention(q, k, v, attn_mask=kwargs.get("mask"),
+                                                         is_causal=kwargs.get("causal", False))
+    torch.testing.assert_close(attn(x, context, **kwargs), attn.out(y.transpose(-2, -3).flatten(-2)))
+
+
 def test_covariance_term_is_zero_for_independent_dims_and_grows_with_repeated_ones():
     from components.losses import covariance
 

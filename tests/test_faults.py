@@ -13,6 +13,7 @@ import yaml
 from zoo import checkpoint
 from zoo.checkpoint import CheckpointError
 from zoo.faults import POINTS, WORKER_POINTS
+from zoo.stopping import sigterm_as_ctrl_c
 
 
 def _history_ok(client, run) -> None:
@@ -70,7 +71,8 @@ def test_kill_at_a_fault_point_then_resume_loses_and_doubles_nothing(point, tmp_
 
 
 @pytest.mark.slow
-def test_ctrl_c_then_resume_is_one_run_each_step_once(tmp_path):
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_then_resume_is_one_run_each_step_once(tmp_path, stop):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     # 200 steps: interrupted at step 40 with most of the run still ahead, resumed within its timeout on a busy machine
     cmd = [sys.executable, "-m", "zoo.cli", "train", "scale=tiny", "train.steps=200", "train.val_every=20",
@@ -87,7 +89,7 @@ def test_ctrl_c_then_resume_is_one_run_each_step_once(tmp_path):
     while not list((tmp_path / ".cache" / "runs").glob("*/step-0000040")):
         assert time.time() < deadline and proc.poll() is None, "no checkpoint in time"
         time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(stop)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err[-3000:]
     assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("zoo: interrupted (train); --resume")
@@ -104,7 +106,8 @@ def test_ctrl_c_then_resume_is_one_run_each_step_once(tmp_path):
 
 
 @pytest.mark.slow
-def test_ctrl_c_of_a_sweep_is_killed_with_the_resume_command_then_resume_finishes_it(tmp_path):
+@pytest.mark.parametrize("stop", ["ctrl-c to its process group", "sigterm to the driver"])
+def test_ctrl_c_of_a_sweep_is_killed_with_the_resume_command_then_resume_finishes_it(tmp_path, stop):
     sweep = tmp_path / "t_int.yaml"
     sweep.write_text(yaml.safe_dump({
         "name": "t_int", "base": {"preset": "act_lam", "scale": "tiny", "overrides": [
@@ -127,7 +130,10 @@ def test_ctrl_c_of_a_sweep_is_killed_with_the_resume_command_then_resume_finishe
                     "train/loss" in r.data.metrics for r in _all_runs(uri)[1]):
                 break
             time.sleep(1)
-        os.killpg(driver.pid, signal.SIGINT)
+        if stop == "sigterm to the driver":  # `kill PID` or a scheduler's stop: ray.init's handler would just exit
+            driver.send_signal(signal.SIGTERM)
+        else:
+            os.killpg(driver.pid, signal.SIGINT)
         _, err = driver.communicate(timeout=120)
     finally:
         try:
@@ -149,6 +155,22 @@ def test_ctrl_c_of_a_sweep_is_killed_with_the_resume_command_then_resume_finishe
     assert len(client.get_metric_history(parent.info.run_id, "sweep/session_min")) == 2  # its time, not its pause
     for run in runs:
         _history_ok(client, run)
+
+
+def test_sigterm_takes_the_ctrl_c_path_even_where_sigint_is_ignored():
+    called = []
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    try:
+        sigterm_as_ctrl_c()
+        signal.signal(signal.SIGINT, lambda signum, frame: called.append(signum))  # e.g. Tune's, while a sweep runs
+        signal.raise_signal(signal.SIGTERM)
+        assert called == [signal.SIGINT]
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a background job's
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGTERM)
+    finally:
+        signal.signal(signal.SIGINT, before[0])
+        signal.signal(signal.SIGTERM, before[1])
 
 
 # ---------------------------------------------------------------- checkpoints

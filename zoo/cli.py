@@ -7,6 +7,7 @@ import sys
 from registry import ConfigError
 from zoo.checkpoint import CheckpointError
 from zoo.data.errors import DataError
+from zoo.stopping import sigterm_as_ctrl_c
 
 
 class Parser(argparse.ArgumentParser):
@@ -150,6 +151,7 @@ def main(argv: list[str] | None = None) -> int:
             return list_main(args.slot, args.scale, args.json, args.pattern)
         if args.command in ("train", "sweep"):
             _no_repeated_keys(args.command, args.overrides)
+            sigterm_as_ctrl_c()
         if args.command == "train":
             from zoo.train import main as train_main
 

@@ -36,6 +36,9 @@ def load_trained(target: str, tracker: MlflowTracker, verb: str):
     device = pick_device(cfg.device)
     lam = build_lam(cfg)
     checkpoint.load(path, lam)
+    # Frozen as in training: a frozen weight takes other kernels (matmul folds when no operand requires grad), so
+    # re-evaluating it unfrozen moved the probe by 1e-5; and `eff` counts the frozen parameters
+    lam.freeze(OmegaConf.select(cfg, "train.freeze", default=None) or [])
     lam.to(device)
     if run_id:
         tracker.attach(run_id)

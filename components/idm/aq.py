@@ -42,8 +42,21 @@ class ConvBlock(nn.Module):
         self.mlp = FeedForward(dim, mult)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = self.conv(x.permute(0, 4, 1, 2, 3)).permute(0, 2, 3, 4, 1)
-        return x + self.mlp(self.norm(y))
+        return x + self.mlp(self.norm(self.depthwise(x)))
+
+    def depthwise(self, x: torch.Tensor) -> torch.Tensor:
+        """self.conv on channels-last (B,T,h,w,C), as a sum over the kernel's time taps of depthwise 2D convs on
+        channels-last frames: the same numbers, 3.4x faster forward + backward on CPU than oneDNN's depthwise
+        Conv3d, whose backward is ~25x its forward (BENCHMARKS.md)."""
+        B, T, h, w, C = x.shape
+        k = self.conv.kernel_size[0]
+        padded = nn.functional.pad(x, (0, 0, 0, 0, 0, 0, k // 2, k // 2))  # zero steps before and after, in time
+        weight = self.conv.weight.squeeze(1)  # (C,k,k,k): time tap, then the 2D kernel
+        y = sum(nn.functional.conv2d(padded[:, dt:dt + T].reshape(B * T, h, w, C).permute(0, 3, 1, 2),
+                                     weight[:, dt:dt + 1], self.conv.bias if dt == 0 else None,
+                                     padding=k // 2, groups=C)
+                for dt in range(k))
+        return y.permute(0, 2, 3, 1).reshape(B, T, h, w, C)
 
 
 @IDMS.register("aq", config=AQIDMConfig)

@@ -3,8 +3,9 @@
     before  the code as it was: `reference_rollout` re-runs the FDM over the whole history at every step (quadratic
             in the horizon), and the two families roll out three times from each window's s_0 (util: the inferred z
             and the mean z; rollout: the inferred z again)
-    after   the families as they are: `LAM.rollout` steps the FDM with its cache (linear in the horizon), and
-            `EvalInputs.rollout_errors` runs the inferred-z and mean-z rollouts once, in one batch, for both
+    after   the families as they are: `LAM.rollout` steps the FDM with its cache (linear in the horizon),
+            `EvalInputs.rollout_errors` runs the inferred-z and mean-z rollouts once, in one batch, for both, and
+            teacher forcing reuses the latents instead of a second whole forward
 
 One model per FDM config (`zoo/conf/fdm`, each in act_lam at `--scale`), on random features of the scale's window
 shape (the time does not depend on the values); as many training windows as test windows give the mean latent, as
@@ -210,10 +211,11 @@ def report(rows: list[Row], scale: str, rounds: int, chunk: int = 32) -> str:
          f"act_lam at scale={scale}, chunks of {chunk} windows, random features of the scale's window shape. "
          "Before: each rollout re-runs the FDM over the whole history at every step, and each window is rolled out "
          "three times (inferred z and mean z for util, inferred z again for rollout). After: `fdm.step` with cached "
-         "temporal keys and values, and the inferred-z and mean-z rollouts once per window, in one batch, shared by "
-         f"both families. Seconds per 1000 windows, the median of {rounds} interleaved rounds: the whole evaluation "
+         "temporal keys and values, the inferred-z and mean-z rollouts once per window, in one batch, shared by "
+         "both families, and teacher forcing from the states and latents the rollouts computed (before: a second "
+         f"whole forward). Seconds per 1000 windows, the median of {rounds} interleaved rounds: the whole evaluation "
          "of both families (latents, the mean latent, rollouts, decoding, teacher forcing), then the part spent "
-         "inside the rollout calls, the only work that differs. The last column is the largest relative difference "
+         "inside the rollout calls, the work that differs most. The last column is the largest relative difference "
          "between the two paths' metric values (U compared absolutely, in percent / 100)."),
         "",
         table(rows),
@@ -221,7 +223,7 @@ def report(rows: list[Row], scale: str, rounds: int, chunk: int = 32) -> str:
         (f"- evaluation speedup >= {TARGET:.0f}x (issue 26): smallest {worst.ratio:.2f}x ({worst.fdm}): "
          f"{'met' if worst.ratio >= TARGET else f'missed by {TARGET - worst.ratio:.2f}x'}"),
         (f"- the rollouts alone: smallest speedup {worst_rollout.rollout_ratio:.1f}x ({worst_rollout.fdm}); outside "
-         "them both paths do nearly the same work (latents, decoding, teacher forcing), which caps the whole "
+         "them both paths do much the same work (latents, decoding, teacher forcing), which caps the whole "
          "evaluation's speedup even if rollouts cost nothing: before / (after - after's rollouts) = "
          f"{worst.cap:.1f}x for {worst.fdm}"),
     ]

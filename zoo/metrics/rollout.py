@@ -33,10 +33,11 @@ from zoo.metrics.family import EvalInputs, FamilyResult
 
 
 @torch.no_grad()
-def teacher_forcing_errors(lam, f: torch.Tensor) -> torch.Tensor:
-    """Per-window teacher-forcing feature MSE (N,)."""
-    out = lam(f, consistency=False, symmetry=False)  # f_hat only: the extra IDM passes do not change it
-    return (out.f_hat - out.f_next).pow(2).flatten(1).mean(-1)
+def teacher_forcing_errors(lam, f: torch.Tensor, s: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+    """Per-window teacher-forcing feature MSE (N,): every step from the true state, s_hat_{t+1} = s_t + F(s_{<=t},
+    z_{<=t}) as in `LAM.forward`, decoded; from the states s and latents z already computed for the rollouts."""
+    s_prev = s[:, :-1]
+    return feature_errors(lam, f, s_prev + lam.fdm(s_prev, z)).mean(1)  # every step has as many features
 
 
 def rollout_from_errors(err, horizons: Sequence[int] = DEFAULT_HORIZONS) -> dict[str, float]:
@@ -71,7 +72,7 @@ def rollout_mse(lam, f: torch.Tensor, s: torch.Tensor | None = None, z: torch.Te
         sc = lam.states(fc) if s is None else s[part].to(device).float()
         zc = lam.latents(sc) if z is None else z[part].to(device).float()
         roll.append(feature_errors(lam, fc, lam.rollout(sc[:, 0], zc)).cpu())
-        tf.append(teacher_forcing_errors(lam, fc).cpu())
+        tf.append(teacher_forcing_errors(lam, fc, sc, zc).cpu())
     return {**rollout_from_errors(torch.cat(roll), horizons), **teacher_forcing_from_errors(torch.cat(tf))}
 
 
@@ -79,7 +80,10 @@ def rollout_mse(lam, f: torch.Tensor, s: torch.Tensor | None = None, z: torch.Te
 def rollout_family(inputs: EvalInputs, cfg: HorizonsConfig) -> FamilyResult:
     """Feature MSE of h-step autoregressive rollouts and of teacher forcing."""
     (roll,) = inputs.rollout_errors("inferred")
-    tf = [teacher_forcing_errors(inputs.lam, inputs.feats_test[part].to(inputs.device).float()).cpu()
-          for part in chunks(len(inputs.feats_test), inputs.chunk)]
+    z_all = inputs.latents()
+    tf = []
+    for part in chunks(len(inputs.feats_test), inputs.chunk):
+        f = inputs.feats_test[part].to(inputs.device).float()
+        tf.append(teacher_forcing_errors(inputs.lam, f, inputs.lam.states(f), z_all[part].to(inputs.device)).cpu())
     values = {**rollout_from_errors(roll.feature, cfg.horizons), **teacher_forcing_from_errors(torch.cat(tf))}
     return FamilyResult(values, notes=skipped_note("rollout/mse", cfg.horizons, inputs.steps))

@@ -14,6 +14,7 @@ from pathlib import Path
 from registry import ConfigError
 from zoo import cache_dir
 from zoo.config import build_lam
+from zoo.stopping import sigterm_as_ctrl_c
 from zoo.sweep.pretrain import pretrain_stage
 from zoo.sweep.spec import SweepSpec, Trial, load_trials, search_seeds, spec_hash, trial_count, trials
 from zoo.sweep.tuner import trial_name, trial_resources, tune_objects
@@ -107,6 +108,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     except (ConnectionError, RuntimeError, ValueError) as err:
         raise ConfigError(f"cannot join the Ray cluster at {joining}: {str(err).strip().splitlines()[0]}; check "
                           "--address / RAY_ADDRESS (`ray status` on the head node)") from None
+    sigterm_as_ctrl_c()  # replaces ray.init's handler, which would exit with trials left RUNNING
     try:
         resources, device = trial_resources(spec, concurrency)
         if resume:
@@ -121,7 +123,12 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
         session_started = time.time()
         if resume and client.get_run(parent_id).data.tags.get(Tag.ERROR):
             client.delete_tag(parent_id, Tag.ERROR)  # the interruption it recorded is over
-        extra = pretrain_stage(spec, parent_id, uri, resources, device, concurrency) if spec.pretrain else []
+        try:
+            extra = pretrain_stage(spec, parent_id, uri, resources, device, concurrency) if spec.pretrain else []
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM while the pretrain task runs
+            _log_session(client, parent_id, session_started)
+            _record_interruption(client, parent_id, spec, 0)
+            raise
         trainable = tune.with_resources(trial_fn, resources)
         name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
         if resume and tune.Tuner.can_restore(exp_dir):

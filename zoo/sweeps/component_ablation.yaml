@@ -4,9 +4,9 @@ description: PlainLAM, PlainLAM w/o STT, Baseline, Baseline w/ AQ-IDM, Baseline 
 base:
   scale: cpu
   data: shapes
-  # Tab. 8 is a probe table. The cpu scale's 1000 steps: the DeepConv rows learn on 6 of 12 seeds at 400 steps and
-  # the Baseline on 4 of 4 at 1000 (docs/learning.md). About 3.5 hours for 18 trials on 2 cores (400 steps took 82
-  # minutes); RESULTS.md still holds the 400-step run
+  # Tab. 8 is a probe table. The cpu scale's recipe, 1000 steps at lr 3e-4: every DeepConv seed measured learns (8
+  # of 8, R² 0.89-0.98; plain_lam not yet), where at lr 1e-3 one seed per row stayed at chance (docs/learning.md).
+  # About 3.5 hours for 18 trials on 2 cores; RESULTS.md still holds the 400-step run at lr 1e-3
   overrides: ["eval.metrics=[probe]"]
 grid:
   variant:

@@ -13,8 +13,10 @@ base:
   # the trials: each FDM learns the frozen states' next step (L_grid alone, loss/state.yaml), scored on 200 test
   # windows spread over the 80 test episodes (all 1000 add ~1.5 min a trial, ~11 min to the job, for a change in U
   # below a tenth of its seed spread: BENCHMARKS.md, docs/learning.md)
+  # lr 1e-3 (the cpu scale's is 3e-4): the job's U spreads, times and cached pretrain were measured at 1e-3 (200 FDM
+  # steps, a 450-step pretrain); not yet re-measured at 3e-4
   overrides: ["eval.metrics=[util,rollout]", eval.windows=200, loss=state, train.steps=200, train.val_every=100,
-              train.ckpt_every=100]
+              train.ckpt_every=100, train.lr=1.0e-3]
 pretrain:   # act_lam trained once with the paper's losses
   overrides: ["eval.metrics=[probe,spectrum,attention]", eval.windows=1000, loss=paper, train.steps=450,
               train.val_every=150, train.ckpt_every=150]
