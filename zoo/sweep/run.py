@@ -123,33 +123,29 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
         session_started = time.time()
         if resume and client.get_run(parent_id).data.tags.get(Tag.ERROR):
             client.delete_tag(parent_id, Tag.ERROR)  # the interruption it recorded is over
-        try:
-            extra = pretrain_stage(spec, parent_id, uri, resources, device, concurrency) if spec.pretrain else []
-        except KeyboardInterrupt:  # Ctrl-C or SIGTERM while the pretrain task runs
-            _log_session(client, parent_id, session_started)
-            _record_interruption(client, parent_id, spec, 0)
-            raise
-        trainable = tune.with_resources(trial_fn, resources)
-        name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
-        if resume and tune.Tuner.can_restore(exp_dir):
-            # The run config, our callback included, is restored from Tune's own pickle of it.
-            tuner = tune.Tuner.restore(exp_dir, trainable, resume_unfinished=True, resume_errored=True)
-        else:
-            space, tune_config = tune_objects(spec, concurrency, extra, resources["cpu"], device)
-            tuner = tune.Tuner(trainable, param_space=space, tune_config=tune_config,
-                               run_config=tune.RunConfig(
-                                   name=name, storage_path=storage, verbose=0,
-                                   log_to_file=True,  # each trial's stdout/stderr: a failed one's go to its run
-                                   callbacks=[MlflowSweepCallback(uri, experiment_id, parent_id, spec, trial_name)],
-                                   # the final checkpoint is the run's artifact; one before it covers a retry
-                                   checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
-                                   # a retried trial (a preempted node) resumes from its checkpoint, same MLflow run
-                                   failure_config=tune.FailureConfig(max_failures=spec.max_failures)))
         results = None
-        try:
+        try:  # Ctrl-C or SIGTERM in the pretrain stage or the trials: one path records the sweep KILLED
+            extra = pretrain_stage(spec, parent_id, uri, resources, device, concurrency) if spec.pretrain else []
+            trainable = tune.with_resources(trial_fn, resources)
+            name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
+            if resume and tune.Tuner.can_restore(exp_dir):
+                # The run config, our callback included, is restored from Tune's own pickle of it.
+                tuner = tune.Tuner.restore(exp_dir, trainable, resume_unfinished=True, resume_errored=True)
+            else:
+                space, tune_config = tune_objects(spec, concurrency, extra, resources["cpu"], device)
+                tuner = tune.Tuner(trainable, param_space=space, tune_config=tune_config,
+                                   run_config=tune.RunConfig(
+                                       name=name, storage_path=storage, verbose=0,
+                                       log_to_file=True,  # each trial's stdout/stderr: a failed one's go to its run
+                                       callbacks=[MlflowSweepCallback(uri, experiment_id, parent_id, spec,
+                                                                      trial_name)],
+                                       # the final checkpoint is the run's artifact; one before it covers a retry
+                                       checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
+                                       # a retried trial (a preempted node) resumes from its checkpoint, same run
+                                       failure_config=tune.FailureConfig(max_failures=spec.max_failures)))
             with _one_line_trial_errors():
                 results = tuner.fit()  # Ctrl-C: Tune saves its state and returns with trials unfinished
-        except KeyboardInterrupt:  # a second Ctrl-C
+        except KeyboardInterrupt:  # in the pretrain stage, or a second Ctrl-C
             pass
         finally:
             _log_session(client, parent_id, session_started)
