@@ -4,9 +4,9 @@ description: PlainLAM, PlainLAM w/o STT, Baseline, Baseline w/ AQ-IDM, Baseline 
 base:
   scale: cpu
   data: shapes
-  # Tab. 8 is a probe table. The cpu scale's recipe, 1000 steps at lr 3e-4: every DeepConv seed measured learns (8
-  # of 8, R² 0.89-0.98; plain_lam not yet), where at lr 1e-3 one seed per row stayed at chance (docs/learning.md).
-  # About 3.5 hours for 18 trials on 2 cores; RESULTS.md still holds the 400-step run at lr 1e-3
+  # Tab. 8 is a probe table. The cpu scale's recipe, 1000 steps at lr 3e-4: every row learns on every seed (18 of
+  # 18, run in parts: R² 0.51-0.98, each 0.47+ above its random IDM's), where at lr 1e-3 one seed per DeepConv row
+  # stayed at chance (docs/learning.md). About 3.5 hours for the 18 trials on 2 cores
   overrides: ["eval.metrics=[probe]"]
 grid:
   variant:

@@ -2,8 +2,8 @@
 # then train the five FDMs x seeds on the same frozen states and latents and report
 # U(h) = (E_constant - E_action) / E_constant * 100 at h = 1, 4, 8, 15. U is a state-space error, so each FDM is
 # trained on the state-space objective (our reading: the paper does not name the FDMs' loss in this protocol).
-# The default (built-in world, cpu scale, 3 seeds) takes about 21 minutes on 2 CPU cores, 15.4-16.2 with its pretrain
-# cached (2026-12-18): `make run`.
+# The default (built-in world, cpu scale, 3 seeds) takes about 19 minutes on 2 CPU cores (2026-12-22; its pretrain
+# 4.5 of them, cached for the next run): `make run`.
 name: fdm_conditioning
 description: Action utilization of five FDM conditioning mechanisms on a frozen act_lam encoder, adapter and IDM.
 base:
