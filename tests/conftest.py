@@ -42,9 +42,9 @@ def log_sweep():
     return make_sweep
 
 
-def make_sweep(uri, name, trials, report=None, histories=None, figures=None, tags=None, search=None):
+def make_sweep(uri, name, trials, report=None, histories=None, figures=None, tags=None, search=None, spec=None):
     """Log one sweep into the store at `uri` as `zoo sweep` does; `tags`: extra tags per run name; `search`: the
-    spec's search block."""
+    spec's search block; `spec`: the whole spec to log (a dict), instead of one made of name, report and search."""
     import dataclasses
     import json
 
@@ -56,11 +56,11 @@ def make_sweep(uri, name, trials, report=None, histories=None, figures=None, tag
 
     client = mlflow.MlflowClient(uri)
     experiment = init_store(uri)
-    spec = typed_config(SweepSpec, {"name": name, "report": report or {}, **({"search": search} if search else {})},
-                        "sweep")
+    spec = spec or dataclasses.asdict(typed_config(
+        SweepSpec, {"name": name, "report": report or {}, **({"search": search} if search else {})}, "sweep"))
     parent = client.create_run(experiment, run_name=f"sweep {name}",
                                tags={"zoo.sweep": name, "zoo.role": "parent"}).info.run_id
-    client.log_text(parent, json.dumps(dataclasses.asdict(spec)), "sweep.json")
+    client.log_text(parent, json.dumps(spec), "sweep.json")
     ids = {}
     for i, (run_name, metrics) in enumerate(trials.items()):
         fdm = dict(p.split("=") for p in run_name.split()).get("fdm", "at")

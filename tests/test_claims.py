@@ -1,4 +1,6 @@
 """The paper's claims: parsing, verdicts on synthetic seeds with known outcomes, the paper's column, `zoo results`."""
+import dataclasses
+
 import mlflow
 import numpy as np
 import pandas as pd
@@ -167,3 +169,53 @@ def test_results_shows_a_part_of_a_sweep_run_under_another_name(log_sweep, tmp_p
     text = out.read_text()
     assert f"Run: parent `{whole}`" in text and "Parts of this sweep run under other names:" in text
     assert text.index(f"Run: parent `{whole}`") < text.index("### fdm_conditioning, run as `fdm_long`")
+
+
+PARTS_FILE = """name: parts_demo
+description: two rows, run in parts
+base: {scale: tiny}
+grid: {fdm: [at, adaln], seed: [0, 1, 2]}
+report: {claims: ["at > adaln on util/U@15"]}
+"""
+
+
+def test_results_assembles_a_table_from_its_parts_and_judges_it_only_when_it_is_one_recipe(
+        log_sweep, tmp_path, monkeypatch):
+    """Rows run as separate sweeps of one file: their union is the file's table, judged when every part ran the
+    file's base and the same code and each row's trials differ in their seed only; a part on another base is not
+    a part of it."""
+    from zoo.sweep.spec import load
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sweeps").mkdir()
+    (tmp_path / "sweeps" / "parts_demo.yaml").write_text(PARTS_FILE)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    client = mlflow.MlflowClient(uri)
+    parts = {}
+    for name, overrides in [("demo_at", ["grid.fdm=[at]"]), ("demo_adaln", ["grid.fdm=[adaln]"]),
+                            ("demo_short", ["grid.fdm=[adaln]", "base.overrides=[train.steps=5]"])]:
+        spec = dataclasses.asdict(load("parts_demo", [f"name={name}", *overrides]))
+        fdm = spec["grid"]["fdm"][0]
+        trials = {f"fdm={fdm} seed={s}": {"util/U_15": (40.0 if fdm == "at" else 30.0) + s} for s in range(3)}
+        _, parent, ids = log_sweep(uri, name, trials, spec=spec)
+        client.set_tag(parent, "zoo.command", f"zoo sweep parts_demo name={name} " + " ".join(overrides))
+        client.set_tag(parent, "mlflow.source.git.commit", "a" * 40)
+        for run_id in ids.values():
+            client.log_param(run_id, "train.lr", "0.0003")
+        parts[name] = (parent, ids)
+    out = tmp_path / "RESULTS.md"
+
+    def results() -> str:
+        assert zoo(["results", "parts_demo", "--tracking-uri", uri, "--out", str(out)]) == 0
+        return out.read_text()
+
+    text = results()
+    assert "Assembled from 2 parts" in text and "- `demo_adaln`, 3 trials taken" in text
+    assert "| at > adaln on util/U@15 | **holds** |" in text and "| [parts_demo](#parts_demo) | 1 | 1 | 0 | 0 | 0 |" in text
+    assert "### parts_demo, run as `demo_short`" in text  # shown as a part, not taken into the table
+    client.log_param(parts["demo_adaln"][1]["fdm=adaln seed=1"], "data.episodes", "7")
+    client.set_tag(parts["demo_adaln"][0], "mlflow.source.git.commit", "0" * 40)
+    text = results()
+    assert "**Claims not judged** (1 not tested)" in text and "git cannot compare them here" in text
+    assert "row fdm=adaln's trials resolved to different configs (data.episodes)" in text
+    assert "| [parts_demo](#parts_demo) | 1 | 0 | 0 | 0 | 1 |" in text

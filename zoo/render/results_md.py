@@ -4,7 +4,8 @@ Each section reads the newest run of its sweep: the table with the paper's colum
 (zoo.analysis.claims), the rank correlations of the reconstruction-action mismatch, and what it takes to reproduce it. A sweep
 with no run yet is listed with the command that runs it. Runs of a sweep's file under another name (`zoo sweep FILE
 name=other ...`: some rows, one factor changed) follow its section with their own tables, newest first, so a part
-of a table measured on its own is shown where the table is. A copy is logged to the store as a `zoo.role=results`
+of a table measured on its own is shown where the table is. When no run of the file finished every grid point but its
+runs under any name did between them, the section is the table assembled from them (zoo.sweep.parts). A copy is logged to the store as a `zoo.role=results`
 run.
 """
 from __future__ import annotations
@@ -23,6 +24,7 @@ from zoo.analysis.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, TEST, VE
 from zoo.analysis.mismatch import REC, RULE, conclusion, mismatch
 from zoo.metrics import FACTS
 from zoo.render.table import format_claims, sweep_table
+from zoo.sweep.parts import Assembled, assemble, points
 from zoo.sweep.spec import load, spec_hash, sweep_names
 from zoo.sweep.stored import SweepRuns, open_sweep, sweep_parents
 from zoo.tracking import SESSION_METRIC, Tag, init_store, require_store, resolve_uri, shown_uri
@@ -142,19 +144,59 @@ def renamed_section(sweep: SweepRuns, file: str, spec) -> str:
 
 def section(name: str, uri: str) -> Section:
     spec = load(name)
-    parts_run = "\n\n".join(renamed_section(s, name, spec) for s in renamed_runs(name, uri))
+    renamed = renamed_runs(name, uri)
     try:
         sweep = open_sweep(name, uri)
     except ConfigError:  # never run in this store
+        sweep = None
+    built = None
+    if sweep is None or not set(points(dataclasses.asdict(spec))) <= set(_finished(sweep)):
+        candidates = sorted(renamed + ([sweep] if sweep else []), key=lambda s: s.parent.info.start_time, reverse=True)
+        built = assemble(dataclasses.asdict(spec), candidates)
+    parts_run = "\n\n".join(renamed_section(s, name, spec) for s in renamed
+                          if not built or not any(s is u for u in built.used))
+    if built:
+        return assembled_section(name, spec, built, parts_run)
+    if sweep is None:
         text = (f'<a id="{name}"></a>\n\n## {name}\n\n{spec.description}\n\nNot run in this store yet: '
                 f'`zoo sweep {name}`.' + (f" Parts of it were, under other names:\n\n{parts_run}" if parts_run else "")
                 + "\n")
         return Section(name, text, {}, False, bool(parts_run))
     verdicts = judge_report(sweep.report, sweep.runs, FACTS)
-    counts = {v: sum(x.verdict == v for x in verdicts) for v in VERDICTS}
+    facts = "\n".join(f"- {f}" for f in run_facts(sweep, name, spec))
+    return _section(name, spec, sweep, facts, verdicts, parts_run)
+
+
+def _finished(sweep: SweepRuns) -> list[str]:
+    return list(sweep.runs.loc[sweep.runs["status"] == "FINISHED", "name"])
+
+
+def assembled_section(name: str, spec, built: Assembled, parts_run: str) -> Section:
+    """The file's table from its parts, judged only when it is the table one run of the file would give."""
+    n = len(built.used)
+    lines = [(f"Assembled from {n} part{'s' if n > 1 else ''}, as no run of the whole file in this store finished "
+              f"every grid point (in one go: `zoo sweep {name}`); each point from the newest part that finished it:")]
+    for part in built.used:
+        taken = built.taken(part)
+        lines.append(f"- `{part.name}`, {taken} trial{'s' if taken > 1 else ''} taken: "
+                     + "; ".join(run_facts(part, name, spec)))
+    if built.problems:
+        claims = len(built.sweep.report.get("claims") or [])
+        lines.append(f"\n**Claims not judged** ({claims} not tested): " + "; ".join(built.problems))
+        verdicts, counts = [], {**dict.fromkeys(VERDICTS, 0), NOT_TESTED: claims}
+    else:
+        lines.append("\nJudged as one run: every row's trials resolved to one config but the seed (their logged "
+                     "params), and the parts ran the same code (their commits differ in no Python and in no YAML "
+                     "as parsed)")
+        verdicts, counts = judge_report(built.sweep.report, built.sweep.runs, FACTS), None
+    return _section(name, spec, built.sweep, "\n".join(lines), verdicts, parts_run, counts)
+
+
+def _section(name: str, spec, sweep: SweepRuns, facts: str, verdicts: list, parts_run: str,
+             counts: dict[str, int] | None = None) -> Section:
+    counts = counts or {v: sum(x.verdict == v for x in verdicts) for v in VERDICTS}
     paper = sweep.report.get("paper") or {}
     table = sweep.report.get("table")
-    facts = "\n".join(f"- {f}" for f in run_facts(sweep, name, spec))
     parts = [f'<a id="{name}"></a>\n\n## {name}' + (f": {table}" if table else ""), spec.description, facts]
     if sweep.report.get("note"):
         parts.append(f"Setting: {sweep.report['note']}")
