@@ -16,7 +16,7 @@ import mlflow
 import pandas as pd
 import yaml
 
-from registry import typed_config
+from registry import ConfigError, typed_config
 from zoo.sweep.spec import SweepSpec, trials
 from zoo.sweep.stored import SweepRuns
 
@@ -49,7 +49,10 @@ def assemble(file_spec: dict, candidates: list[SweepRuns]) -> Assembled | None:
     for part in candidates:
         if part.spec.get("base") != file_spec["base"]:
             continue  # another recipe: its rows are an ablation of the file, not a part of it
-        same = {n for n, o in points(part.spec).items() if wanted.get(n) == o}
+        try:
+            same = {n for n, o in points(part.spec).items() if wanted.get(n) == o}
+        except ConfigError:  # logged by an older zoo whose spec no longer parses: its points cannot be compared
+            continue
         for _, trial in part.runs[part.runs["status"] == "FINISHED"].iterrows():
             if trial["name"] in same and trial["name"] not in taken:
                 taken[trial["name"]] = (part, trial)
