@@ -224,7 +224,8 @@ def page(sections: list[Section], uri: str) -> str:
     head = [
         "# Results: the paper's claims, measured",
         (f"Written by `zoo results` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} from the MLflow store "
-        f"`{shown_uri(uri)}`; each section is the newest run of its sweep. Every number is ours (mean ± sample std over seeds) "
+        f"`{shown_uri(uri)}`; each section is the newest run of its sweep, or its table assembled from runs of parts of it "
+        "(the section says which). Every number is ours (mean ± sample std over seeds) "
         "unless its column says paper; the paper's numbers come from its own datasets and scale, so compare "
         "orderings, not values."),
         f"**Verdicts.** {TEST}",
