@@ -6,7 +6,8 @@ base:
   data: shapes
   # Tab. 8 is a probe table. The cpu scale's recipe, 1000 steps at lr 3e-4: every row learns on every seed (18 of
   # 18, run in parts: R² 0.51-0.98, each 0.47+ above its random IDM's), where at lr 1e-3 one seed per DeepConv row
-  # stayed at chance (docs/learning.md). About 3.5 hours for the 18 trials on 2 cores
+  # stayed at chance (docs/learning.md). About 3.5 hours for the 18 trials on 2 cores; run in parts, `zoo results`
+  # assembles them (2026-12-22: all 18 in one store, the four claims inconclusive on 3 seeds a row)
   overrides: ["eval.metrics=[probe]"]
 grid:
   variant:
