@@ -149,10 +149,10 @@ def section(name: str, uri: str) -> Section:
         sweep = open_sweep(name, uri)
     except ConfigError:  # never run in this store
         sweep = None
-    built = None
-    if sweep is None or not set(points(dataclasses.asdict(spec))) <= set(_finished(sweep)):
+    built, file_spec = None, dataclasses.asdict(spec)
+    if sweep is None or not set(points(file_spec)) <= set(_finished(sweep)):
         candidates = sorted(renamed + ([sweep] if sweep else []), key=lambda s: s.parent.info.start_time, reverse=True)
-        built = assemble(dataclasses.asdict(spec), candidates)
+        built = assemble(file_spec, candidates)
     parts_run = "\n\n".join(renamed_section(s, name, spec) for s in renamed
                           if not built or not any(s is u for u in built.used))
     if built:
