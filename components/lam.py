@@ -26,6 +26,7 @@ class LAMOutput:
     z_pred: torch.Tensor | None  # (B,T',dz) IDM on (s_t, s_hat_{t+1}): latent action consistency
     z_bwd: torch.Tensor | None  # (B,T',dz) IDM on the reversed transition: symmetry
     aux: torch.Tensor  # bottleneck loss (0 without one)
+    s_roll: torch.Tensor | None = None  # (B,T',P,ds) free-running rollout from s_0 with the inferred z
 
 
 class LAM(nn.Module):
@@ -83,10 +84,11 @@ class LAM(nn.Module):
         return torch.stack(out, 1)
 
     def forward(self, f: torch.Tensor, consistency: bool = True, symmetry: bool = True,
-                reconstruct: bool = True) -> LAMOutput:
+                reconstruct: bool = True, rollout: bool = False) -> LAMOutput:
         """Teacher forcing on features f (B,T,P,D): every transition uses the true s_t.
         `consistency` / `symmetry` / `reconstruct` False skip the extra IDM passes and the decoder whose loss
-        weight is 0."""
+        weight is 0; `rollout` True adds the FDM's free-running rollout over the window (its own predictions fed
+        back), for the multi-step loss."""
         s = self.states(f)
         s_prev, s_next = s[:, :-1], s[:, 1:]
         z, aux = self.infer(s_prev, s_next)
@@ -95,7 +97,8 @@ class LAM(nn.Module):
         f_hat = self.decoder(s_hat, f[:, 0]) if reconstruct else None
         z_pred = self._infer_frozen(s_prev, s_hat) if consistency else None
         z_bwd = self.infer(s_next, s_prev)[0] if symmetry else None
-        return LAMOutput(f[:, 1:], f_hat, s, ds_hat, s_hat, z, z_pred, z_bwd, aux)
+        s_roll = self.rollout(s[:, 0], z) if rollout else None
+        return LAMOutput(f[:, 1:], f_hat, s, ds_hat, s_hat, z, z_pred, z_bwd, aux, s_roll)
 
     def with_fresh_idm(self, seed: int = 0) -> LAM:
         """The same model with a re-initialised IDM and bottleneck (every other part shared): the probe's chance."""

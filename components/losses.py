@@ -21,6 +21,7 @@ class LossConfig:
     lambda_s: float = 0.001
     lambda_v: float = 0.01
     lambda_c: float = 0.0  # VICReg's covariance term on z (not in the paper; docs/learning.md)
+    lambda_rollout: float = 0.0  # the free-running rollout's state error over the window (not in the paper)
     sigma: float = 1.0  # variance hinge target std
     grid_stopgrad: bool = False  # L_grid's target Δs held fixed: the FDM chases the states, the adapter is not
                                  # pulled to shrink Δs (docs/learning.md)
@@ -31,7 +32,7 @@ class LossConfig:
             raise ValueError(f"loss.form='{self.form}' is unknown: use paper or dila")
         if self.rec not in REC_FORMS:
             raise ValueError(f"loss.rec='{self.rec}' is unknown: use {', '.join(REC_FORMS)}")
-        for key in ("lambda_r", "lambda_g", "lambda_a", "lambda_s", "lambda_v", "lambda_c"):
+        for key in ("lambda_r", "lambda_g", "lambda_a", "lambda_s", "lambda_v", "lambda_c", "lambda_rollout"):
             if getattr(self, key) < 0:
                 raise ValueError(f"loss.{key}={getattr(self, key)} is negative: loss weights must be >= 0")
 
@@ -53,6 +54,13 @@ def reconstruction(f_hat: torch.Tensor, f: torch.Tensor, form: str = "l2") -> to
 def grid(ds_hat: torch.Tensor, ds: torch.Tensor, form: str = "paper") -> torch.Tensor:
     """L_grid: the FDM's residual against the true state transition."""
     return F.smooth_l1_loss(ds_hat, ds) if form == "paper" else F.mse_loss(ds_hat, ds)
+
+
+def rollout(s_roll: torch.Tensor, s_next: torch.Tensor, form: str = "paper") -> torch.Tensor:
+    """L_rollout: the FDM's own multi-step rollout against the true states. Teacher forcing alone never shows the FDM
+    its own drift, which is what U(h) and the rollout MSE score past one step (TD-MPC's multi-step latent loss is
+    the same idea)."""
+    return F.smooth_l1_loss(s_roll, s_next) if form == "paper" else F.mse_loss(s_roll, s_next)
 
 
 def action_consistency(z_pred: torch.Tensor, z: torch.Tensor, form: str = "paper") -> torch.Tensor:
@@ -101,8 +109,9 @@ def lam_loss(out: LAMOutput, cfg: LossConfig) -> tuple[torch.Tensor, dict[str, t
         "sym_loss": zero if out.z_bwd is None else symmetry(out.z, out.z_bwd, ds, cfg),
         "var_loss": variance(out.z, cfg),
         "cov_loss": covariance(out.z) if cfg.lambda_c > 0 else zero,
+        "rollout_loss": zero if out.s_roll is None else rollout(out.s_roll, out.s[:, 1:], cfg.form),
     }
     total = (cfg.lambda_r * terms["rec_loss"] + cfg.lambda_g * terms["grid_loss"] + cfg.lambda_a * terms["action_loss"]
              + cfg.lambda_s * terms["sym_loss"] + cfg.lambda_v * terms["var_loss"] + cfg.lambda_c * terms["cov_loss"]
-             + out.aux)
+             + cfg.lambda_rollout * terms["rollout_loss"] + out.aux)
     return total, terms

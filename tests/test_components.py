@@ -153,6 +153,26 @@ def test_rollout_matches_teacher_forcing_on_first_step(tiny):
     assert s_roll.shape == out.s_hat.shape
 
 
+@pytest.mark.parametrize("fdm", FDMS.names())
+def test_rollout_loss_trains_the_fdm_through_its_own_predictions(tiny, fdm):
+    from components.losses import LossConfig, lam_loss
+
+    _, lam = _model(tiny, f"fdm={fdm}")
+    _random_head(lam)
+    lam.freeze(["adapter", "idm", "decoder"])  # the utilization protocol: the FDM alone trains
+    out = lam(lam.encode(_frames(lam)), rollout=True)
+    with torch.no_grad():
+        torch.testing.assert_close(out.s_roll, lam.rollout(out.s[:, 0], out.z))
+    only_rollout = LossConfig(lambda_r=0, lambda_g=0, lambda_a=0, lambda_s=0, lambda_v=0, lambda_rollout=1.0)
+    loss, terms = lam_loss(out, only_rollout)
+    assert torch.isclose(loss, terms["rollout_loss"]) and loss > 0
+    loss.backward()
+    grads = [p.grad for p in lam.fdm.parameters() if p.requires_grad]
+    assert grads and all(g is not None and torch.isfinite(g).all() for g in grads)
+    assert any(g.abs().sum() > 0 for g in grads)
+    assert lam_loss(lam(lam.encode(_frames(lam))), only_rollout)[1]["rollout_loss"] == 0  # off: not computed
+
+
 def test_at_fdm_gate_starts_at_sigmoid_minus_one(tiny):
     _, lam = _model(tiny, "fdm=at")
     gates = [m for n, m in lam.fdm.named_parameters() if n.endswith("gate")]

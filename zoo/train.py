@@ -221,7 +221,8 @@ def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
             idx = np.sort(rng.choice(data.size("train"), size=min(t.batch_size, data.size("train")), replace=False))
             with autocast:
                 out = forward(data.batch("train", idx).to(device), consistency=loss_cfg.lambda_a > 0,
-                              symmetry=loss_cfg.lambda_s > 0, reconstruct=loss_cfg.lambda_r > 0)
+                              symmetry=loss_cfg.lambda_s > 0, reconstruct=loss_cfg.lambda_r > 0,
+                              rollout=loss_cfg.lambda_rollout > 0)
                 loss, terms = lam_loss(out, loss_cfg)
             loss_value = float(loss.detach())
             if not math.isfinite(loss_value):

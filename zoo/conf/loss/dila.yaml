@@ -8,4 +8,5 @@ lambda_a: 0.03
 lambda_s: 0.03
 lambda_v: 0.03
 lambda_c: 0.0      # VICReg covariance on z (not in the paper; docs/learning.md)
+lambda_rollout: 0.0   # the FDM's free-running rollout over the window (not in the paper; docs/learning.md)
 grid_stopgrad: false

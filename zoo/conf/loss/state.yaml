@@ -10,5 +10,6 @@ lambda_a: 0.0
 lambda_s: 0.0
 lambda_v: 0.0
 lambda_c: 0.0      # VICReg covariance on z (not in the paper; docs/learning.md)
+lambda_rollout: 0.0   # the FDM's free-running rollout over the window (not in the paper; docs/learning.md)
 sigma: 1.0
 grid_stopgrad: false
