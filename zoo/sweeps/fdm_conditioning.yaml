@@ -1,7 +1,8 @@
 # Paper App. B.8 (utilization, Tab. 14): pretrain act_lam, freeze its encoder, adapter, IDM (and decoder),
 # then train the five FDMs x seeds on the same frozen states and latents and report
 # U(h) = (E_constant - E_action) / E_constant * 100 at h = 1, 4, 8, 15. U is a state-space error, so each FDM is
-# trained on the state-space objective (our reading: the paper does not name the FDMs' loss in this protocol).
+# trained on the state-space objective (our reading: the paper does not name the FDMs' loss in this protocol),
+# teacher-forced next states plus the FDM's own rollout: U scores rollouts (loss/state.yaml, docs/learning.md).
 # The default (built-in world, cpu scale, 3 seeds) takes about 19 minutes on 2 CPU cores (2026-12-22; its pretrain
 # 4.5 of them, cached for the next run): `make run`.
 name: fdm_conditioning
@@ -10,7 +11,7 @@ base:
   preset: act_lam
   scale: cpu
   data: shapes
-  # the trials: each FDM learns the frozen states' next step (L_grid alone, loss/state.yaml), scored on 200 test
+  # the trials: each FDM learns the frozen states' next step and its own rollout (loss/state.yaml), scored on 200 test
   # windows spread over the 80 test episodes (all 1000 add ~1.5 min a trial, ~11 min to the job, for a change in U
   # below a tenth of its seed spread: BENCHMARKS.md, docs/learning.md)
   # lr 1e-3 (the cpu scale's is 3e-4): the job's U spreads, times and cached pretrain were measured at 1e-3 (200 FDM
