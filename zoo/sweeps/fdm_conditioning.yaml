@@ -3,8 +3,9 @@
 # U(h) = (E_constant - E_action) / E_constant * 100 at h = 1, 4, 8, 15. U is a state-space error, so each FDM is
 # trained on the state-space objective (our reading: the paper does not name the FDMs' loss in this protocol),
 # teacher-forced next states plus the FDM's own rollout: U scores rollouts (loss/state.yaml, docs/learning.md).
-# The default (built-in world, cpu scale, 3 seeds) takes about 19 minutes on 2 CPU cores (2026-12-22; its pretrain
-# 4.5 of them, cached for the next run): `make run`.
+# The default (built-in world, cpu scale, 3 seeds) takes about 30 minutes on 2 CPU cores (2026-12-22; its pretrain
+# 4.5 of them, cached for the next run; the rollout term doubles a trial's time, 100 FDM steps leave Add at chance):
+# `make run`.
 name: fdm_conditioning
 description: Action utilization of five FDM conditioning mechanisms on a frozen act_lam encoder, adapter and IDM.
 base:
