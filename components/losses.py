@@ -51,24 +51,28 @@ def reconstruction(f_hat: torch.Tensor, f: torch.Tensor, form: str = "l2") -> to
     return F.mse_loss(f_hat, f)
 
 
+def _regression(pred: torch.Tensor, target: torch.Tensor, form: str) -> torch.Tensor:
+    """The paper's SmoothL1, or DiLA's MSE (`loss.form=dila`)."""
+    return F.smooth_l1_loss(pred, target) if form == "paper" else F.mse_loss(pred, target)
+
+
 def grid(ds_hat: torch.Tensor, ds: torch.Tensor, form: str = "paper") -> torch.Tensor:
     """L_grid: the FDM's residual against the true state transition."""
-    return F.smooth_l1_loss(ds_hat, ds) if form == "paper" else F.mse_loss(ds_hat, ds)
+    return _regression(ds_hat, ds, form)
 
 
 def rollout(s_roll: torch.Tensor, s_next: torch.Tensor, form: str = "paper") -> torch.Tensor:
     """L_rollout: the FDM's own multi-step rollout against the true states. Teacher forcing alone never shows the FDM
     its own drift, which is what U(h) and the rollout MSE score past one step (TD-MPC's multi-step latent loss is
     the same idea)."""
-    return F.smooth_l1_loss(s_roll, s_next) if form == "paper" else F.mse_loss(s_roll, s_next)
+    return _regression(s_roll, s_next, form)
 
 
 def action_consistency(z_pred: torch.Tensor, z: torch.Tensor, form: str = "paper") -> torch.Tensor:
     """L_act: the IDM must recover the same action from the predicted state. The true transition's latent is the
     target and the IDM's weights are fixed in this pass (our interpretation; LAM._infer_frozen), so this term trains
     the FDM to make the action recoverable."""
-    target = z.detach()
-    return F.smooth_l1_loss(z_pred, target) if form == "paper" else F.mse_loss(z_pred, target)
+    return _regression(z_pred, z.detach(), form)
 
 
 def symmetry(z: torch.Tensor, z_bwd: torch.Tensor, ds: torch.Tensor, cfg: LossConfig) -> torch.Tensor:
