@@ -7,7 +7,7 @@ import torch
 
 from zoo import checkpoint
 from zoo.tracking import MlflowTracker
-from zoo.train import TrainingDiverged, train
+from zoo.train import TrainingDiverged, probe_on_data, train
 
 FAST_EVAL = "eval.metrics=[probe,util,rollout,spectrum]"
 
@@ -156,3 +156,16 @@ def test_probe_on_push_t_held_out_windows(tiny, tmp_path):
                "data.episodes=8")
     result = train(cfg, progress=False)
     assert {"probe/mse", "probe/pusht/mse", "probe/pusht/mse_std"} <= set(result.metrics)
+
+
+def test_probe_on_another_dataset_takes_its_action_space(tiny):
+    """benchmarks/probe_actions.py: the same model probed on Push-T's absolute targets and on its deltas."""
+    pytest.importorskip("gym_pusht")
+    from zoo.config import build_lam
+
+    cfg = tiny("eval.metrics=[probe]")
+    lam = build_lam(cfg).eval()
+    absolute = probe_on_data(lam, cfg, "pusht", torch.device("cpu"))
+    delta = probe_on_data(lam, cfg, "pusht", torch.device("cpu"), ["data.action=delta"])
+    assert {"probe/r2", "probe/r2_random_idm", "probe/r2_delta_f"} <= set(absolute) == set(delta)
+    assert absolute["probe/r2_delta_f"] != delta["probe/r2_delta_f"]  # other targets, same features

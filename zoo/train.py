@@ -11,6 +11,7 @@ import math
 import random
 import shlex
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -309,10 +310,20 @@ def eval_configs(cfg: DictConfig) -> dict:
 
 
 def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, tracker: Tracker) -> dict[str, float]:
-    """The linear probe on another dataset's held-out windows, never seen in training (paper App. B.1)."""
+    """The linear probe on another dataset's held-out windows, never seen in training (paper App. B.1), logged as
+    probe/<name>/...."""
+    values = {k.replace("probe/", f"probe/{name}/"): v for k, v in probe_on_data(lam, cfg, name, device).items()}
+    tracker.metrics(values, int(cfg.train.steps))
+    return values
+
+
+def probe_on_data(lam: LAM, cfg: DictConfig, name: str, device: torch.device,
+                  data_overrides: Sequence[str] = ()) -> dict[str, float]:
+    """The probe family's values (probe/r2, its random IDM's, raw Δf's) on dataset `name` at the run's scale;
+    `data_overrides` e.g. ["data.action=delta"]."""
     from zoo.metrics import evaluate
 
-    other = load_config([f"data={name}", f"scale={cfg.scale}"]).data
+    other = load_config([f"data={name}", f"scale={cfg.scale}", *data_overrides]).data
     other.image_size = cfg.data.image_size  # the frozen encoder fixes the resolution
     data = FeatureData(other, cfg.dims.frames, cfg.seed, lam.encoder)
     test = data.splits.test
@@ -323,8 +334,6 @@ def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, 
                             data.batch("test", test_idx), torch.as_tensor(test.actions[test_idx]), None,
                             metrics=["probe"], device=device, episodes_test=test.episode[test_idx],
                             configs={"probe": cfg.eval.get("probe")})
-    values = {k.replace("probe/", f"probe/{name}/"): v for k, v in values.items()}
-    tracker.metrics(values, int(cfg.train.steps))
     return values
 
 

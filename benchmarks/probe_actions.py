@@ -1,0 +1,47 @@
+"""Which action space of another dataset can a trained model's latent carry? The probe on it, per action space.
+
+    python benchmarks/probe_actions.py RUN_ID [RUN_ID ...] [--data pusht] [--actions absolute delta] [--tracking-uri URI]
+
+For each run (a 32-hex id, or a unique prefix of one in the store) and each action space of the dataset
+(`data.action`), its checkpoint is probed as `eval.probe_data` probes it: the linear probe's R² beside its two
+references, the re-initialised IDM's (chance) and raw Δf's (the readout ceiling of the features). A column whose
+Δf ceiling sits at chance cannot rank IDMs (docs/learning.md, the Push-T probe). Read-only: nothing is logged.
+"""
+from __future__ import annotations
+
+import argparse
+
+import mlflow
+import torch
+from probe_dims import find_run
+
+from zoo.evaluate import load_trained
+from zoo.tracking import MlflowTracker, resolve_uri
+from zoo.train import probe_on_data
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+")
+    parser.add_argument("--data", default="pusht", help="the dataset config to probe on (default: pusht)")
+    parser.add_argument("--actions", nargs="+", default=["absolute", "delta"], help="values of data.action")
+    parser.add_argument("--tracking-uri")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    uri = resolve_uri(args.tracking_uri)
+    client = mlflow.MlflowClient(uri)
+    print("| run | seed | data.action | probe/r2 | random IDM (ref) | raw Δf (ref) |")
+    print("|---|---|---|---|---|---|")
+    for target in args.runs:
+        run = find_run(client, target)
+        lam, cfg, *_ = load_trained(run.info.run_id, MlflowTracker(uri), "eval")
+        lam.eval()
+        name = f"{run.data.tags.get('zoo.sweep', '?')} / {run.data.tags.get('mlflow.runName', '')}"
+        for action in args.actions:
+            v = probe_on_data(lam, cfg, args.data, torch.device("cpu"), [f"data.action={action}"])
+            print(f"| {name} | {cfg.seed} | {action} | {v['probe/r2']:.3f} | {v['probe/r2_random_idm']:.3f} | "
+                  f"{v['probe/r2_delta_f']:.3f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
