@@ -6,7 +6,10 @@ base:
   preset: baseline
   scale: cpu
   data: shapes
-  overrides: ["eval.metrics=[probe,spectrum]", eval.probe_data=pusht]   # also probed on Push-T windows
+  # also probed on Push-T windows. At the cpu scale that column does not rank IDMs: 94% of an absolute target's
+  # variance is the agent's position, and on the step AQ and M-Former stay at chance (benchmarks/probe_actions.py,
+  # docs/learning.md)
+  overrides: ["eval.metrics=[probe,spectrum]", eval.probe_data=pusht]
 grid:
   # M-Former on CoMo's input [s_t | SEP | s_{t+1} - s_t], the Motion Q-Former the paper's MFormer takes from CoMo:
   # on the pair input (Moto's layout, the component's default) it cannot fit the action even when trained on it,
