@@ -89,6 +89,16 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     results.add_argument("--out", help="default: RESULTS.md at the project root")
     results.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
+    export = sub.add_parser("export", help="a finished sweep to a folder of text files: zoo export fdm_conditioning")
+    export.add_argument("sweep", help="a sweep name, a sweep file or a parent run id")
+    export.add_argument("--out", help="the folder (default: results/<sweep>-<parent id>, the project's record)")
+    export.add_argument("--checkpoints", action="store_true", help="also each run's checkpoint (large)")
+    export.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+
+    imp = sub.add_parser("import", help="exported sweeps into an MLflow store or server: zoo import results/")
+    imp.add_argument("folder", help="a folder `zoo export` wrote, or a folder of them (results/)")
+    imp.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+
     ui = sub.add_parser("ui", help="the MLflow UI on this project's store, bound to 127.0.0.1")
     ui.add_argument("--port", type=port, default=0, help="default: a free port")
     ui.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
@@ -187,6 +197,14 @@ def main(argv: list[str] | None = None) -> int:
             from zoo.render.results_md import main as results_main
 
             return results_main(args.sweeps, args.out, args.tracking_uri)
+        if args.command == "export":
+            from zoo.record.export import main as export_main
+
+            return export_main(args.sweep, args.out, args.checkpoints, args.tracking_uri)
+        if args.command == "import":
+            from zoo.record.load import main as import_main
+
+            return import_main(args.folder, args.tracking_uri)
         if args.command == "ui":
             from zoo.ui import main as ui_main
 

@@ -46,6 +46,9 @@ class Tag:
     BEST_VALUE = "zoo.best"  # zoo.best.<key>: the best trial's sampled value of each searched key
     GRID = "grid"  # grid.<axis>: a grid trial's value of each axis as its name spells it (named values too)
     PARENT = "mlflow.parentRunId"  # MLflow's own: a sweep's children
+    SOURCE_RUN = "zoo.source_run_id"  # an imported run: its id in the store it was exported from (zoo/record)
+    EXPORT = "zoo.export"  # an imported run: the exported sweep's original parent id (one import's runs)
+    IMPORTED = "zoo.imported"  # set last when a run's import is complete; a run without it is a killed import's
 
 
 def tag_filter(tags: dict[str, str], status: str | None = None) -> str:

@@ -9,7 +9,10 @@ Python is the same and whose YAML parses the same: comments may differ). Otherwi
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import subprocess
+import tempfile
 from pathlib import Path
 
 import mlflow
@@ -22,6 +25,7 @@ from zoo.sweep.stored import SweepRuns
 
 CODE = ["zoo", "components", "registry.py"]  # what a trial runs; docs and tests may differ between parts
 COMMIT = "mlflow.source.git.commit"
+CODE_FILE = "code.json"  # on a parent `zoo export` wrote: its code as this check compares it, for clones without it
 
 
 @dataclasses.dataclass
@@ -61,13 +65,14 @@ def assemble(file_spec: dict, candidates: list[SweepRuns]) -> Assembled | None:
     used = [p for p in candidates if any(p is part for part, _ in taken.values())]
     runs = pd.DataFrame([trial for _, trial in (taken[n] for n in wanted)]).reset_index(drop=True)
     sweep = SweepRuns(used[0].uri, used[0].parent, file_spec, runs)
-    return Assembled(sweep, used, _row_problems(sweep) + _code_problems(used))
+    stores = {trial["run_id"]: part.uri for part, trial in taken.values()}  # parts may come from different stores
+    return Assembled(sweep, used, _row_problems(sweep, stores) + _code_problems(used))
 
 
-def _row_problems(sweep: SweepRuns) -> list[str]:
+def _row_problems(sweep: SweepRuns, stores: dict[str, str]) -> list[str]:
     """Each row's trials must differ in their seed only, as the params every trial logs (its resolved config) say."""
-    client = mlflow.MlflowClient(sweep.uri)
-    params = {r: {k: v for k, v in client.get_run(r).data.params.items() if k != "seed"} for r in sweep.runs["run_id"]}
+    params = {r: {k: v for k, v in mlflow.MlflowClient(stores[r]).get_run(r).data.params.items() if k != "seed"}
+              for r in sweep.runs["run_id"]}
     out = []
     for row, group in sweep.runs.groupby("config", sort=False):
         configs = [params[r] for r in group["run_id"]]
@@ -85,10 +90,75 @@ def _code_problems(used: list[SweepRuns]) -> list[str]:
         return [f"part {', '.join(unknown)} logged no git commit, so its code cannot be compared with the others'"]
     newest = commits[used[0].name]
     out = []
-    for name, commit in commits.items():
-        if commit != newest and (changed := code_changes(commit, newest)):
-            out.append(f"part {name} ran commit {commit[:12]}, whose code differs from {newest[:12]}'s: {changed}")
+    for part in used:
+        commit = commits[part.name]
+        if commit != newest and (changed := _changes(part, commit, used[0], newest)):
+            out.append(f"part {part.name} ran commit {commit[:12]}, whose code differs from {newest[:12]}'s: {changed}")
     return out
+
+
+def _changes(old_part: SweepRuns, old: str, new_part: SweepRuns, new: str) -> str:
+    """code_changes, from the parts' exported code.json where this clone's git lacks one of the commits."""
+    if not (_has_commit(old) and _has_commit(new)):
+        logged_old, logged_new = logged_code(old_part, old), logged_code(new_part, new)
+        if logged_old is not None and logged_new is not None:
+            return fingerprint_changes(logged_old, logged_new)
+    return code_changes(old, new)
+
+
+def _has_commit(commit: str, root: Path | None = None) -> bool:
+    root = root or Path(__file__).resolve().parents[2]
+    try:
+        return subprocess.run(["git", "-C", str(root), "cat-file", "-e", f"{commit}^{{commit}}"],
+                              capture_output=True, check=False).returncode == 0
+    except OSError:
+        return False
+
+
+def logged_code(part: SweepRuns, commit: str) -> dict[str, str] | None:
+    """The code.json a part's parent carries, when it is of that commit."""
+    from mlflow.exceptions import MlflowException
+
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            logged = json.loads(Path(mlflow.MlflowClient(part.uri).download_artifacts(
+                part.parent_id, CODE_FILE, tmp)).read_text())
+        except (MlflowException, OSError, ValueError):
+            return None
+    return logged.get("files") if isinstance(logged, dict) and logged.get("commit") == commit else None
+
+
+def code_fingerprint(commit: str, root: Path | None = None) -> dict[str, str] | None:
+    """Each code file at `commit` as code_changes compares it: a Python file by its blob hash, a YAML file by a hash
+    of its parsed content; None when git does not have the commit."""
+    root = root or Path(__file__).resolve().parents[2]
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, check=True).stdout
+
+    try:
+        listing = git("ls-tree", "-r", commit, "--", *CODE)
+    except (subprocess.CalledProcessError, OSError):
+        return None
+    out = {}
+    for line in listing.splitlines():
+        meta, path = line.split("\t", 1)
+        blob = meta.split()[2]
+        if path.endswith(".py"):
+            out[path] = blob
+        elif path.endswith((".yaml", ".yml")):
+            try:
+                parsed = json.dumps(yaml.safe_load(git("cat-file", "blob", blob)), sort_keys=True, default=str)
+            except yaml.YAMLError:
+                parsed = blob  # unparsable: compared as text
+            out[path] = hashlib.sha256(parsed.encode()).hexdigest()
+    return out
+
+
+def fingerprint_changes(old: dict[str, str], new: dict[str, str]) -> str:
+    """code_changes' answer from two code_fingerprint maps: the files that differ, added or deleted ones too."""
+    changed = sorted(p for p in old.keys() | new.keys() if old.get(p) != new.get(p))
+    return ", ".join(changed[:5]) + (" ..." if len(changed) > 5 else "")
 
 
 def code_changes(old: str, new: str, root: Path | None = None) -> str:

@@ -45,6 +45,16 @@ class SweepRuns:
     def report(self) -> dict:
         return self.spec.get("report") or {}
 
+    @property
+    def origin_id(self) -> str:
+        """The parent's id where it was first logged: the same for the original and every import of it."""
+        return origin_id(self.parent)
+
+
+def origin_id(run) -> str:
+    """A run's id in the store it was first logged to (an imported run keeps it as a tag; zoo/record)."""
+    return run.data.tags.get(Tag.SOURCE_RUN, run.info.run_id)
+
 
 def child_runs(client, parent_id: str, row_keys: list[str] | None = None) -> pd.DataFrame:
     """One row per trial run, in the order the sweep started them, with its latest metric values."""
