@@ -191,7 +191,7 @@ def build(sweep: SweepRuns, client, table: pd.DataFrame) -> str:
                  _missing("attention heatmaps", "Add attention to eval.metrics (AQ-IDM only).")),
     ]
     head = (f"<h1>Sweep {html.escape(sweep.name)}</h1><p>{html.escape(sweep.spec.get('description') or '')}</p>"
-            f"<p>Parent run <code>{sweep.parent_id}</code> in <code>{html.escape(sweep.uri)}</code>, started "
+            f"<p>Parent run <code>{sweep.origin_id}</code> in <code>{html.escape(sweep.uri)}</code>, started "
             f"{started}; {finished} of {len(runs)} trials finished.</p>")
     return (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>LAM Zoo: {html.escape(sweep.name)}'
             f"</title><style>{STYLE}</style></head><body>{head}{''.join(sections)}</body></html>")

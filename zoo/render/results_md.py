@@ -5,8 +5,9 @@ Each section reads the newest run of its sweep: the table with the paper's colum
 with no run yet is listed with the command that runs it. Runs of a sweep's file under another name (`zoo sweep FILE
 name=other ...`: some rows, one factor changed) follow its section with their own tables, newest first, so a part
 of a table measured on its own is shown where the table is. When no run of the file finished every grid point but its
-runs under any name did between them, the section is the table assembled from them (zoo.sweep.parts). A copy is logged to the store as a `zoo.role=results`
-run.
+runs under any name did between them, the section is the table assembled from them (zoo.sweep.parts). Runs come
+from the project's record (`results/`) and the store together, a run in both once (zoo.record.sources). A copy is
+logged to the store as a `zoo.role=results` run.
 """
 from __future__ import annotations
 
@@ -23,11 +24,12 @@ from zoo import state_root
 from zoo.analysis.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, TEST, VERDICTS, judge_report
 from zoo.analysis.mismatch import REC, RULE, conclusion, mismatch
 from zoo.metrics import FACTS
+from zoo.record.sources import Sources, open_sources
 from zoo.render.table import format_claims, sweep_table
 from zoo.sweep.parts import Assembled, assemble, points
 from zoo.sweep.spec import load, spec_hash, sweep_names
-from zoo.sweep.stored import SweepRuns, open_sweep, sweep_parents
-from zoo.tracking import SESSION_METRIC, Tag, init_store, require_store, resolve_uri, shown_uri
+from zoo.sweep.stored import SweepRuns, open_sweep
+from zoo.tracking import SESSION_METRIC, Tag, init_store
 
 
 def paper_sweeps() -> list[str]:
@@ -70,7 +72,7 @@ def run_facts(sweep: SweepRuns, name: str, spec) -> list[str]:
     seeds = done.groupby("config").size() if len(done) else None
     facts = [
         f"Reproduce: `{sweep.parent.data.tags.get(Tag.COMMAND, f'zoo sweep {name}')}`",
-        (f"Run: parent `{sweep.parent_id}`, {info.status.lower()}, {finished} of {len(sweep.runs)} trials finished, "
+        (f"Run: parent `{sweep.origin_id}`, {info.status.lower()}, {finished} of {len(sweep.runs)} trials finished, "
         f"started {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime(info.start_time / 1000))}, wall time {wall}"),
         f"Commit `{commit[:12]}`, scale `{base.get('scale', '?')}`, data `{base.get('data', '?')}`, "
         + (f"finished seeds per row: {seeds.min()}" + (f"–{seeds.max()}" if seeds.max() != seeds.min() else "")
@@ -120,19 +122,19 @@ class Section:
     counts: dict[str, int]  # verdict -> claims
     ran: bool
     parts: bool = False  # runs of its file under other names are shown
+    sweeps: list[SweepRuns] = dataclasses.field(default_factory=list)  # the runs it reports
 
 
-def renamed_runs(name: str, uri: str) -> list[SweepRuns]:
+def renamed_runs(name: str, sources: Sources) -> list[SweepRuns]:
     """The newest run of each other sweep name made from this file (its command `zoo sweep NAME name=...`), newest
     first, each with at least one finished trial."""
-    client = mlflow.MlflowClient(uri)
-    newest: dict[str, object] = {}
-    for parent in sweep_parents(client, None):  # newest first
+    newest: dict[str, tuple[str, object]] = {}
+    for uri, parent in sources.parents(None):  # newest first
         parts = shlex.split(parent.data.tags.get(Tag.COMMAND, ""))
         stored = parent.data.tags.get(Tag.SWEEP)
         if parts[:3] == ["zoo", "sweep", name] and stored not in (None, name) and stored not in newest:
-            newest[stored] = parent
-    sweeps = [open_sweep(p.info.run_id, uri) for p in newest.values()]
+            newest[stored] = (uri, parent)
+    sweeps = [open_sweep(p.info.run_id, uri) for uri, p in newest.values()]
     return [s for s in sweeps if (s.runs["status"] == "FINISHED").any()]
 
 
@@ -142,29 +144,26 @@ def renamed_section(sweep: SweepRuns, file: str, spec) -> str:
     return "\n\n".join(p for p in [f"### {file}, run as `{sweep.name}`", description, facts, sweep_table(sweep, "md")] if p)
 
 
-def section(name: str, uri: str) -> Section:
+def section(name: str, sources: Sources) -> Section:
     spec = load(name)
-    renamed = renamed_runs(name, uri)
-    try:
-        sweep = open_sweep(name, uri)
-    except ConfigError:  # never run in this store
-        sweep = None
+    renamed = renamed_runs(name, sources)
+    sweep = sources.newest(name)  # None: never run in the store or the record
     built, file_spec = None, dataclasses.asdict(spec)
     if sweep is None or not set(points(file_spec)) <= set(_finished(sweep)):
         candidates = sorted(renamed + ([sweep] if sweep else []), key=lambda s: s.parent.info.start_time, reverse=True)
         built = assemble(file_spec, candidates)
-    parts_run = "\n\n".join(renamed_section(s, name, spec) for s in renamed
-                          if not built or not any(s is u for u in built.used))
+    shown = [s for s in renamed if not built or not any(s is u for u in built.used)]
+    parts_run = "\n\n".join(renamed_section(s, name, spec) for s in shown)
     if built:
-        return assembled_section(name, spec, built, parts_run)
+        return dataclasses.replace(assembled_section(name, spec, built, parts_run), sweeps=[*built.used, *shown])
     if sweep is None:
         text = (f'<a id="{name}"></a>\n\n## {name}\n\n{spec.description}\n\nNot run in this store yet: '
                 f'`zoo sweep {name}`.' + (f" Parts of it were, under other names:\n\n{parts_run}" if parts_run else "")
                 + "\n")
-        return Section(name, text, {}, False, bool(parts_run))
+        return Section(name, text, {}, False, bool(parts_run), shown)
     verdicts = judge_report(sweep.report, sweep.runs, FACTS)
     facts = "\n".join(f"- {f}" for f in run_facts(sweep, name, spec))
-    return _section(name, spec, sweep, facts, verdicts, parts_run)
+    return dataclasses.replace(_section(name, spec, sweep, facts, verdicts, parts_run), sweeps=[sweep, *shown])
 
 
 def _finished(sweep: SweepRuns) -> list[str]:
@@ -212,7 +211,18 @@ def _section(name: str, spec, sweep: SweepRuns, facts: str, verdicts: list, part
     return Section(name, "\n\n".join(p for p in parts if p) + "\n", counts, True, bool(parts_run))
 
 
-def page(sections: list[Section], uri: str) -> str:
+def provenance(sections: list[Section], sources: Sources) -> str:
+    """Where the page's runs come from, and the newest one's end: the same text on every machine holding them."""
+    reported = [s for sec in sections for s in sec.sweeps]
+    labels = [sources.label(u) for u in sources.uris if any(s.uri == u for s in reported)]
+    labels = labels or [sources.label(u) for u in sources.uris]
+    ends = [s.parent.info.end_time or s.parent.info.start_time for s in reported]
+    newest = f", whose newest run ended {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime(max(ends) / 1000))}" \
+        if ends else ""
+    return " and ".join(labels) + newest
+
+
+def page(sections: list[Section], sources: Sources) -> str:
     rows = ["| sweep | claims | holds | does not hold | inconclusive | not tested |", "|---|---|---|---|---|---|"]
     for s in sections:
         if s.ran:
@@ -223,8 +233,7 @@ def page(sections: list[Section], uri: str) -> str:
             rows.append(f"| {s.name} | not run in this store yet: `zoo sweep {s.name}`{shown} | | | | |")
     head = [
         "# Results: the paper's claims, measured",
-        (f"Written by `zoo results` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} from the MLflow store "
-        f"`{shown_uri(uri)}`; each section is the newest run of its sweep, or its table assembled from runs of parts of it "
+        (f"Written by `zoo results` from {provenance(sections, sources)}; each section is the newest run of its sweep, or its table assembled from runs of parts of it "
         "(the section says which). Every number is ours (mean ± sample std over seeds) "
         "unless its column says paper; the paper's numbers come from its own datasets and scale, so compare "
         "orderings, not values."),
@@ -235,23 +244,23 @@ def page(sections: list[Section], uri: str) -> str:
 
 
 def main(names: list[str] | None, out: str | None, tracking_uri: str | None) -> int:
-    uri = resolve_uri(tracking_uri)
-    require_store(uri)
     for name in names or []:
         load(name)  # an unknown sweep fails here, in one line
-    sections = [section(name, uri) for name in (names or paper_sweeps())]
-    text = page(sections, uri)
+    sources, store = open_sources(tracking_uri)
+    sections = [section(name, sources) for name in (names or paper_sweeps())]
+    text = page(sections, sources)
     path = Path(out) if out else state_root() / "RESULTS.md"
     path.write_text(text)
-    client = mlflow.MlflowClient(uri)
-    run = client.create_run(init_store(uri), run_name="results", tags={Tag.ROLE: "results"})
-    client.log_text(run.info.run_id, text, "RESULTS.md")
-    client.set_terminated(run.info.run_id, "FINISHED")
     ran = sum(s.ran for s in sections)
     print(f"{path}: {ran} of {len(sections)} sweeps measured, "
           f"{sum(s.counts.get(HOLDS, 0) for s in sections)} claims hold, "
           f"{sum(s.counts.get(FAILS, 0) for s in sections)} do not, "
           f"{sum(s.counts.get(INCONCLUSIVE, 0) for s in sections)} inconclusive, "
           f"{sum(s.counts.get(NOT_TESTED, 0) for s in sections)} not tested")
-    print(f"logged to run {run.info.run_id} as RESULTS.md", file=sys.stderr)
+    if store:  # a clone with the record alone has no store to log a copy to
+        client = mlflow.MlflowClient(store)
+        run = client.create_run(init_store(store), run_name="results", tags={Tag.ROLE: "results"})
+        client.log_text(run.info.run_id, text, "RESULTS.md")
+        client.set_terminated(run.info.run_id, "FINISHED")
+        print(f"logged to run {run.info.run_id} as RESULTS.md", file=sys.stderr)
     return 0
