@@ -65,12 +65,53 @@ def test_sweep_on_two_nodes_and_a_server_then_eval_from_a_fresh_root(tmp_path):
     # Token auth with a token of our own, so the nodes and the driver agree on a fresh machine too.
     base.update(RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(32))
     logs = {name: tmp_path / f"{name}.log" for name in ("mlflow", "head", "worker")}
-    server = start([str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(mlflow_port),
-                    "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
-                    "--artifacts-destination", str(tmp_path / "server-artifacts"), "--workers", "1"],
-                   base, logs["mlflow"])
+    server = start_server(tmp_path, mlflow_port, base, logs["mlflow"])
     try:
         check_cluster(tmp_path, short, homes, address, url, base, logs)
+    finally:
+        stop(server)
+
+
+def start_server(tmp_path: Path, port: int, env, log: Path) -> subprocess.Popen:
+    """An MLflow tracking server on its own SQLite store, serving artifacts (as a lab's server does)."""
+    return start([str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
+                  "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
+                  "--artifacts-destination", str(tmp_path / "server-artifacts"), "--workers", "1"], env, log)
+
+
+@pytest.mark.slow
+def test_an_export_imported_into_the_server_shows_its_runs_under_the_parent(tmp_path, log_sweep, capsys):
+    """A sweep carried from an offline node's store to the lab's server: grouped under its parent there, the same
+    table, and a second import adds nothing."""
+    from zoo.cli import main as zoo
+    from zoo.tracking import init_store
+
+    uri = f"sqlite:///{tmp_path / 'node.db'}"
+    init_store(uri)
+    trials = {f"fdm={f} seed={s}": {"util/U_8": 1.0 + s + (f == "at")} for f in ("add", "at") for s in (0, 1)}
+    _, parent, ids = log_sweep(uri, "t_carried", trials, {"metrics": ["util/U@8"]})
+    assert zoo(["export", parent, "--tracking-uri", uri, "--out", str(tmp_path / "export")]) == 0
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    server = start_server(tmp_path, port, {k: v for k, v in os.environ.items() if not k.startswith("MLFLOW_")},
+                          tmp_path / "mlflow.log")
+    try:
+        wait_for(lambda: server_up(url), "the MLflow server", [tmp_path / "mlflow.log"])
+        assert zoo(["import", str(tmp_path / "export"), "--tracking-uri", url]) == 0
+        assert zoo(["import", str(tmp_path / "export"), "--tracking-uri", url]) == 0
+        out = capsys.readouterr().out
+        assert "imported sweep t_carried" in out and "nothing imported" in out
+        client = mlflow.MlflowClient(url)
+        runs = client.search_runs([client.get_experiment_by_name("lam-zoo").experiment_id], max_results=100)
+        [new_parent] = [r for r in runs if r.data.tags.get("zoo.role") == "parent"]
+        children = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == new_parent.info.run_id]
+        assert len(runs) == 1 + len(ids) and sorted(r.info.run_name for r in children) == sorted(ids)
+        assert new_parent.data.tags["zoo.source_run_id"] == parent
+        tables = []
+        for store in (uri, url):
+            assert zoo(["table", "t_carried", "--tracking-uri", store]) == 0
+            tables.append(capsys.readouterr().out)
+        assert tables[0] == tables[1]
     finally:
         stop(server)
 

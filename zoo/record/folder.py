@@ -147,7 +147,7 @@ def _read_run(folder: Path, run_id: str, files: dict) -> RunRecord:
             raise ConfigError(f"{folder}/{MANIFEST} lists run {run_id} but not its {rel.rsplit('/', 1)[1]}")
     info = json.loads((folder / base / "run.json").read_text())
     history = pd.read_csv(io.StringIO((folder / base / "metrics.csv").read_text()), dtype={"key": str},
-                          keep_default_na=False, na_values={"value": [""]}, float_precision="round_trip")
+                          keep_default_na=False, na_values={"value": [""]})
     if list(history.columns) != HISTORY:
         raise ConfigError(f"{folder}/{base}/metrics.csv has columns {list(history.columns)}, not {HISTORY}")
     history = history.astype({"step": "int64", "timestamp": "int64", "value": "float64"})
