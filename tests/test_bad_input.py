@@ -132,6 +132,9 @@ CASES = [
     ("train key twice", TRAIN + ["seed=1", "seed=2"], None, "'seed' is set twice"),
     ("sweep key twice", ["sweep", S, "grid.seed=[0]", "grid.seed=[1]"], sweep_file(), "'grid.seed' is set twice"),
     ("results without a store", ["results"], None, "no MLflow store at"),
+    ("export without a store", ["export", "fdm_conditioning"], None, "no MLflow store at"),
+    ("import a folder that is not an export", ["import", "{tmp}"], None, "is not a zoo export (it has no export.json)"),
+    ("import a missing folder", ["import", "{tmp}/nope"], None, "nope: no such folder"),
     # clusters: a tracking server that does not answer, a storage folder that cannot be written, data behind a URI
     ("server down train", TRAIN + ["--tracking-uri", "http://127.0.0.1:{dead}"], None, "does not answer"),
     ("server down sweep", ["sweep", S, "--tracking-uri", "http://127.0.0.1:{dead}"], sweep_file(), "does not answer"),
@@ -182,7 +185,7 @@ def test_bad_input_is_one_line_and_leaves_nothing(argv, content, expected, tmp_p
     created = {p.relative_to(tmp_path).as_posix() for p in set(tmp_path.rglob("*")) - before}
     assert not [p for p in created if p.startswith((".cache/ray/", ".cache/runs/", ".cache/pretrain/"))], created
     db = tmp_path / "mlruns" / "mlflow.db"
-    if argv[0] in ("table", "results", "report") and content is None:
+    if argv[0] in ("table", "results", "report", "export", "import") and content is None:
         assert not db.exists(), "a command that reads a store created one"
     if db.exists() and content != "brokendb":
         client = mlflow.MlflowClient(f"sqlite:///{db}")

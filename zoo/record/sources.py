@@ -19,7 +19,7 @@ from filelock import FileLock
 from registry import ConfigError
 from zoo import cache_dir, state_root
 from zoo.record.export import RECORD
-from zoo.record.folder import MANIFEST, is_export, read_export
+from zoo.record.folder import MANIFEST, VERSION, is_export, read_export
 from zoo.record.load import import_export
 from zoo.sweep.stored import SweepRuns, open_sweep, origin_id, sweep_parents
 from zoo.tracking import _forget_stores, check_server, resolve_uri, shown_uri
@@ -43,7 +43,8 @@ def record_store(folder: Path | None) -> str | None:
     exports = record_exports(folder)
     if not exports:
         return None
-    key = hashlib.sha256(b"".join(d.name.encode() + (d / MANIFEST).read_bytes() for d in exports)).hexdigest()
+    key = hashlib.sha256(str(VERSION).encode() + b"".join(d.name.encode() + (d / MANIFEST).read_bytes()
+                                                       for d in exports)).hexdigest()
     home = cache_dir("record", key[:16])
     uri = f"sqlite:///{home / 'mlflow.db'}"
     home.parent.mkdir(parents=True, exist_ok=True)
