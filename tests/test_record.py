@@ -85,8 +85,12 @@ def test_an_imported_sweep_gives_the_same_table_report_and_grouping(exported, tm
     assert sorted(r.data.tags["zoo.source_run_id"] for r in children) == sorted([pretrain, *ids.values()])
     by_source = {r.data.tags["zoo.source_run_id"]: r for r in children}
     assert imported.data.tags["zoo.best_run_id"] == by_source[ids["fdm=at seed=1"]].info.run_id
+    back = {**{r.info.run_id: source for source, r in by_source.items()}, imported.info.run_id: parent}
     for source, run in by_source.items():
         before = original.get_run(source)
+        tags = {k: back.get(v, v) for k, v in run.data.tags.items() if k.split(".")[-1] not in
+                ("source_run_id", "export", "imported")}
+        assert tags == before.data.tags  # what the UI groups and filters on, the saved view's tags among them
         assert (run.info.status, run.info.start_time, run.info.end_time, run.info.run_name) == \
                (before.info.status, before.info.start_time, before.info.end_time, before.info.run_name)
         assert run.data.params == before.data.params and run.data.metrics.keys() == before.data.metrics.keys()
