@@ -24,6 +24,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from registry import ConfigError
+from zoo.atomic import atomic_write, fsync_tree, replace
 from zoo.faults import fault
 
 log = logging.getLogger("zoo.checkpoint")
@@ -72,6 +73,21 @@ def save(run_dir: Path, model, optimizer, step: int, state: dict, keep: int = 2)
     tmp = run_dir / f".tmp-{final.name}-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
+    try:
+        _write_folder(tmp, model, optimizer, step, state)
+        shutil.rmtree(final, ignore_errors=True)
+        replace(tmp, final)
+    except BaseException:  # a full disk or an error: no temp folder left to fill the disk further
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    fault("checkpoint_before_latest")
+    atomic_write(run_dir / "latest", final.name)
+    prune(run_dir, keep)
+    return final
+
+
+def _write_folder(tmp: Path, model, optimizer, step: int, state: dict) -> None:
+    """The three files of a checkpoint, fsynced, so the folder is whole before it is renamed into place."""
     save_file(_model_state(model), str(tmp / "model.safetensors"))
     opt = optimizer.state_dict()
     tensors, per_param = {}, {}
@@ -85,14 +101,7 @@ def save(run_dir: Path, model, optimizer, step: int, state: dict, keep: int = 2)
     save_file(tensors, str(tmp / "optim.safetensors"))
     meta = {**state, "step": step, "param_groups": opt["param_groups"], "optim_scalars": per_param}
     (tmp / "state.json").write_text(json.dumps(meta, indent=1, default=str))
-    shutil.rmtree(final, ignore_errors=True)
-    os.replace(tmp, final)
-    fault("checkpoint_before_latest")
-    pointer = run_dir / f".latest-{os.getpid()}"
-    pointer.write_text(final.name)
-    os.replace(pointer, run_dir / "latest")
-    prune(run_dir, keep)
-    return final
+    fsync_tree(tmp)
 
 
 def prune(run_dir: Path, keep: int) -> None:
@@ -132,10 +141,7 @@ def owner(run_dir: Path) -> dict:
 
 def set_owner(run_dir: Path, run_id: str, store: str | None) -> None:
     """Record that run_dir caches `run_id` of `store`: its checkpoints resume that run and no other."""
-    Path(run_dir).mkdir(parents=True, exist_ok=True)
-    tmp = Path(run_dir) / f".{OWNER}-{os.getpid()}"
-    tmp.write_text(json.dumps({"run_id": run_id, "store": store}))
-    os.replace(tmp, Path(run_dir) / OWNER)
+    atomic_write(Path(run_dir) / OWNER, json.dumps({"run_id": run_id, "store": store}))
 
 
 def clear(run_dir: Path) -> None:
@@ -156,6 +162,8 @@ def lock(run_dir: Path) -> FileLock:
         holder = (Path(run_dir) / ".lock.pid").read_text().strip() if (Path(run_dir) / ".lock.pid").exists() else "?"
         raise CheckpointError(f"{run_dir} is in use by another training process (PID {holder}): wait for it, or "
                               "give this run its own train.run_dir") from None
+    # Not atomic on purpose: only a second process's error message reads it, and a temp file beside it could vanish
+    # under Tune while it copies a trial's folder (the run dir of a sweep trial is inside it).
     (Path(run_dir) / ".lock.pid").write_text(str(os.getpid()))
     return held
 

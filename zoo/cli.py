@@ -138,11 +138,11 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["data"]:  # the data tool owns its own arguments
         from zoo.data.cli import main as data_main
 
-        return data_main(argv[1:])
+        return _tool(data_main, argv)
     if argv[:1] == ["bench"]:  # so does the benchmark tool
         from zoo.bench import main as bench_main
 
-        return bench_main(argv[1:])
+        return _tool(bench_main, argv)
     args = parse(argv)
     try:
         if args.command == "list":
@@ -191,14 +191,54 @@ def main(argv: list[str] | None = None) -> int:
             from zoo.ui import main as ui_main
 
             return ui_main(args.port, args.tracking_uri)
-    except (ConfigError, CheckpointError, DataError) as err:
-        print(f"zoo: error: {err}", file=sys.stderr)
+    except (ConfigError, CheckpointError, DataError) as err:  # one of them may say a disk is full: so will the line
+        print(f"zoo: error: {_disk_full_line(err, args) or err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         again = " --resume continues from the last checkpoint;" if args.command in ("train", "sweep") else ""
         print(f"zoo: interrupted ({args.command});{again} what was logged and checkpointed is kept", file=sys.stderr)
         return 130
+    except Exception as err:
+        line = _disk_full_line(err, args)
+        if line is None:
+            raise
+        print(f"zoo: error: {line}", file=sys.stderr)
+        return 2
     return 0
+
+
+def _tool(tool_main, argv: list[str]) -> int:
+    """`zoo data` and `zoo bench` print their own errors; a full disk ends them with the same line as the rest."""
+    try:
+        return tool_main(argv[1:])
+    except Exception as err:
+        line = _disk_full_line(err, argparse.Namespace(command=argv[0]))
+        if line is None:
+            raise
+        print(f"zoo: error: {line}", file=sys.stderr)
+        return 2
+
+
+def _disk_full_line(err: Exception, args: argparse.Namespace) -> str | None:
+    """A full disk is the user's to fix: one line naming it; the folder named when the error names no file is the
+    store's (SQLite says only "database or disk is full")."""
+    import contextlib
+    from pathlib import Path
+
+    from zoo.diskfull import full_disk, message
+
+    if not full_disk(err)[0]:
+        return None
+    folder = Path.cwd()
+    with contextlib.suppress(Exception):  # the line is what matters; the state folder, or this one, will do
+        from zoo import state_root
+        from zoo.tracking import resolve_uri
+
+        folder = state_root()
+        uri = resolve_uri(getattr(args, "tracking_uri", None))
+        if uri.startswith("sqlite:///"):
+            folder = Path(uri[len("sqlite:///"):]).parent
+    return message(err, args.command, folder, resumable=args.command in ("train", "sweep"))
 
 
 if __name__ == "__main__":

@@ -3,9 +3,13 @@ killed hard (SIGKILL, as a crash, an OOM kill or a preempted node would); withou
 
 A point fires once per state root (a marker under .cache/faults), so a retried task or trial gets past it, as a
 restarted one would after a real crash.
+
+ZOO_FAULT=<point>:enospc raises the OSError a full disk raises (errno ENOSPC) there instead, every time it is reached:
+a full disk stays full until someone frees it (here: runs without ZOO_FAULT).
 """
 from __future__ import annotations
 
+import errno
 import os
 import signal
 
@@ -19,10 +23,16 @@ WORKER_POINTS = (  # they kill a Ray worker: Ray retries the task, Tune the tria
     "trial_after_checkpoint",  # a trial has reported its first checkpoint to Tune
 )
 POINTS = DRIVER_POINTS + WORKER_POINTS
+WRITE_POINT = "write_before_rename"  # any atomic write (zoo/atomic.py): the temp file is whole, not yet renamed
+ENOSPC = "enospc"
 
 
-def fault(point: str) -> None:
-    if os.environ.get("ZOO_FAULT") != point:
+def fault(point: str, path=None) -> None:
+    """`path`: the file being written, named by an injected ENOSPC as a real one names it."""
+    wanted = os.environ.get("ZOO_FAULT", "")
+    if wanted == f"{point}:{ENOSPC}":
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC) + " (ZOO_FAULT)", None if path is None else str(path))
+    if wanted != point:
         return
     from zoo import cache_dir
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import torch
 
 from zoo import PACKAGE_DIR
+from zoo.atomic import atomic_write
 
 HEADER = ("# Benchmarks\n\nWritten by `zoo bench efficiency` and `zoo bench sweep`; each section says the machine and "
           "the commit it was measured at. Speed numbers are ratios measured side by side in one run.\n")
@@ -51,7 +52,7 @@ def write_section(path: Path, name: str, body: str) -> None:
         text = pattern.sub(lambda _: section + "\n", text, count=1).rstrip() + "\n"
     else:
         text = text.rstrip() + "\n\n" + section
-    path.write_text(text)
+    atomic_write(path, text)
 
 
 def markdown_table(header: list[str], rows: list[list[str]]) -> str:

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from filelock import FileLock, Timeout
 
+from zoo.atomic import atomic_write, fsync_file, replace
 from zoo.data.errors import DataError, log
 from zoo.data.store import EpisodeStore
 
@@ -133,10 +134,9 @@ def features(splits, encoder, cache_dir: Path, dtype="float16", batch_size: int 
             meta = {"dataset": store.name, "store": str(store.path), "content_hash": store.content_hash,
                     "encoder": type(encoder).__name__, "cache_key": encoder.cache_key(), "dtype": dtype.name,
                     "shape": list(shape), "seconds": round(time.perf_counter() - t0, 3)}
-            meta_tmp = final.with_name(final.name + f".json.tmp-{os.getpid()}")
-            meta_tmp.write_text(json.dumps(meta, indent=1) + "\n")
-            os.replace(meta_tmp, final.with_suffix(".json"))
-            os.replace(tmp, final)  # the complete cache appears at once
+            atomic_write(final.with_suffix(".json"), json.dumps(meta, indent=1) + "\n")  # says what the .npy holds
+            fsync_file(tmp)
+            replace(tmp, final)  # the complete cache appears at once
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise

@@ -24,6 +24,7 @@ from typing import Any, Self
 
 import numpy as np
 
+from zoo.atomic import fsync_tree, replace
 from zoo.data.errors import DataError, log
 
 FORMAT = "zoo-episodes/1"
@@ -185,10 +186,11 @@ class StoreWriter:
             "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         }
         (self.tmp / MANIFEST).write_text(json.dumps(manifest, indent=1, default=_json_default) + "\n")
+        fsync_tree(self.tmp)  # whole on disk before the rename makes it the store
         if self.out.exists() and self.overwrite:
             shutil.rmtree(self.out)
         try:
-            os.rename(self.tmp, self.out)
+            replace(self.tmp, self.out)
         except OSError as err:
             self.abort()
             raise DataError(f"{self.out}: cannot move the finished store into place ({err}); remove it and retry")

@@ -18,7 +18,6 @@ import dataclasses
 import hashlib
 import json
 import logging
-import os
 import time
 
 import numpy as np
@@ -29,6 +28,7 @@ from components.lam import LAM
 from registry import ConfigError, typed_config
 from zoo import cache_dir
 from zoo.analysis.chance import Chance
+from zoo.atomic import atomic_write
 from zoo.config import load_config, loss_config
 from zoo.data.feature_data import FeatureData
 from zoo.metrics.family import EvalInputs, FamilyResult
@@ -156,10 +156,7 @@ def _cached(kind: str, task, pc: PlanConfig, episodes: int, compute, **settings)
     if path.exists():
         return json.loads(path.read_text())["results"]
     results = [compute(e) for e in range(episodes)]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps({"key": json.loads(key), "results": results}))
-    tmp.replace(path)  # atomic: concurrent trials may compute the same baseline
+    atomic_write(path, json.dumps({"key": json.loads(key), "results": results}))  # concurrent trials may race here
     return results
 
 

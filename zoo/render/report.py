@@ -21,6 +21,7 @@ from mlflow.exceptions import MlflowException
 from zoo import state_root
 from zoo.analysis.claims import judge_report
 from zoo.analysis.mismatch import REC, RULE, conclusion, mismatch
+from zoo.atomic import atomic_write
 from zoo.metrics import FACTS
 from zoo.metrics.common import figure_png, new_figure
 from zoo.render.table import FORMATS, claims_table, sweep_table, title
@@ -205,8 +206,7 @@ def main(target: str, out: str | None, tracking_uri: str | None) -> int:
     table = mismatch(sweep.runs, FACTS, sweep.report.get("metrics") or [])
     page = build(sweep, client, table)
     path = Path(out) if out else state_root() / "reports" / f"{sweep.name}.html"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(page)
+    atomic_write(path, page)
     client.log_text(sweep.parent_id, page, f"report/{sweep.name}{FORMATS['html']}")
     print(f"report of sweep {sweep.name} ({len(sweep.runs)} trials): {path}")
     print(conclusion(table))

@@ -242,7 +242,9 @@ def main(names: list[str] | None, out: str | None, tracking_uri: str | None) -> 
     sections = [section(name, uri) for name in (names or paper_sweeps())]
     text = page(sections, uri)
     path = Path(out) if out else state_root() / "RESULTS.md"
-    path.write_text(text)
+    from zoo.atomic import atomic_write  # here, not at the top: one hunk in a file others edit
+
+    atomic_write(path, text)  # a kill or a full disk leaves the old RESULTS.md, never half of one
     client = mlflow.MlflowClient(uri)
     run = client.create_run(init_store(uri), run_name="results", tags={Tag.ROLE: "results"})
     client.log_text(run.info.run_id, text, "RESULTS.md")

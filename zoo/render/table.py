@@ -8,7 +8,6 @@ from __future__ import annotations
 import html
 import io
 import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -16,6 +15,7 @@ import pandas as pd
 from registry import ConfigError, typed_config
 from zoo.analysis.claims import TEST, Verdict, judge_report, row_names
 from zoo.analysis.summary import best_rows, pareto_front, summarise
+from zoo.atomic import atomic_write
 from zoo.metrics import FACTS, higher_is_better, is_reference, references
 from zoo.metrics.keys import metric_key
 from zoo.sweep.names import trial_params
@@ -204,6 +204,6 @@ def main(target: str, fmt: str | None, metrics: list[str] | None, out: str | Non
     print(text if fmt == "csv" else f"{title(sweep)}\n\n{text}")
     mlflow.MlflowClient(sweep.uri).log_text(sweep.parent_id, text, f"tables/{sweep.name}{FORMATS[fmt]}")
     if out:
-        Path(out).write_text(text + "\n")
+        atomic_write(out, text + "\n")
         print(f"written to {out}", file=sys.stderr)
     return 0

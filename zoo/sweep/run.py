@@ -13,8 +13,10 @@ from pathlib import Path
 
 from registry import ConfigError
 from zoo import cache_dir
+from zoo.atomic import atomic_write
 from zoo.config import build_lam
 from zoo.stopping import sigterm_as_ctrl_c
+from zoo.sweep import cluster
 from zoo.sweep.pretrain import pretrain_stage
 from zoo.sweep.spec import SweepSpec, Trial, load_trials, search_seeds, spec_hash, trial_count, trials
 from zoo.sweep.tuner import trial_name, trial_resources, tune_objects
@@ -101,13 +103,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # our own progress line replaces Tune's tables
     os.environ.setdefault("TUNE_DISABLE_STRICT_METRIC_CHECKING", "1")  # search metrics arrive with the final result
-    joining = address or os.environ.get("RAY_ADDRESS")  # a cluster sets its own resources
-    try:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
-                 **({} if joining else {"num_cpus": os.cpu_count()}))
-    except (ConnectionError, RuntimeError, ValueError) as err:
-        raise ConfigError(f"cannot join the Ray cluster at {joining}: {str(err).strip().splitlines()[0]}; check "
-                          "--address / RAY_ADDRESS (`ray status` on the head node)") from None
+    cluster.init(address)  # a local cluster listens on 127.0.0.1 only (zoo/sweep/cluster.py)
     sigterm_as_ctrl_c()  # replaces ray.init's handler, which would exit with trials left RUNNING
     try:
         resources, device = trial_resources(spec, concurrency)
@@ -192,7 +188,7 @@ def _save_session(ray_dir: Path, name: str, session: dict) -> None:
     for path, old in _sessions(ray_dir, name).items():
         if old.get("uri") == session["uri"]:
             path.unlink()
-    (ray_dir / f"{name}-{store_id(session['uri'])}.json").write_text(json.dumps(session))
+    atomic_write(ray_dir / f"{name}-{store_id(session['uri'])}.json", json.dumps(session))
 
 
 def _previous_session(ray_dir: Path, name: str, tracking_uri: str | None) -> dict:
