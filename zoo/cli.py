@@ -7,6 +7,7 @@ import sys
 from registry import ConfigError
 from zoo.checkpoint import CheckpointError
 from zoo.data.errors import DataError
+from zoo.diskfull import hush_logs
 from zoo.stopping import sigterm_as_ctrl_c
 
 
@@ -144,6 +145,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return _tool(bench_main, argv)
     args = parse(argv)
+    hush_logs()  # a full disk's tracebacks go to the details log, not the terminal
     try:
         if args.command == "list":
             from zoo.listing import main as list_main
@@ -209,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _tool(tool_main, argv: list[str]) -> int:
     """`zoo data` and `zoo bench` print their own errors; a full disk ends them with the same line as the rest."""
+    hush_logs()
     try:
         return tool_main(argv[1:])
     except Exception as err:

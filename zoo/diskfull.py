@@ -8,6 +8,7 @@ the exception chain is searched, types first, then text.
 from __future__ import annotations
 
 import errno
+import logging
 import os
 import re
 import shutil
@@ -18,7 +19,12 @@ from pathlib import Path
 
 FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
 FULL_TEXT = re.compile(r"No space left on device|Disk quota exceeded|database or disk is full")
-NAMED_FILE = re.compile(r"(?:No space left on device|Disk quota exceeded)[^:'\"]*: '([^']+)'")
+# a copy names its source, then its destination (the file on the full disk): `: 'src' -> 'dst'`
+NAMED_FILE = re.compile(r"(?:No space left on device|Disk quota exceeded)[^:'\"]*: '([^']+)'(?: -> '([^']+)')?")
+# Loggers that print a full disk's traceback (MLflow: every failed SQL statement with its parameters) before the
+# exception reaches zoo/cli.py; Ray's and Tune's, which have no handler of their own here, reach logging.lastResort.
+NOISY = ("mlflow.store.db.utils", "mlflow.tracking", "ray.tune.execution.tune_controller",
+         "ray.tune.execution.experiment_state", "ray.train._internal.syncer", "ray.train._internal.storage")
 
 
 def _chain(err: BaseException):
@@ -38,17 +44,48 @@ def full_disk(err: BaseException) -> tuple[bool, str | None]:
     found = False
     for e in _chain(err):
         if isinstance(e, OSError) and e.errno in FULL_ERRNOS:
-            if e.filename:
-                return True, str(e.filename)
+            if e.filename2 or e.filename:
+                return True, str(e.filename2 or e.filename)
             found = True
     for e in _chain(err):
         text = str(e)
         if FULL_TEXT.search(text):
             named = NAMED_FILE.search(text)
             if named:
-                return True, named.group(1)
+                return True, named.group(2) or named.group(1)
             found = True
     return found, None
+
+
+class _Hush(logging.Filter):
+    """Keeps a full disk's log records off the terminal; they go to the details log instead."""
+
+    def __init__(self):
+        super().__init__()
+        self.kept: list[str] = []
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = record.getMessage()
+        if record.exc_info and record.exc_info[1] is not None:
+            text += "\n" + "".join(traceback.format_exception(record.exc_info[1]))
+        if not FULL_TEXT.search(text):
+            return True
+        self.kept.append(f"{record.name} {record.levelname}: {text}")
+        return False
+
+
+HUSH = _Hush()
+
+
+def hush_logs() -> None:
+    """Install the filter on the loggers that would print a full disk's tracebacks (idempotent)."""
+    for name in NOISY:  # a logger's filter sees only its own records: its children get one each
+        for logger in [logging.getLogger(name), *(logging.getLogger(n) for n in list(logging.root.manager.loggerDict)
+                                                  if n.startswith(name + "."))]:
+            if HUSH not in logger.filters:
+                logger.addFilter(HUSH)
+    if logging.lastResort is not None and HUSH not in logging.lastResort.filters:
+        logging.lastResort.addFilter(HUSH)
 
 
 def _existing_folder(path: Path) -> Path:
@@ -69,6 +106,8 @@ def _save_details(err: BaseException, command: str) -> Path | None:
     from zoo import cache_dir
 
     text = "".join(traceback.format_exception(err))
+    if HUSH.kept:
+        text += "\n\nLog records kept off the terminal:\n\n" + "\n\n".join(HUSH.kept)
     name = f"zoo-{command}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log"
     for folder in (lambda: cache_dir("logs"), lambda: Path(tempfile.gettempdir())):
         try:

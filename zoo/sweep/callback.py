@@ -13,6 +13,7 @@ from mlflow.entities import RunTag
 from ray.tune import Callback
 
 from zoo.config import load_config
+from zoo.diskfull import FULL_TEXT
 from zoo.faults import fault
 from zoo.metrics import higher_is_better
 from zoo.metrics.keys import metric_key
@@ -142,8 +143,8 @@ class MlflowSweepCallback(Callback):
         self._log_failure(run_id, trial, where)
         print(f"[sweep] trial {self.name_of(trial.config)} failed: {message}" + (f" (traceback: {where})" if where else ""),
               flush=True)
-        try:
-            frames = last_frames(Path(where).read_text()) if where else []
+        try:  # a full disk needs no frames: the sweep ends with the disk's one line
+            frames = last_frames(Path(where).read_text()) if where and not FULL_TEXT.search(message) else []
         except OSError:
             frames = []
         for line in frames:

@@ -15,6 +15,7 @@ from registry import ConfigError
 from zoo import cache_dir
 from zoo.atomic import atomic_write
 from zoo.config import build_lam
+from zoo.diskfull import full_disk
 from zoo.stopping import sigterm_as_ctrl_c
 from zoo.sweep import cluster
 from zoo.sweep.pretrain import pretrain_stage
@@ -125,6 +126,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             trainable = tune.with_resources(trial_fn, resources)
             name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
             if resume and tune.Tuner.can_restore(exp_dir):
+                _trim_torn_logs(exp_dir)
                 # The run config, our callback included, is restored from Tune's own pickle of it.
                 tuner = tune.Tuner.restore(exp_dir, trainable, resume_unfinished=True, resume_errored=True)
             else:
@@ -143,6 +145,9 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
                 results = tuner.fit()  # Ctrl-C: Tune saves its state and returns with trials unfinished
         except KeyboardInterrupt:  # in the pretrain stage, or a second Ctrl-C
             pass
+        except Exception as err:
+            _stopped_by_full_disk(err, client, parent_id, spec)
+            raise
         finally:
             _log_session(client, parent_id, session_started)
         ended = None if results is None else results.num_terminated + results.num_errors
@@ -150,6 +155,8 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             _record_interruption(client, parent_id, spec, ended)
             raise KeyboardInterrupt
         failed = [(r.config and trial_name(r.config), r.error, Path(r.path) / "error.txt") for r in results if r.error]
+        for _, err, _ in failed:  # a trial that failed on a full disk fails the sweep with the disk's one line
+            _stopped_by_full_disk(err, client, parent_id, spec, reraise=True)
         client.set_terminated(parent_id, status="FAILED" if failed else "FINISHED")
     finally:
         ray.shutdown()
@@ -237,6 +244,41 @@ def _record_interruption(client, parent_id: str, spec: SweepSpec, ended: int | N
     done = "" if ended is None else f" after {ended} of {trial_count(spec)} trials"
     client.set_tag(parent_id, Tag.ERROR, f"interrupted{done}; `zoo sweep {spec.name} --resume` continues it")
     client.set_terminated(parent_id, status="KILLED")
+
+
+def _trim_torn_logs(exp_dir: str) -> None:
+    """Tune appends each trial's results to result.json and progress.csv (its own writes, not atomic): a full disk or a
+    kill can cut the last line, and the next session's lines would be appended onto it, so Tune could not read that
+    trial's log again. --resume keeps only the whole lines (MLflow, not these files, is what zoo reads)."""
+    if "://" in exp_dir:
+        return
+    for path in Path(exp_dir).glob("trial_*/*"):
+        if path.name not in ("result.json", "progress.csv") or not path.is_file():
+            continue
+        text = path.read_text(errors="replace")
+        lines = text.splitlines(keepends=True)
+        whole = [line for line in lines if line.endswith("\n") and (path.suffix != ".json" or _json_line(line))]
+        if len(whole) != len(lines):
+            atomic_write(path, "".join(whole))
+
+
+def _json_line(line: str) -> bool:
+    try:
+        json.loads(line)
+    except ValueError:
+        return False
+    return True
+
+
+def _stopped_by_full_disk(err: BaseException, client, parent_id: str, spec: SweepSpec, reraise: bool = False) -> None:
+    """A full disk interrupts the sweep as Ctrl-C does (KILLED, the --resume command in the parent's zoo.error), if
+    the store still has room to say so; zoo/cli.py prints the line."""
+    if not full_disk(err)[0]:
+        return
+    with contextlib.suppress(Exception):  # the store may be the full one
+        _record_interruption(client, parent_id, spec, None)
+    if reraise:
+        raise err
 
 
 @contextlib.contextmanager

@@ -8,6 +8,7 @@ import os
 import time
 from pathlib import Path
 
+from zoo import checkpoint
 from zoo.config import load_config
 from zoo.faults import fault
 from zoo.sweep.spec import trial_overrides
@@ -116,6 +117,7 @@ def trial_fn(config: dict) -> None:
                                    f"train.threads={max(1, int(config['threads']))}"])  # Tune's CPUs for this trial
     ckpt = tune.get_checkpoint()
     with ckpt.as_directory() if ckpt else contextlib.nullcontext(None) as restored:
-        # Tune's checkpoint when it has one; else our own in the trial dir (Tune may not have recorded the newest
-        # before the driver died).
-        train(cfg, TuneReporter(), resume=Path(restored) if restored else True, progress=False)
+        # Tune's checkpoint when it has one, whole (Tune copies it without a rename: a full disk can cut it); else our
+        # own in the trial dir (Tune may not have recorded the newest before the driver died).
+        whole = restored and checkpoint.broken(Path(restored)) is None
+        train(cfg, TuneReporter(), resume=Path(restored) if whole else True, progress=False)
