@@ -2,6 +2,7 @@
 leaves nothing behind (no RUNNING run, no sweep state file, no run folder)."""
 import json
 import socket
+from pathlib import Path
 
 import mlflow
 import pytest
@@ -192,3 +193,23 @@ def test_bad_input_is_one_line_and_leaves_nothing(argv, content, expected, tmp_p
 
 def test_the_corpus_is_large():
     assert len(CASES) >= 60
+
+
+@pytest.mark.parametrize("point", ["write_before_rename", "checkpoint_before_latest"])
+def test_a_full_disk_is_one_line_naming_it(point, tmp_path, monkeypatch, capfd):
+    """Any writer's ENOSPC (injected at a ZOO_FAULT point): exit 2, one line naming the folder and its disk, the
+    traceback in the log file the line names; the run it cut short is not left RUNNING."""
+    monkeypatch.setenv("ZOO_HOME", str(tmp_path))
+    monkeypatch.setenv("ZOO_FAULT", f"{point}:enospc")
+    monkeypatch.chdir(tmp_path)
+    code = main(TRAIN + ["train.steps=4", "train.ckpt_every=2", "eval.metrics=[util]"])
+    out, err = capfd.readouterr()
+    lines = [line for line in err.splitlines() if line.strip() and not line.startswith("train:")]  # not its progress
+    assert code == 2, f"exit {code}\n{out[-1500:]}\n{err[-3000:]}"
+    assert len(lines) == 1 and "Traceback" not in out + err, err[-3000:]
+    assert lines[0].startswith(f"zoo: error: no space left on {tmp_path}/.cache/"), lines[0]  # data, cache or run dir
+    assert "free space and run with --resume; details in " in lines[0], lines[0]
+    assert "Traceback" in Path(lines[0].rsplit("details in ", 1)[1]).read_text()
+    client = mlflow.MlflowClient(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}")
+    runs = client.search_runs([e.experiment_id for e in client.search_experiments()])
+    assert all(r.info.status != "RUNNING" for r in runs), [r.info.status for r in runs]

@@ -80,7 +80,7 @@ def save(run_dir: Path, model, optimizer, step: int, state: dict, keep: int = 2)
     except BaseException:  # a full disk or an error: no temp folder left to fill the disk further
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    fault("checkpoint_before_latest")
+    fault("checkpoint_before_latest", run_dir / "latest")
     atomic_write(run_dir / "latest", final.name)
     prune(run_dir, keep)
     return final

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from filelock import FileLock
 
+from zoo.atomic import fsync_tree, replace
 from zoo.data.errors import DataError, log
 
 URI = re.compile(r"^[a-zA-Z][a-zA-Z0-9+.-]*://")
@@ -64,7 +65,8 @@ def localize(uri: str, cache: Path, store: bool) -> Path:
         log.info("data: copying %s to %s (once per node)", uri, out)
         try:
             fs.get(f"{root.rstrip('/')}/", f"{tmp}/", recursive=True)
-            tmp.rename(out)
+            fsync_tree(tmp)  # whole on disk before the rename makes it the cached copy
+            replace(tmp, out)
         except (OSError, ValueError) as err:
             raise DataError(f"data.path={uri}: copying it failed ({type(err).__name__}: "
                             f"{str(err).splitlines()[0]}); check the URI, its credentials and free disk") from None
