@@ -18,8 +18,8 @@ from zoo.diskfull import full_disk, message
 from zoo.faults import ENOSPC, WRITE_POINT
 
 ROOT = Path(__file__).resolve().parents[1]
-LINE = re.compile(r"^zoo: error: no space left on (\S+) \(the disk at \S+(, \d+ MiB free)?\): free space and run with "
-                  r"--resume; details in (\S+)$")
+LINE = re.compile(r"^zoo: error: no space left on (\S+) \(the disk at \S+(?:, \d+ MiB free)?\): free space and "
+                  r"(run with --resume|run it again); details in (\S+)$")
 
 
 def _sqlite_full():
@@ -61,7 +61,7 @@ def test_the_line_names_the_folder_and_its_disk_and_the_log_holds_the_traceback(
     except OSError as err:
         line = message(err, "sweep", tmp_path, resumable=True)
     found = LINE.match(f"zoo: error: {line}")
-    assert found and found.group(1) == str(tmp_path / "mlruns"), line
+    assert found and found.group(1) == str(tmp_path / "mlruns") and found.group(2) == "run with --resume", line
     assert "Traceback" in Path(found.group(3)).read_text()
 
 
@@ -81,21 +81,22 @@ def _sweep(home: Path, *extra, fault=None):
                           env=env, capture_output=True, text=True, timeout=420, check=False)
 
 
-def _one_line(done) -> Path:
-    """The failed sweep: exit 2, no traceback, its last line the disk's; -> the details log it names."""
+def _one_line(done, again: str = "run with --resume") -> Path:
+    """The failed sweep: exit 2, no traceback, its last line the disk's, with what to run next; -> the folder."""
     shown = done.stdout + done.stderr
     assert done.returncode == 2, shown[-4000:]
     assert "Traceback" not in shown, shown[-4000:]
     last = done.stderr.strip().splitlines()[-1]
     found = LINE.match(last)
-    assert found, last
+    assert found and found.group(2) == again, last
     assert re.search(r"No space left on device|database or disk is full", Path(found.group(3)).read_text())
     return Path(found.group(1))
 
 
-def _resumed_whole(home: Path) -> None:
-    """--resume (space freed) finishes every trial, logs no step twice, leaves no run RUNNING, and the store reads."""
-    done = _sweep(home, "--resume")
+def _resumed_whole(home: Path, *again: str) -> None:
+    """The command the line named (space freed) finishes every trial, logs no step twice, leaves no run RUNNING, and
+    the store reads."""
+    done = _sweep(home, *again)
     assert done.returncode == 0, (done.stdout + done.stderr)[-4000:]
     db = home / "mlruns" / "mlflow.db"
     assert sqlite3.connect(db).execute("PRAGMA integrity_check").fetchone() == ("ok",)
@@ -133,12 +134,15 @@ def _nothing_half_written(home: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("point", ["metric_batch", "checkpoint_before_latest", WRITE_POINT])
-def test_an_injected_full_disk_is_one_line_then_resume_finishes(point, tmp_path):
-    """The MLflow store (the driver's metric batch), a trial's checkpoint, and every atomic write, in turn."""
-    _one_line(_sweep(tmp_path, fault=f"{point}:{ENOSPC}"))
+@pytest.mark.parametrize("point,resumes", [("metric_batch", True), ("checkpoint_before_latest", True),
+                                           (WRITE_POINT, False)])
+def test_an_injected_full_disk_is_one_line_then_resume_finishes(point, resumes, tmp_path):
+    """The MLflow store (the driver's metric batch), a trial's checkpoint, and every atomic write, in turn (the
+    first of which, the sweep's state file, comes before anything ran: the line says to run it again, and the
+    parent run it had made is gone)."""
+    _one_line(_sweep(tmp_path, fault=f"{point}:{ENOSPC}"), "run with --resume" if resumes else "run it again")
     _nothing_half_written(tmp_path)
-    _resumed_whole(tmp_path)
+    _resumed_whole(tmp_path, *(["--resume"] if resumes else []))
     _nothing_half_written(tmp_path)
 
 
@@ -163,5 +167,5 @@ def test_a_sweep_on_a_small_disk_is_one_line_then_resume_finishes(small_disk):
     assert folder.is_relative_to(small_disk), folder
     _nothing_half_written(small_disk)
     subprocess.run(["mount", "-o", "remount,size=64m", str(small_disk)], check=True)  # space freed
-    _resumed_whole(small_disk)
+    _resumed_whole(small_disk, "--resume")
     _nothing_half_written(small_disk)

@@ -18,6 +18,7 @@ import traceback
 from pathlib import Path
 
 FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
+NOTHING_TO_RESUME = "zoo: it failed before it started: run the same command again"  # an exception's note (PEP 678)
 FULL_TEXT = re.compile(r"No space left on device|Disk quota exceeded|database or disk is full")
 # a copy names its source, then its destination (the file on the full disk): `: 'src' -> 'dst'`
 NAMED_FILE = re.compile(r"(?:No space left on device|Disk quota exceeded)[^:'\"]*: '([^']+)'(?: -> '([^']+)')?")
@@ -132,6 +133,7 @@ def message(err: BaseException, command: str, fallback: Path, resumable: bool) -
     except OSError:
         free = ""
     log = _save_details(err, command)
+    resumable = resumable and NOTHING_TO_RESUME not in getattr(err, "__notes__", ())
     again = "run with --resume" if resumable else "run it again"
     details = f"details in {log}" if log else "no room for the details either"
     return f"no space left on {folder} (the disk at {_mount(folder)}{free}): free space and {again}; {details}"

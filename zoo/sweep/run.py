@@ -15,7 +15,7 @@ from registry import ConfigError
 from zoo import cache_dir
 from zoo.atomic import atomic_write
 from zoo.config import build_lam
-from zoo.diskfull import full_disk
+from zoo.diskfull import NOTHING_TO_RESUME, full_disk
 from zoo.stopping import sigterm_as_ctrl_c
 from zoo.sweep import cluster
 from zoo.sweep.pretrain import pretrain_stage
@@ -90,7 +90,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     import ray
     from ray import tune
 
-    from zoo.sweep.callback import MlflowSweepCallback, create_parent
+    from zoo.sweep.callback import MlflowSweepCallback
 
     ray_dir = cache_dir("ray")
     previous = _previous_session(ray_dir, spec.name, tracking_uri) if resume else None
@@ -113,9 +113,8 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
         else:
             exp_dir = f"{storage.rstrip('/')}/{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
             command = shlex.join(["zoo", "sweep", file, *overrides])
-            parent_id = create_parent(client, experiment_id, spec, spec_hash(spec), command)
-            _save_session(ray_dir, spec.name, {"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri,
-                                               "storage": storage})
+            parent_id = _new_parent(client, experiment_id, spec, command, ray_dir,
+                                    {"exp_dir": exp_dir, "uri": uri, "storage": storage})
         client.update_run(parent_id, status="RUNNING")
         session_started = time.time()
         if resume and client.get_run(parent_id).data.tags.get(Tag.ERROR):
@@ -196,6 +195,24 @@ def _save_session(ray_dir: Path, name: str, session: dict) -> None:
         if old.get("uri") == session["uri"]:
             path.unlink()
     atomic_write(ray_dir / f"{name}-{store_id(session['uri'])}.json", json.dumps(session))
+
+
+def _new_parent(client, experiment_id: str, spec: SweepSpec, command: str, ray_dir: Path, session: dict) -> str:
+    """The parent run and the session file --resume finds it by: both, or (a full disk) neither, and a note that
+    there is nothing to resume yet."""
+    from zoo.sweep.callback import create_parent
+
+    parent_id = None
+    try:
+        parent_id = create_parent(client, experiment_id, spec, spec_hash(spec), command)
+        _save_session(ray_dir, spec.name, {**session, "parent_run_id": parent_id})
+    except Exception as err:
+        if parent_id is not None:
+            with contextlib.suppress(Exception):  # the store may be the full one
+                client.delete_run(parent_id)
+        err.add_note(NOTHING_TO_RESUME)
+        raise
+    return parent_id
 
 
 def _previous_session(ray_dir: Path, name: str, tracking_uri: str | None) -> dict:
