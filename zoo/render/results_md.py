@@ -250,7 +250,9 @@ def main(names: list[str] | None, out: str | None, tracking_uri: str | None) -> 
     sections = [section(name, sources) for name in (names or paper_sweeps())]
     text = page(sections, sources)
     path = Path(out) if out else state_root() / "RESULTS.md"
-    path.write_text(text)
+    from zoo.atomic import atomic_write  # here, not at the top: one hunk in a file others edit
+
+    atomic_write(path, text)  # a kill or a full disk leaves the old RESULTS.md, never half of one
     ran = sum(s.ran for s in sections)
     print(f"{path}: {ran} of {len(sections)} sweeps measured, "
           f"{sum(s.counts.get(HOLDS, 0) for s in sections)} claims hold, "

@@ -13,8 +13,11 @@ from pathlib import Path
 
 from registry import ConfigError
 from zoo import cache_dir
+from zoo.atomic import atomic_write
 from zoo.config import build_lam
+from zoo.diskfull import NOTHING_TO_RESUME, full_disk
 from zoo.stopping import sigterm_as_ctrl_c
+from zoo.sweep import cluster
 from zoo.sweep.pretrain import pretrain_stage
 from zoo.sweep.spec import SweepSpec, Trial, load_trials, search_seeds, spec_hash, trial_count, trials
 from zoo.sweep.tuner import trial_name, trial_resources, tune_objects
@@ -87,7 +90,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     import ray
     from ray import tune
 
-    from zoo.sweep.callback import MlflowSweepCallback, create_parent
+    from zoo.sweep.callback import MlflowSweepCallback
 
     ray_dir = cache_dir("ray")
     previous = _previous_session(ray_dir, spec.name, tracking_uri) if resume else None
@@ -101,13 +104,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # our own progress line replaces Tune's tables
     os.environ.setdefault("TUNE_DISABLE_STRICT_METRIC_CHECKING", "1")  # search metrics arrive with the final result
-    joining = address or os.environ.get("RAY_ADDRESS")  # a cluster sets its own resources
-    try:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
-                 **({} if joining else {"num_cpus": os.cpu_count()}))
-    except (ConnectionError, RuntimeError, ValueError) as err:
-        raise ConfigError(f"cannot join the Ray cluster at {joining}: {str(err).strip().splitlines()[0]}; check "
-                          "--address / RAY_ADDRESS (`ray status` on the head node)") from None
+    cluster.init(address)  # a local cluster listens on 127.0.0.1 only (zoo/sweep/cluster.py)
     sigterm_as_ctrl_c()  # replaces ray.init's handler, which would exit with trials left RUNNING
     try:
         resources, device = trial_resources(spec, concurrency)
@@ -116,9 +113,8 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
         else:
             exp_dir = f"{storage.rstrip('/')}/{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
             command = shlex.join(["zoo", "sweep", file, *overrides])
-            parent_id = create_parent(client, experiment_id, spec, spec_hash(spec), command)
-            _save_session(ray_dir, spec.name, {"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri,
-                                               "storage": storage})
+            parent_id = _new_parent(client, experiment_id, spec, command, ray_dir,
+                                    {"exp_dir": exp_dir, "uri": uri, "storage": storage})
         client.update_run(parent_id, status="RUNNING")
         session_started = time.time()
         if resume and client.get_run(parent_id).data.tags.get(Tag.ERROR):
@@ -129,6 +125,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             trainable = tune.with_resources(trial_fn, resources)
             name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
             if resume and tune.Tuner.can_restore(exp_dir):
+                _trim_torn_logs(exp_dir)
                 # The run config, our callback included, is restored from Tune's own pickle of it.
                 tuner = tune.Tuner.restore(exp_dir, trainable, resume_unfinished=True, resume_errored=True)
             else:
@@ -147,6 +144,9 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
                 results = tuner.fit()  # Ctrl-C: Tune saves its state and returns with trials unfinished
         except KeyboardInterrupt:  # in the pretrain stage, or a second Ctrl-C
             pass
+        except Exception as err:
+            _stopped_by_full_disk(err, client, parent_id, spec)
+            raise
         finally:
             _log_session(client, parent_id, session_started)
         ended = None if results is None else results.num_terminated + results.num_errors
@@ -154,6 +154,8 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             _record_interruption(client, parent_id, spec, ended)
             raise KeyboardInterrupt
         failed = [(r.config and trial_name(r.config), r.error, Path(r.path) / "error.txt") for r in results if r.error]
+        for _, err, _ in failed:  # a trial that failed on a full disk fails the sweep with the disk's one line
+            _stopped_by_full_disk(err, client, parent_id, spec, reraise=True)
         client.set_terminated(parent_id, status="FAILED" if failed else "FINISHED")
     finally:
         ray.shutdown()
@@ -192,7 +194,25 @@ def _save_session(ray_dir: Path, name: str, session: dict) -> None:
     for path, old in _sessions(ray_dir, name).items():
         if old.get("uri") == session["uri"]:
             path.unlink()
-    (ray_dir / f"{name}-{store_id(session['uri'])}.json").write_text(json.dumps(session))
+    atomic_write(ray_dir / f"{name}-{store_id(session['uri'])}.json", json.dumps(session))
+
+
+def _new_parent(client, experiment_id: str, spec: SweepSpec, command: str, ray_dir: Path, session: dict) -> str:
+    """The parent run and the session file --resume finds it by: both, or (a full disk) neither, and a note that
+    there is nothing to resume yet."""
+    from zoo.sweep.callback import create_parent
+
+    parent_id = None
+    try:
+        parent_id = create_parent(client, experiment_id, spec, spec_hash(spec), command)
+        _save_session(ray_dir, spec.name, {**session, "parent_run_id": parent_id})
+    except Exception as err:
+        if parent_id is not None:
+            with contextlib.suppress(Exception):  # the store may be the full one
+                client.delete_run(parent_id)
+        err.add_note(NOTHING_TO_RESUME)
+        raise
+    return parent_id
 
 
 def _previous_session(ray_dir: Path, name: str, tracking_uri: str | None) -> dict:
@@ -241,6 +261,41 @@ def _record_interruption(client, parent_id: str, spec: SweepSpec, ended: int | N
     done = "" if ended is None else f" after {ended} of {trial_count(spec)} trials"
     client.set_tag(parent_id, Tag.ERROR, f"interrupted{done}; `zoo sweep {spec.name} --resume` continues it")
     client.set_terminated(parent_id, status="KILLED")
+
+
+def _trim_torn_logs(exp_dir: str) -> None:
+    """Tune appends each trial's results to result.json and progress.csv (its own writes, not atomic): a full disk or a
+    kill can cut the last line, and the next session's lines would be appended onto it, so Tune could not read that
+    trial's log again. --resume keeps only the whole lines (MLflow, not these files, is what zoo reads)."""
+    if "://" in exp_dir:
+        return
+    for path in Path(exp_dir).glob("trial_*/*"):
+        if path.name not in ("result.json", "progress.csv") or not path.is_file():
+            continue
+        text = path.read_text(errors="replace")
+        lines = text.splitlines(keepends=True)
+        whole = [line for line in lines if line.endswith("\n") and (path.suffix != ".json" or _json_line(line))]
+        if len(whole) != len(lines):
+            atomic_write(path, "".join(whole))
+
+
+def _json_line(line: str) -> bool:
+    try:
+        json.loads(line)
+    except ValueError:
+        return False
+    return True
+
+
+def _stopped_by_full_disk(err: BaseException, client, parent_id: str, spec: SweepSpec, reraise: bool = False) -> None:
+    """A full disk interrupts the sweep as Ctrl-C does (KILLED, the --resume command in the parent's zoo.error), if
+    the store still has room to say so; zoo/cli.py prints the line."""
+    if not full_disk(err)[0]:
+        return
+    with contextlib.suppress(Exception):  # the store may be the full one
+        _record_interruption(client, parent_id, spec, None)
+    if reraise:
+        raise err
 
 
 @contextlib.contextmanager
