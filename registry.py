@@ -16,6 +16,7 @@ import dataclasses
 import difflib
 import fnmatch
 import importlib
+import re
 from collections.abc import Callable
 from typing import Any
 
@@ -68,7 +69,9 @@ def require(module: str, extra: str, purpose: str):
 def closest(name: str, choices) -> str:
     """`did you mean 'x'? available: a, b` for an unknown name."""
     choices = sorted(choices)
-    match = difflib.get_close_matches(name, choices, n=1, cutoff=0.5)
+    # `aq_idm` means `aq` more than `pool_idm`: a name that extends a choice (or is cut from one) wins over spelling
+    stems = sorted((c for c in choices if c and (name.startswith(c) or c.startswith(name))), key=len, reverse=True)
+    match = stems[:1] or difflib.get_close_matches(name, choices, n=1, cutoff=0.5)
     hint = f"did you mean '{match[0]}'? " if match else ""
     return f"{hint}available: {', '.join(choices) or '(none)'}"
 
@@ -84,16 +87,34 @@ def typed_config(config_cls: type, node: Any, path: str):
     except OmegaConfBaseException as err:
         key = getattr(err, "full_key", None) or getattr(err, "key", None) or "?"
         reason = str(err).splitlines()[0]
-        valid = ", ".join(f.name for f in dataclasses.fields(config_cls))
-        hint = f" (valid keys: {valid})" if isinstance(err, ConfigKeyError) else ""
+        hint = ""
+        if isinstance(err, ConfigKeyError):  # the keys of the node the typo is in (base.scle: base's keys)
+            hint = f" (valid keys: {', '.join(f.name for f in dataclasses.fields(_node_class(config_cls, key)))})"
+        elif "type hint" in reason and "List" in reason and (given := re.match(r"Value '(.*)' \(str\)", reason)):
+            hint = f": a list, write [{', '.join(v.strip() for v in given.group(1).split(','))}]"
         raise ConfigError(f"{path}.{key}: {reason}{hint}") from None
+
+
+def _node_class(config_cls: type, key: str) -> type:
+    """The dataclass that holds the last part of a dotted key (`base.scle` -> the `base` field's class)."""
+    import typing
+
+    cls = config_cls
+    for part in str(key).split(".")[:-1]:
+        hints = typing.get_type_hints(cls)
+        found = [a for a in (hints.get(part), *typing.get_args(hints.get(part))) if dataclasses.is_dataclass(a)]
+        if not found:
+            break
+        cls = found[0]
+    return cls
 
 
 class Registry:
     """Name -> component class for one slot. Duplicate names raise."""
 
-    def __init__(self, slot: str):
+    def __init__(self, slot: str, hint: str = ""):
         self.slot = slot
+        self.hint = hint  # appended to an unknown name's error: how to add one
         self._entries: dict[str, Entry] = {}
 
     def register(self, name: str, config: type, keys: tuple[str, ...] = (), **facts):
@@ -109,7 +130,7 @@ class Registry:
 
     def get(self, name: str) -> Entry:
         if name not in self._entries:
-            raise ConfigError(f"unknown {self.slot} '{name}': {closest(name, self._entries)}")
+            raise ConfigError(f"unknown {self.slot} '{name}': {closest(name, self._entries)}{self.hint}")
         return self._entries[name]
 
     def names(self, pattern: str = "*") -> list[str]:
@@ -132,13 +153,12 @@ class Registry:
         return entry.cls(cfg, dims)
 
 
-ENCODERS = Registry("encoder")
-PROCESSORS = Registry("processor")
-ADAPTERS = Registry("adapter")
-IDMS = Registry("idm")
-BOTTLENECKS = Registry("bottleneck")
-FDMS = Registry("fdm")
-DECODERS = Registry("decoder")
+# A component slot's unknown name says how a user adds one (zoo/plugins.py loads them)
+PLUGIN_HINT = ("; your own: ZOO_PLUGINS=my_module (my_module.py in the project folder registers it) and "
+               "conf/{slot}/NAME.yaml, or `zoo new {slot} NAME`")
+ENCODERS, PROCESSORS, ADAPTERS, IDMS, BOTTLENECKS, FDMS, DECODERS = (
+    Registry(slot, PLUGIN_HINT.format(slot=slot))
+    for slot in ("encoder", "processor", "adapter", "idm", "bottleneck", "fdm", "decoder"))
 
 METRICS = Registry("metric family")  # zoo/metrics and zoo/planning register theirs
 

@@ -132,6 +132,19 @@ CASES = [
     ("train key twice", TRAIN + ["seed=1", "seed=2"], None, "'seed' is set twice"),
     ("sweep key twice", ["sweep", S, "grid.seed=[0]", "grid.seed=[1]"], sweep_file(), "'grid.seed' is set twice"),
     ("results without a store", ["results"], None, "no MLflow store at"),
+    # issue 44: a newcomer's trial
+    ("component that extends a name", TRAIN + ["idm=aq_idm"], None, "unknown idm 'aq_idm': did you mean 'aq'?"),
+    ("component not loaded says how plugins load", TRAIN + ["idm=pool_idm"], None, "ZOO_PLUGINS="),
+    ("registered name not loaded says how plugins load", TRAIN + ["idm=pool_idm"], "plugin yaml", "ZOO_PLUGINS="),
+    ("grid axis not a list", ["sweep", S], sweep_file(grid={"idm": "aq"}), "a list, write [aq]"),
+    ("grid override not a list", ["sweep", S, "grid.idm=mlp,aq"], sweep_file(), "a list, write [mlp, aq]"),
+    ("base key typo lists base's keys", ["sweep", S, "base.scle=tiny"], sweep_file(),
+     "Key 'scle' not in 'Base' (valid keys: preset, scale, data, overrides)"),
+    ("list something unknown", ["list", "preset"], None, "did you mean 'presets'?"),
+    ("tracking uri an MLflow file store", TRAIN + ["--tracking-uri", "{tmp}/fs"], "file store", "is an MLflow file store"),
+    ("new: no template", ["new", "idmm", "x"], None, "did you mean 'idm'?"),
+    ("new: not a module name", ["new", "idm", "my-idm"], None, "a Python module name"),
+    ("new: a shipped name", ["new", "idm", "aq"], None, "zoo already has a idm 'aq'"),
     # clusters: a tracking server that does not answer, a storage folder that cannot be written, data behind a URI
     ("server down train", TRAIN + ["--tracking-uri", "http://127.0.0.1:{dead}"], None, "does not answer"),
     ("server down sweep", ["sweep", S, "--tracking-uri", "http://127.0.0.1:{dead}"], sweep_file(), "does not answer"),
@@ -157,6 +170,12 @@ def test_bad_input_is_one_line_and_leaves_nothing(argv, content, expected, tmp_p
     elif content == "manifest":
         (tmp_path / "store").mkdir()
         (tmp_path / "store" / "manifest.json").write_text(json.dumps({"format": "zoo-episodes/1", "name": "x"}))
+    elif content == "plugin yaml":  # conf/idm/pool_idm.yaml but no ZOO_PLUGINS: the YAML is found, the class not
+        (tmp_path / "conf" / "idm").mkdir(parents=True)
+        (tmp_path / "conf" / "idm" / "pool_idm.yaml").write_text("# @package idm\nname: pool_idm\n")
+    elif content == "file store":  # what `mlflow ui` without a backend leaves
+        (tmp_path / "fs" / "0").mkdir(parents=True)
+        (tmp_path / "fs" / "0" / "meta.yaml").write_text("name: Default\n")
     elif content is not None:
         (tmp_path / "s.yaml").write_bytes(content if isinstance(content, bytes) else content.encode())
     before = set(tmp_path.rglob("*"))

@@ -39,7 +39,7 @@ def test_a_users_sweep_file_comes_before_the_shipped_one(tmp_path, monkeypatch):
     assert find("fdm_conditioning") == SHIPPED_SWEEPS / "fdm_conditioning.yaml"
     (tmp_path / "sweeps").mkdir()
     (tmp_path / "sweeps" / "fdm_conditioning.yaml").write_text("name: mine\n")
-    assert find("fdm_conditioning") == Path("sweeps") / "fdm_conditioning.yaml"
+    assert find("fdm_conditioning") == tmp_path.resolve() / "sweeps" / "fdm_conditioning.yaml"
     with pytest.raises(ConfigError, match="did you mean 'fdm_conditioning'"):
         find("fdm_conditionin")
 

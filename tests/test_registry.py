@@ -24,7 +24,8 @@ def test_duplicate_name_raises():
 def test_unknown_component_lists_available_and_closest():
     with pytest.raises(ConfigError) as err:
         load_config(["scale=tiny", "idm=aq_idm"])
-    assert str(err.value) == "unknown idm 'aq_idm': did you mean 'aq'? available: aq, deepconv, mformer, mlp"
+    assert str(err.value).startswith("unknown idm 'aq_idm': did you mean 'aq'? available: aq, deepconv, mformer, mlp; "
+                                     "your own: ZOO_PLUGINS=")
 
 
 def test_unknown_name_in_registry_get():

@@ -50,10 +50,10 @@ def test_golden_markdown_latex_csv(fake_sweep, capsys, tmp_path):
     csv = pd.read_csv(io.StringIO(_table(capsys, "golden", "--tracking-uri", uri, "--format", "csv")),
                       index_col="fdm")
     assert list(csv.index) == ["add", "at", "concat"]
-    assert csv.loc["add", "util/U@1_mean"] == pytest.approx(12.0)
-    assert csv.loc["add", "util/U@1_std"] == pytest.approx(2 ** 1.5)
-    assert csv.loc["at", "util/U@8_n"] == 2 and csv.loc["concat", "util/U@1_n"] == 1
-    assert pd.isna(csv.loc["concat", "util/U@8_mean"])
+    assert csv.loc["add", "util/U@1:mean"] == pytest.approx(12.0)
+    assert csv.loc["add", "util/U@1:std"] == pytest.approx(2 ** 1.5)
+    assert csv.loc["at", "util/U@8:n"] == 2 and csv.loc["concat", "util/U@1:n"] == 1
+    assert pd.isna(csv.loc["concat", "util/U@8:mean"])
     assert csv.loc["add", "best"] == "probe/mse" and csv.loc["at", "best"] == "util/U@1 util/U@8"
 
     # --out infers the format from its suffix; every table is logged to the parent run.

@@ -38,7 +38,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
 
     ls = sub.add_parser("list", help="registered components and presets with parameter counts")
     ls.add_argument("slot", nargs="?", help="one slot: encoder, processor, adapter, idm, bottleneck, fdm, decoder, "
-                    "or metrics (the metric families)")
+                    "metrics (the metric families), presets, or sweeps")
     ls.add_argument("--scale", default="paper", help="scale for the parameter counts (tiny, cpu, paper)")
     ls.add_argument("--pattern", default="*", help="wildcard on component names, e.g. '*a*'")
     ls.add_argument("--json", action="store_true", help="one JSON object")
@@ -93,9 +93,22 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     ui.add_argument("--port", type=port, default=0, help="default: a free port")
     ui.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
+    demo = sub.add_parser("demo", help="a 2-minute sweep that learns, then its table: zoo demo (zoo/sweeps/demo.yaml)")
+    demo.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+
+    new = sub.add_parser("new", help="scaffold your own component in the project folder: zoo new idm my_idm")
+    new.add_argument("slot", help="the slot: " + ", ".join(_scaffold_slots()))
+    new.add_argument("name", help="the component's name, a Python identifier (also its module and YAML file)")
+
     sub.add_parser("data", help="make or inspect datasets (zoo data make|info ...)", add_help=False)
     sub.add_parser("bench", help="measure and write BENCHMARKS.md (zoo bench efficiency|sweep ...)", add_help=False)
     return parser, sub.choices
+
+
+def _scaffold_slots() -> list[str]:
+    from zoo.scaffold import TEMPLATES
+
+    return list(TEMPLATES)
 
 
 def _version() -> str:
@@ -121,7 +134,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     """Flags and overrides in any order (`zoo sweep NAME --dry-run base.scale=tiny`): argparse cannot intermix
     positionals and flags across subcommands, so the subcommand's own parser reads its arguments."""
     parser, commands = _parser()
-    if argv[:1] == ["sweep"] and not [a for a in argv[1:] if not a.startswith("-")]:
+    wants_help = bool({"-h", "--help"} & set(argv[1:]))  # help needs no file, for every subcommand
+    if argv[:1] == ["sweep"] and not wants_help and not [a for a in argv[1:] if not a.startswith("-")]:
         from zoo.sweep.spec import sweep_names
 
         commands["sweep"].error(f"give a sweep file or name, e.g. zoo sweep fdm_conditioning (shipped and in "
@@ -187,6 +201,14 @@ def main(argv: list[str] | None = None) -> int:
             from zoo.render.results_md import main as results_main
 
             return results_main(args.sweeps, args.out, args.tracking_uri)
+        if args.command == "demo":
+            from zoo.demo import main as demo_main
+
+            return demo_main(args.tracking_uri)
+        if args.command == "new":
+            from zoo.scaffold import main as new_main
+
+            return new_main(args.slot, args.name)
         if args.command == "ui":
             from zoo.ui import main as ui_main
 

@@ -83,7 +83,8 @@ def _explain(err: Exception, overrides: list[str]) -> ConfigError:
     """Hydra's and OmegaConf's exceptions -> one line, by their type and attributes."""
     if isinstance(err, MissingConfigException) and err.missing_cfg_file and "/" in err.missing_cfg_file:
         group, _, option = err.missing_cfg_file.rpartition("/")
-        return ConfigError(f"unknown {group} '{option}': {closest(option, err.options or groups(group))}")
+        hint = SLOTS[group].hint if group in SLOTS else ""  # a component slot: how to add one of your own
+        return ConfigError(f"unknown {group} '{option}': {closest(option, err.options or groups(group))}{hint}")
     cause = err.__cause__ if isinstance(err, ConfigCompositionException) else err
     if isinstance(cause, (ConfigAttributeError, ConfigKeyError)) and cause.full_key:
         return _unknown_key(str(cause.full_key))
@@ -202,7 +203,11 @@ def component_node(cfg: DictConfig, slot: str) -> DictConfig:
 
 
 def build_lam(cfg: DictConfig) -> LAM:
-    """The model a config describes."""
+    """The model a config describes. Every model zoo builds (train, eval, plan, list, report, re-evaluation) comes
+    through here, so a stored config naming a plugin's component finds it registered."""
+    from zoo import plugins
+
+    plugins.load()
     return LAM({slot: component_node(cfg, slot) for slot in MODEL_SLOTS}, dims(cfg))
 
 

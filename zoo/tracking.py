@@ -44,6 +44,8 @@ class Tag:
     BEST_TRIAL = "zoo.best_trial"  # on a sweep's parent: its best trial so far on its search or first report metric
     BEST_RUN = "zoo.best_run_id"
     BEST_VALUE = "zoo.best"  # zoo.best.<key>: the best trial's sampled value of each searched key
+    PLUGINS = "zoo.plugins"  # the plugin modules the run loaded (ZOO_PLUGINS, entry points), comma-separated
+    PLUGINS_HASH = "zoo.plugins_hash"  # one hash of their sources, logged as plugins/<module>.py
     GRID = "grid"  # grid.<axis>: a grid trial's value of each axis as its name spells it (named values too)
     PARENT = "mlflow.parentRunId"  # MLflow's own: a sweep's children
 
@@ -69,9 +71,23 @@ def resolve_uri(uri: str | None) -> str:
         return default_uri()
     if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
         return f"sqlite:///{Path(uri[len('sqlite:///'):]).resolve()}"
-    if "://" not in uri:
-        return Path(uri).resolve().as_uri()
+    if uri.startswith("file:") or "://" not in uri:
+        return plain_path_uri(uri)
     return uri
+
+
+def plain_path_uri(uri: str) -> str:
+    """`--tracking-uri mlruns` or the path of mlflow.db, as an MLflow user would guess: that SQLite store (a folder
+    means its mlflow.db). MLflow's own reading, a file store, is in maintenance mode and fails with a traceback."""
+    from registry import ConfigError
+
+    path = Path(uri.removeprefix("file://").removeprefix("file:")).expanduser().resolve()
+    if path.is_dir() or not path.suffix:
+        if (path / "meta.yaml").is_file() or (path / "0" / "meta.yaml").is_file():
+            raise ConfigError(f"{path} is an MLflow file store, which zoo does not write: give a SQLite store "
+                              f"(--tracking-uri {path}/mlflow.db makes one there) or an http:// server")
+        path = path / "mlflow.db"
+    return f"sqlite:///{path}"
 
 
 def shown_uri(uri: str) -> str:
@@ -237,19 +253,20 @@ def system_tags() -> dict[str, str]:
 
 
 def run_tags(cfg: DictConfig) -> dict[str, str]:
-    """What a run is: every slot's component, and its preset only when no slot was changed from it (else
-    `preset=custom` with `zoo.base_preset` and `zoo.changed`)."""
+    """What a run is: its preset (the one it started from, so `tags.preset = 'act_lam'` finds every run built on it),
+    with `zoo.changed` naming the slots changed from it, every slot's component, and its seed."""
     from zoo.config import MODEL_SLOTS, changed_slots
 
     preset = str(cfg.get("preset", "custom"))
     changed = changed_slots(cfg)
     return {
         **system_tags(),
-        "preset": "custom" if changed else preset,
+        "preset": preset,
         **({Tag.BASE_PRESET: preset, Tag.CHANGED: " ".join(f"{k}={v}" for k, v in changed.items())}
            if changed else {}),
         **{slot: str(cfg[slot].name) for slot in MODEL_SLOTS if slot in cfg},
         "scale": str(cfg.scale),
+        "seed": str(cfg.seed),
         "dataset": str(cfg.data.get("name", cfg.data.get("source", "unknown"))),
     }
 
@@ -300,7 +317,22 @@ def create_run(client, experiment_id: str, cfg: DictConfig, run_name: str, tags:
     for i in range(0, len(params), 100):  # MLflow's batch limit
         client.log_batch(run_id, params=params[i:i + 100])
     client.log_text(run_id, OmegaConf.to_yaml(resolved(cfg)), "config.yaml")
+    log_plugins(client, run_id)
     return run_id
+
+
+def log_plugins(client, run_id: str) -> None:
+    """The plugin modules this process loaded, as `plugins/<module>.py` artifacts and two tags: a run that names a
+    plugin's component can be rebuilt from the store (set ZOO_PLUGINS, put the files back)."""
+    from zoo import plugins
+
+    sources = plugins.recorded()
+    if not sources:
+        return
+    for name, text in sources.items():
+        client.log_text(run_id, text, f"plugins/{name}.py")
+    client.set_tag(run_id, Tag.PLUGINS, ",".join(sources))
+    client.set_tag(run_id, Tag.PLUGINS_HASH, plugins.digest(sources))
 
 
 def reopen_run(client, run_id: str) -> set[tuple[str, int]]:

@@ -66,9 +66,10 @@ def format_table(summary: pd.DataFrame, fmt: str = "md", digits: int = 3,
     header, labels = row_header(rows)
     if fmt == "csv":
         flat = summary.copy()
-        flat.columns = [f"{m}_{stat}" for m, stat in flat.columns]
+        # `metric:stat`: `_std` would clash with logged keys of that name (probe/mse_std, a spread over probe seeds)
+        flat.columns = [f"{m}:{stat}" for m, stat in flat.columns]
         for m, col in papers.items():
-            flat.insert(flat.columns.get_loc(f"{m}_n") + 1, f"{m}_paper", [col.get(r, np.nan) for r in rows])
+            flat.insert(flat.columns.get_loc(f"{m}:n") + 1, f"{m}:paper", [col.get(r, np.nan) for r in rows])
         flat.insert(0, "best", [" ".join(m for m in metrics if r in best.get(m, ())) for r in rows])
         flat.index = labels
         return flat.to_csv(index_label=header)

@@ -6,7 +6,7 @@ import os
 import time
 
 from registry import ConfigError
-from zoo import cache_dir, state_root
+from zoo import cache_dir, project_root, state_root
 from zoo.config import load_config
 from zoo.faults import fault
 from zoo.sweep.spec import SweepSpec, base_overrides
@@ -38,7 +38,7 @@ def pretrain_stage(spec: SweepSpec, parent_id: str, uri: str, resources: dict, d
         task = ray.remote(num_cpus=cpus, num_gpus=gpus, max_retries=spec.max_failures,
                           retry_exceptions=False)(pretrain_task)
         job = {"overrides": base_overrides(spec) + list(spec.pretrain.overrides), "parent_id": parent_id,
-               "sweep": spec.name, "uri": uri, "home": str(state_root()), "key": key, "device": device,
+               "sweep": spec.name, "uri": uri, "home": str(state_root()), "project": str(project_root()), "key": key, "device": device,
                "threads": max(1, int(cpus))}
         try:
             run_id, note = ray.get(with_progress(task.remote(job), uri, parent_id, int(cfg.train.steps)))
@@ -123,6 +123,7 @@ def pretrain_task(job: dict) -> tuple[str, str | None]:
 
     torch.set_num_threads(job["threads"])
     os.environ.setdefault("ZOO_HOME", job["home"])  # as in trial_fn: the node's own state root when it set one
+    os.environ.setdefault("ZOO_PROJECT", job.get("project", job["home"]))
     cfg = load_config(job["overrides"] + [f"device={worker_device(job['device'])}"])
     cfg.train.run_dir = str(cache_dir("pretrain", f"{job['key']}-{store_id(job['uri'])}"))  # one per store
     cfg.train.threads = job["threads"]

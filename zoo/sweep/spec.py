@@ -125,8 +125,11 @@ TRIAL_INDEX = "__trial_index__"  # Tune's Repeater: which repeat (seed) of a sam
 
 
 def sweep_dirs() -> list[Path]:
-    """Where a bare sweep name is looked up: the user's ./sweeps first, then the sweeps shipped with zoo."""
-    return [Path("sweeps"), SHIPPED_SWEEPS]
+    """Where a bare sweep name is looked up: the project folder's sweeps/ first (as plugins and conf/), then the
+    sweeps shipped with zoo."""
+    from zoo import project_root
+
+    return [project_root() / "sweeps", SHIPPED_SWEEPS]
 
 
 def sweep_names() -> list[str]:

@@ -3,7 +3,7 @@ Optuna), and the TuneConfig with its searcher and scheduler. Built in --dry-run 
 from __future__ import annotations
 
 from registry import ConfigError
-from zoo import state_root
+from zoo import project_root, state_root
 from zoo.sweep.names import search_name
 from zoo.sweep.spec import SweepSpec, base_overrides, repeat_seed, search_seeds, trial_count, trial_steps, trials
 
@@ -30,7 +30,7 @@ def _param_space(spec: SweepSpec, extra: list[str], threads: float, device: str)
     from ray import tune
 
     base = base_overrides(spec) + extra
-    space = {"threads": threads, "device": device, "home": str(state_root())}
+    space = {"threads": threads, "device": device, "home": str(state_root()), "project": str(project_root())}
     if spec.search is None:
         points = [{"name": t.name, "overrides": base + t.overrides} for t in trials(spec)]
         space["trial"] = tune.grid_search(points)

@@ -8,6 +8,7 @@ import os
 import time
 from pathlib import Path
 
+from zoo import cache_dir
 from zoo.config import load_config
 from zoo.faults import fault
 from zoo.sweep.spec import trial_overrides
@@ -109,9 +110,13 @@ def trial_fn(config: dict) -> None:
     # The node's own state folder when it set one (`ZOO_HOME` in the worker's environment), else the driver's: Tune
     # runs trials in their own folders, where the default (the working directory's project) would be wrong.
     os.environ.setdefault("ZOO_HOME", config["home"])
+    os.environ.setdefault("ZOO_PROJECT", config.get("project", config["home"]))  # its plugins, conf/ and sweeps/
     overrides = trial_overrides(config)
-    trial_dir = Path(tune.get_context().get_trial_dir())
-    cfg = load_config(overrides + [f"train.run_dir='{trial_dir / 'checkpoints'}'",
+    # Its checkpoints in the node's state folder, not in Tune's trial folder (a temporary Ray session folder), so the
+    # run's zoo.run_dir tag names a folder that outlives the session; the trial id keeps it across --resume
+    context = tune.get_context()
+    run_dir = cache_dir("trials", context.get_experiment_name(), context.get_trial_id())
+    cfg = load_config(overrides + [f"train.run_dir='{run_dir}'",
                                    f"device={worker_device(config['device'])}",
                                    f"train.threads={max(1, int(config['threads']))}"])  # Tune's CPUs for this trial
     ckpt = tune.get_checkpoint()

@@ -1,0 +1,45 @@
+"""`zoo demo`: a sweep that learns in about two minutes on 2 cores, its table, and where to look at it.
+
+The sweep is zoo/sweeps/demo.yaml: the minimal LAM of docs/learning.md with two IDMs on a small built-in world.
+After it runs, each trial's probe R² is checked against its random-IDM reference (zoo/analysis/chance.py's rule),
+so the demo says whether what it shows learned, and exits 1 when it did not.
+"""
+from __future__ import annotations
+
+import time
+
+from zoo.analysis.chance import THRESHOLD, Chance, progress
+
+SWEEP = "demo"
+PROBE = Chance("probe/r2", "probe/r2_random_idm", 1.0)
+
+
+def learned_lines(runs) -> tuple[bool, list[str]]:
+    """(every trial learned, one line per trial: its probe R² against its random IDM's)."""
+    share = progress(runs, PROBE)
+    if share is None or runs.empty:
+        return False, ["no trial logged probe/r2 and its random-IDM reference"]
+    lines = [f"  {name}: probe R² {r2:.2f} against {ref:.2f} for a random IDM ({'learned' if p >= THRESHOLD else 'at chance'})"
+             for name, r2, ref, p in zip(runs["name"], runs["probe/r2"], runs["probe/r2_random_idm"], share)]
+    return bool((share >= THRESHOLD).all()), lines
+
+
+def main(tracking_uri: str | None = None) -> int:
+    from zoo.sweep.run import run
+    from zoo.sweep.stored import open_sweep
+
+    started = time.time()
+    code = run(SWEEP, [], tracking_uri=tracking_uri)
+    if code != 0:
+        return code
+    sweep = open_sweep(SWEEP, tracking_uri)
+    ok, lines = learned_lines(sweep.runs)
+    print(f"[demo] {time.time() - started:.0f} s. Does the latent carry the action? (a linear probe on held-out "
+          "episodes, against the same model with its IDM re-initialised)")
+    print("\n".join(lines))
+    print("[demo] open it: `zoo ui` (the MLflow UI, a view of this sweep), `zoo table demo`, `zoo report demo`; "
+          f"the store: {sweep.uri}")
+    if not ok:
+        print("[demo] a trial stayed at chance: this demo is expected to learn, please report it", flush=True)
+        return 1
+    return 0
