@@ -1,4 +1,5 @@
-# Quickstart: `make run` (the main job: the utilization sweep on the built-in world), `make test` (the whole suite).
+# Quickstart: `make demo` (a few minutes: a sweep that learns, and its table), `make run` (the main job: the
+# utilization sweep on the built-in world), `make test` (the whole suite).
 PYTHON ?= python3
 VENV ?= .venv
 # The CPU build of torch, from PyTorch's CPU index (PyPI's torch is the CUDA build); a pip with a local wheel folder
@@ -8,7 +9,7 @@ TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 TORCH_SPEC ?= torch==2.13.0 --index-url $(TORCH_INDEX) --retries 0
 BIN := $(VENV)/bin
 
-.PHONY: setup run test test-fast lint lock
+.PHONY: setup demo run test test-fast lint lock
 setup: $(VENV)/.installed
 
 # Every extra and the test tools, at the versions requirements.lock pins (the set CI tests).
@@ -32,6 +33,9 @@ lock:
 	sed -i -e 's/^torch==2.13.0+cpu /torch==2.13.0     /' -e '/^\(nvidia-\|triton=\|cuda-\)/d' \
 		-e '1i # The versions CI tests, as `make setup` constraints; `make lock` regenerates it from pyproject.toml.' \
 		requirements.lock
+
+demo: setup
+	$(BIN)/zoo demo
 
 run: setup
 	$(BIN)/zoo sweep fdm_conditioning

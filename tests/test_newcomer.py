@@ -105,3 +105,25 @@ def test_zoo_demo_learns(tmp_path):
            "PYTHONPATH": str(REPO), "ZOO_HOME": str(tmp_path)}
     out = _zoo(["demo"], tmp_path, env, timeout=900)
     assert "learned" in out and "at chance" not in out and "zoo ui" in out
+
+
+def test_zoo_table_compares_runs_by_id(tmp_path, monkeypatch, capsys):
+    """Two `zoo train` runs side by side: one row each (their names, told apart by id when equal)."""
+    from zoo.tracking import init_store
+
+    monkeypatch.chdir(tmp_path)
+    uri = f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}"
+    client = mlflow.MlflowClient(uri)
+    experiment = init_store(uri)
+    ids = []
+    for r2 in (0.5, 0.9):
+        run = client.create_run(experiment, run_name="act_lam seed=0")
+        client.log_metric(run.info.run_id, "probe/r2", r2)
+        client.log_metric(run.info.run_id, "probe/r2_random_idm", 0.1)
+        client.log_metric(run.info.run_id, "util/U_1", 10 * r2)
+        ids.append(run.info.run_id)
+    assert main(["table", *ids, "--tracking-uri", str(tmp_path / "mlruns")]) == 0
+    out = capsys.readouterr().out
+    assert "probe/r2_random_idm (ref)" in out and f"({ids[1][:8]})" in out and "**0.900**" in out
+    assert main(["table", ids[0], "nope", "--tracking-uri", str(tmp_path / "mlruns")]) == 2
+    assert "'nope' is not a run id" in capsys.readouterr().err

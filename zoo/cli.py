@@ -73,7 +73,8 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     sweep.add_argument("--dry-run", action="store_true", help="expand and validate every trial, print them, train nothing")
 
     table = sub.add_parser("table", help="a sweep's ablation table from MLflow: zoo table fdm_conditioning")
-    table.add_argument("sweep", help="a sweep name, a sweep file or a parent run id")
+    table.add_argument("sweep", nargs="+", help="a sweep name, a sweep file or a parent run id; or the ids of runs to "
+                       "compare side by side (zoo train runs)")
     table.add_argument("--format", choices=["md", "latex", "csv"], help="default: from --out's suffix, else md")
     table.add_argument("--metrics", nargs="+", help="columns (default: the sweep's report.metrics), e.g. util/U@8")
     table.add_argument("--out", help="also write the table to this file")

@@ -194,11 +194,73 @@ def print_table(client, parent_id: str, spec, fmt: str = "md") -> str:
     return text
 
 
-def main(target: str, fmt: str | None, metrics: list[str] | None, out: str | None, tracking_uri: str | None) -> int:
+def stored_runs(targets: list[str], tracking_uri: str | None) -> pd.DataFrame:
+    """Runs named by id (`zoo train` runs, trials, anything with metrics), one row each, as `child_runs` gives a
+    sweep's: a run's row is its name, with its id's start when two runs share a name."""
+    import mlflow
+    from mlflow.exceptions import MlflowException
+
+    from zoo.tracking import check_server, require_store, resolve_uri, run_reference
+
+    uri = resolve_uri(tracking_uri)
+    check_server(uri)
+    require_store(uri)
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    rows = []
+    for target in targets:
+        run_id = run_reference(target)
+        if run_id is None:
+            raise ConfigError(f"zoo table {' '.join(targets)}: '{target}' is not a run id; compare runs by id "
+                              "(runs:/<id> or 32-hex, as zoo train prints), or give one sweep")
+        try:
+            run = client.get_run(run_id)
+        except MlflowException:
+            raise ConfigError(f"run {run_id} is not in {uri}; pass --tracking-uri for another store") from None
+        rows.append({"run_id": run_id, "name": run.data.tags.get("mlflow.runName", run_id), **run.data.metrics})
+    df = pd.DataFrame(rows)
+    twice = df["name"].duplicated(keep=False)
+    df.insert(2, "config", [f"{n} ({r[:8]})" if t else n for n, r, t in zip(df["name"], df["run_id"], twice)])
+    return df
+
+
+def runs_table(targets: list[str], fmt: str, metrics: list[str] | None, tracking_uri: str | None) -> str:
+    """`zoo table RUN_ID RUN_ID ...`: runs side by side, one row each, the metrics they logged as columns."""
+    runs = stored_runs(targets, tracking_uri)
+    wanted = list(metrics or sorted(c for c in runs.columns if "/" in c and not c.startswith(("train/", "system/"))
+                                    and not is_reference(c)))
+    return format_table(summarise(runs, with_references(wanted, runs)), fmt)
+
+
+def _is_sweep(target: str, tracking_uri: str | None) -> bool:
+    """A name, a file, or the id of a sweep's parent run (a run id of anything else is a run to compare)."""
+    import mlflow
+    from mlflow.exceptions import MlflowException
+
+    from zoo.tracking import RUN_ID, Tag, resolve_uri
+
+    if not RUN_ID.match(target):
+        return True
+    try:
+        run = mlflow.MlflowClient(tracking_uri=resolve_uri(tracking_uri)).get_run(RUN_ID.match(target).group(2))
+    except MlflowException:
+        return True  # open_sweep says it is not in the store
+    return run.data.tags.get(Tag.ROLE) == "parent"
+
+
+def main(target: str | list[str], fmt: str | None, metrics: list[str] | None, out: str | None,
+         tracking_uri: str | None) -> int:
     import mlflow
 
     fmt = fmt or next((f for f, ext in FORMATS.items() if out and out.endswith(ext)), "md")
-    sweep = open_sweep(target, tracking_uri)
+    targets = [target] if isinstance(target, str) else list(target)
+    if len(targets) > 1 or not _is_sweep(targets[0], tracking_uri):
+        text = runs_table(targets, fmt, metrics, tracking_uri)
+        print(text)
+        if out:
+            Path(out).write_text(text + "\n")
+            print(f"written to {out}", file=sys.stderr)
+        return 0
+    sweep = open_sweep(targets[0], tracking_uri)
     text = sweep_table(sweep, fmt, metrics)
     if fmt == "md" and (claims := claims_table(sweep)):
         text += f"\n\n{claims}"
