@@ -78,24 +78,37 @@ def test_wheel_installed_in_a_fresh_venv_runs_outside_the_checkout(tmp_path):
     assert (work / "mlruns" / "mlflow.db").is_file() and (work / ".cache" / "runs").is_dir()
     assert not list(site.glob("mlruns")) and not list(site.glob(".cache"))  # nothing written into the install
 
-    # A user's own IDM and its config, from the project folder: no edit to the installed package.
+    # A user's own IDMs and their configs, from the project folder, with the state elsewhere (ZOO_HOME): no edit to
+    # the installed package. One written by hand, one scaffolded by `zoo new`.
+    home = tmp_path / "home"
+    env["ZOO_HOME"] = str(home)
     (work / "my_idm.py").write_text(PLUGIN)
     (work / "conf" / "idm").mkdir(parents=True)
     (work / "conf" / "idm" / "my_idm.yaml").write_text("name: my_idm\nhidden: 8\n")
+    assert "conf/idm/pool_idm.yaml" in zoo("new", "idm", "pool_idm")
     (work / "sweeps").mkdir()
     (work / "sweeps" / "my_sweep.yaml").write_text(
         "name: my_sweep\nbase: {preset: act_lam, scale: tiny, overrides: ['eval.metrics=[probe]', train.steps=2, "
-        "train.val_every=1, train.ckpt_every=2]}\ngrid: {idm: [aq, my_idm]}\n")
-    env["ZOO_PLUGINS"] = "my_idm"
-    assert "A mean-pooled MLP on the state difference" in zoo("list", "idm")
+        "train.val_every=1, train.ckpt_every=2]}\ngrid: {idm: [aq, my_idm, pool_idm]}\n")
+    env["ZOO_PLUGINS"] = "my_idm,pool_idm"
+    listed = zoo("list", "idm")
+    assert "A mean-pooled MLP on the state difference" in listed and "pool_idm" in listed
     zoo("sweep", "my_sweep")
+    assert not (work / "mlruns").joinpath("artifacts").exists() and (home / "mlruns" / "mlflow.db").is_file()
     import mlflow
 
-    client = mlflow.MlflowClient(f"sqlite:///{work / 'mlruns' / 'mlflow.db'}")
+    client = mlflow.MlflowClient(f"sqlite:///{home / 'mlruns' / 'mlflow.db'}")
     runs = client.search_runs([e.experiment_id for e in client.search_experiments()], "tags.`zoo.sweep` = 'my_sweep'")
     trials = {r.data.tags.get("idm"): r for r in runs if r.data.tags.get("zoo.role") == "trial"}
-    assert set(trials) == {"aq", "my_idm"} and all(r.info.status == "FINISHED" for r in trials.values())
+    assert set(trials) == {"aq", "my_idm", "pool_idm"} and all(r.info.status == "FINISHED" for r in trials.values())
     assert trials["my_idm"].data.params["idm.hidden"] == "8" and "probe/mse" in trials["my_idm"].data.metrics
+    assert trials["pool_idm"].data.tags["zoo.plugins"] == "my_idm,pool_idm"
+    assert Path(trials["pool_idm"].data.tags["zoo.run_dir"]).is_relative_to(home)
+    # train, eval and plan on the scaffolded IDM: each process builds it from the stored config
+    trained = zoo("train", "idm=pool_idm", "scale=tiny", "train.steps=2", "train.val_every=1", "eval.metrics=[probe]")
+    run_id = re.search(r"run ([0-9a-f]{32}) finished", trained).group(1)
+    assert "probe/mse" in zoo("eval", run_id, "--metrics", "probe")
+    assert "planning/" in zoo("plan", run_id, "--task", "shapes-reach", "--episodes", "1")
 
 
 PLUGIN = """

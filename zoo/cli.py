@@ -62,7 +62,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     plan.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
     sweep = sub.add_parser("sweep", help="run a YAML sweep on Ray Tune, logged to MLflow: zoo sweep fdm_conditioning")
-    sweep.add_argument("file", help="a sweep file, or a bare name looked up in sweeps/")
+    sweep.add_argument("file", help="a sweep file, or a bare name looked up in sweeps/ (zoo list sweeps)")
     sweep.add_argument("overrides", nargs="*", help="dotted overrides of the sweep file, e.g. base.scale=tiny")
     sweep.add_argument("--resume", action="store_true", help="continue the last run of this sweep")
     sweep.add_argument("--address", help="join an existing Ray cluster (e.g. 127.0.0.1:6379)")

@@ -23,6 +23,7 @@ from zoo.tracking import (
     Tag,
     create_run,
     log_dataset,
+    log_plugins,
     log_png,
     new_metrics,
     reopen_run,
@@ -39,6 +40,7 @@ def create_parent(client, experiment_id: str, spec, spec_hash: str, command: str
                                   Tag.SPEC_HASH: spec_hash, Tag.COMMAND: command,
                                   "mlflow.note.content": spec.description or spec.name})
     client.log_text(run.info.run_id, json.dumps(dataclasses.asdict(spec), indent=1, default=str), "sweep.json")
+    log_plugins(client, run.info.run_id)  # the sweep's plugins, as on each trial
     return run.info.run_id
 
 
