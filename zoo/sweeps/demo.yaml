@@ -13,12 +13,12 @@ base:
               dims.frames=4, loss.rec=mse, loss.lambda_r=1.0, loss.lambda_g=0.0, loss.lambda_a=0.0,
               loss.lambda_s=0.0, loss.lambda_v=0.0, train.lr=1.0e-3, train.steps=300, train.val_every=150,
               train.ckpt_every=150, data.episodes=100, data.length=16, "data.windows={train: 1000, val: 100, test: 300}",
-              eval.windows=300, "eval.metrics=[probe,util]", "eval.util.horizons=[1,3]"]
+              eval.windows=300, "eval.metrics=[probe]"]
 grid:
   idm: [mlp, aq]
   seed: [0]
 resources: {cpu: 1, gpu: auto}
 max_concurrent: 2
 report:
-  table: the demo (docs/learning.md's minimal LAM)
-  metrics: [probe/r2, util/U@1, util/U@3]
+  table: docs/learning.md's minimal LAM, two IDMs
+  metrics: [probe/r2]   # with its references: a random IDM (chance) and a linear readout of raw Δf
