@@ -39,7 +39,7 @@ def test_a_users_sweep_file_comes_before_the_shipped_one(tmp_path, monkeypatch):
     assert find("fdm_conditioning") == SHIPPED_SWEEPS / "fdm_conditioning.yaml"
     (tmp_path / "sweeps").mkdir()
     (tmp_path / "sweeps" / "fdm_conditioning.yaml").write_text("name: mine\n")
-    assert find("fdm_conditioning") == Path("sweeps") / "fdm_conditioning.yaml"
+    assert find("fdm_conditioning") == tmp_path.resolve() / "sweeps" / "fdm_conditioning.yaml"
     with pytest.raises(ConfigError, match="did you mean 'fdm_conditioning'"):
         find("fdm_conditionin")
 
@@ -52,8 +52,10 @@ def test_wheel_installed_in_a_fresh_venv_runs_outside_the_checkout(tmp_path):
     wheel = next(dist.glob("lam_zoo-*.whl"))
     venv.create(env_dir, with_pip=False)
     python = env_dir / "bin" / "python"
+    # Without PYTHONPATH: a checkout on it (with its lam_zoo.egg-info) makes pip think lam-zoo is installed already
+    clean = {k: v for k, v in os.environ.items() if k not in ("ZOO_HOME", "PYTHONPATH")}
     subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps", str(wheel)],
-                   check=True, timeout=300)
+                   check=True, timeout=300, env=clean)
     # The dependencies come from this environment (no downloads in a test); zoo itself only from the wheel.
     site = Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                capture_output=True, text=True, check=True).stdout.strip())
@@ -78,24 +80,37 @@ def test_wheel_installed_in_a_fresh_venv_runs_outside_the_checkout(tmp_path):
     assert (work / "mlruns" / "mlflow.db").is_file() and (work / ".cache" / "runs").is_dir()
     assert not list(site.glob("mlruns")) and not list(site.glob(".cache"))  # nothing written into the install
 
-    # A user's own IDM and its config, from the project folder: no edit to the installed package.
+    # A user's own IDMs and their configs, from the project folder, with the state elsewhere (ZOO_HOME): no edit to
+    # the installed package. One written by hand, one scaffolded by `zoo new`.
+    home = tmp_path / "home"
+    env["ZOO_HOME"] = str(home)
     (work / "my_idm.py").write_text(PLUGIN)
     (work / "conf" / "idm").mkdir(parents=True)
     (work / "conf" / "idm" / "my_idm.yaml").write_text("name: my_idm\nhidden: 8\n")
+    assert "conf/idm/pool_idm.yaml" in zoo("new", "idm", "pool_idm")
     (work / "sweeps").mkdir()
     (work / "sweeps" / "my_sweep.yaml").write_text(
         "name: my_sweep\nbase: {preset: act_lam, scale: tiny, overrides: ['eval.metrics=[probe]', train.steps=2, "
-        "train.val_every=1, train.ckpt_every=2]}\ngrid: {idm: [aq, my_idm]}\n")
-    env["ZOO_PLUGINS"] = "my_idm"
-    assert "A mean-pooled MLP on the state difference" in zoo("list", "idm")
+        "train.val_every=1, train.ckpt_every=2]}\ngrid: {idm: [aq, my_idm, pool_idm]}\n")
+    env["ZOO_PLUGINS"] = "my_idm,pool_idm"
+    listed = zoo("list", "idm")
+    assert "A mean-pooled MLP on the state difference" in listed and "pool_idm" in listed
     zoo("sweep", "my_sweep")
+    assert (home / "mlruns" / "mlflow.db").is_file()  # the state went to ZOO_HOME, the plugins came from work/
     import mlflow
 
-    client = mlflow.MlflowClient(f"sqlite:///{work / 'mlruns' / 'mlflow.db'}")
+    client = mlflow.MlflowClient(f"sqlite:///{home / 'mlruns' / 'mlflow.db'}")
     runs = client.search_runs([e.experiment_id for e in client.search_experiments()], "tags.`zoo.sweep` = 'my_sweep'")
     trials = {r.data.tags.get("idm"): r for r in runs if r.data.tags.get("zoo.role") == "trial"}
-    assert set(trials) == {"aq", "my_idm"} and all(r.info.status == "FINISHED" for r in trials.values())
+    assert set(trials) == {"aq", "my_idm", "pool_idm"} and all(r.info.status == "FINISHED" for r in trials.values())
     assert trials["my_idm"].data.params["idm.hidden"] == "8" and "probe/mse" in trials["my_idm"].data.metrics
+    assert trials["pool_idm"].data.tags["zoo.plugins"] == "my_idm,pool_idm"
+    assert Path(trials["pool_idm"].data.tags["zoo.run_dir"]).is_relative_to(home)
+    # train, eval and plan on the scaffolded IDM: each process builds it from the stored config
+    trained = zoo("train", "idm=pool_idm", "scale=tiny", "train.steps=2", "train.val_every=1", "eval.metrics=[probe]")
+    run_id = re.search(r"run ([0-9a-f]{32}) finished", trained).group(1)
+    assert "probe/mse" in zoo("eval", run_id, "--metrics", "probe")
+    assert "planning/" in zoo("plan", run_id, "--task", "shapes-reach", "--episodes", "1")
 
 
 PLUGIN = """

@@ -39,7 +39,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
 
     ls = sub.add_parser("list", help="registered components and presets with parameter counts")
     ls.add_argument("slot", nargs="?", help="one slot: encoder, processor, adapter, idm, bottleneck, fdm, decoder, "
-                    "or metrics (the metric families)")
+                    "metrics (the metric families), presets, or sweeps")
     ls.add_argument("--scale", default="paper", help="scale for the parameter counts (tiny, cpu, paper)")
     ls.add_argument("--pattern", default="*", help="wildcard on component names, e.g. '*a*'")
     ls.add_argument("--json", action="store_true", help="one JSON object")
@@ -63,7 +63,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     plan.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
     sweep = sub.add_parser("sweep", help="run a YAML sweep on Ray Tune, logged to MLflow: zoo sweep fdm_conditioning")
-    sweep.add_argument("file", help="a sweep file, or a bare name looked up in sweeps/")
+    sweep.add_argument("file", help="a sweep file, or a bare name looked up in sweeps/ (zoo list sweeps)")
     sweep.add_argument("overrides", nargs="*", help="dotted overrides of the sweep file, e.g. base.scale=tiny")
     sweep.add_argument("--resume", action="store_true", help="continue the last run of this sweep")
     sweep.add_argument("--address", help="join an existing Ray cluster (e.g. 127.0.0.1:6379)")
@@ -74,7 +74,8 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     sweep.add_argument("--dry-run", action="store_true", help="expand and validate every trial, print them, train nothing")
 
     table = sub.add_parser("table", help="a sweep's ablation table from MLflow: zoo table fdm_conditioning")
-    table.add_argument("sweep", help="a sweep name, a sweep file or a parent run id")
+    table.add_argument("sweep", nargs="+", help="a sweep name, a sweep file or a parent run id; or the ids of runs to "
+                       "compare side by side (zoo train runs)")
     table.add_argument("--format", choices=["md", "latex", "csv"], help="default: from --out's suffix, else md")
     table.add_argument("--metrics", nargs="+", help="columns (default: the sweep's report.metrics), e.g. util/U@8")
     table.add_argument("--out", help="also write the table to this file")
@@ -104,9 +105,22 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     ui.add_argument("--port", type=port, default=0, help="default: a free port")
     ui.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
 
+    demo = sub.add_parser("demo", help="a 2-minute sweep that learns, then its table: zoo demo (zoo/sweeps/demo.yaml)")
+    demo.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+
+    new = sub.add_parser("new", help="scaffold your own component in the project folder: zoo new idm my_idm")
+    new.add_argument("slot", help="the slot: " + ", ".join(_scaffold_slots()))
+    new.add_argument("name", help="the component's name, a Python identifier (also its module and YAML file)")
+
     sub.add_parser("data", help="make or inspect datasets (zoo data make|info ...)", add_help=False)
     sub.add_parser("bench", help="measure and write BENCHMARKS.md (zoo bench efficiency|sweep ...)", add_help=False)
     return parser, sub.choices
+
+
+def _scaffold_slots() -> list[str]:
+    from zoo.scaffold import TEMPLATES
+
+    return list(TEMPLATES)
 
 
 def _version() -> str:
@@ -132,7 +146,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     """Flags and overrides in any order (`zoo sweep NAME --dry-run base.scale=tiny`): argparse cannot intermix
     positionals and flags across subcommands, so the subcommand's own parser reads its arguments."""
     parser, commands = _parser()
-    if argv[:1] == ["sweep"] and not [a for a in argv[1:] if not a.startswith("-")]:
+    wants_help = bool({"-h", "--help"} & set(argv[1:]))  # help needs no file, for every subcommand
+    if argv[:1] == ["sweep"] and not wants_help and not [a for a in argv[1:] if not a.startswith("-")]:
         from zoo.sweep.spec import sweep_names
 
         commands["sweep"].error(f"give a sweep file or name, e.g. zoo sweep fdm_conditioning (shipped and in "
@@ -207,6 +222,14 @@ def main(argv: list[str] | None = None) -> int:
             from zoo.record.load import main as import_main
 
             return import_main(args.folder, args.tracking_uri)
+        if args.command == "demo":
+            from zoo.demo import main as demo_main
+
+            return demo_main(args.tracking_uri)
+        if args.command == "new":
+            from zoo.scaffold import main as new_main
+
+            return new_main(args.slot, args.name)
         if args.command == "ui":
             from zoo.ui import main as ui_main
 
