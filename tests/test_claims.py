@@ -13,7 +13,9 @@ from zoo.metrics import FACTS
 
 
 def _runs(rows: dict[str, list[float]], key: str = "util/U_15") -> pd.DataFrame:
-    return pd.DataFrame([{"config": c, key: v} for c, values in rows.items() for v in values])
+    # every row learned at one step (the utilization family's primary metric), so the claim at h is what is tested
+    learned = {"util/U_1": 50.0} if key.startswith("util/U_") else {}
+    return pd.DataFrame([{"config": c, **learned, key: v} for c, values in rows.items() for v in values])
 
 
 def test_parse_chains_groups_and_pairs():
@@ -73,7 +75,7 @@ def test_claim_on_a_metric_no_trial_logged_is_inconclusive():
     assert v.verdict == INCONCLUSIVE and v.reason == "no trial logged util/U@99" and not v.pairs
 
 
-TRIALS = {f"fdm={f} seed={s}": {"util/U_15": base + s, "val/rec_loss": 1.0 + s / 10}
+TRIALS = {f"fdm={f} seed={s}": {"util/U_1": 50.0 + s, "util/U_15": base + s, "val/rec_loss": 1.0 + s / 10}
           for f, base in (("at", 40.0), ("adaln", 30.0), ("add", 41.0)) for s in range(3)}
 REPORT = {"table": "utilization", "metrics": ["util/U@15"],
           "paper": {"source": "Tab. B.10", "values": {"at": {"util/U@15": 46.3}, "adaln": {"util/U@15": 30.0}}},

@@ -4,14 +4,14 @@ A claim is `ROWS OP ROWS [OP ROWS ...] on METRIC`, OP one of `>` or `<` (one kin
 comma list of rows, e.g. `at > add, concat, xattn, adaln on util/U@15` or `act_lam < baseline < mformer on
 probe/mse`. It compares the rows' means over seeds: every row of a group against every row of the next.
 
-A claim is first guarded: it is not tested when one of its rows did not run, or is at chance on the claim's metric
-family (zoo.analysis.chance), since a row that learned nothing says nothing about the part it ablates. Then it is an
-intersection-union test. Each pair (a OP b) gets a one-sided Welch t-test across seeds. The claim holds when every
-pair is significant at ALPHA (the test of "all pairs hold" then has level ALPHA with no correction within the claim)
-and its weakest pair's p survives Holm's correction across the sweep file's claims. It does not hold when some pair
-is significantly reversed at ALPHA / k (Bonferroni over its k pairs). Otherwise it is inconclusive, as it is with
-fewer than MIN_SEEDS seeds on a row, seeds that agree exactly on a stochastic metric, or a metric no trial logged.
-Only metrics the registry declares deterministic (params, FLOPs) are decided by the sign.
+A claim is first guarded (zoo.analysis.chance): it is not tested when one of its rows did not run, has not learned
+on its metric family's primary metric, or is claimed better but sits at chance on the claim's own metric. Then each
+pair (a OP b) gets a one-sided Welch t-test across seeds. Every claim is two directional decisions: "holds" (every
+pair significant; an intersection-union test, so its p is its weakest pair's) and "does not hold" (some pair
+reversed; its p is the smallest reversed p times the k pairs). All decisions of a sweep file are one Holm family, so
+the file's family-wise error covers both kinds (for one pair this is Holm over two-sided tests). Inconclusive
+otherwise, as with fewer than MIN_SEEDS seeds on a row, seeds that agree exactly on a stochastic metric, or a metric
+no trial logged. Only metrics the registry declares deterministic (params, FLOPs) are decided by the sign.
 """
 from __future__ import annotations
 
@@ -24,22 +24,34 @@ import pandas as pd
 from scipy import stats
 
 from registry import ConfigError
-from zoo.analysis.chance import RULE, at_chance
+from zoo.analysis.chance import RULE, Chance, at_chance
 from zoo.analysis.facts import MetricFacts
-from zoo.analysis.power import POWER, detectable_d, holm
+from zoo.analysis.power import (
+    POWER,
+    detectable_d,
+    hedges_g,
+    holm,
+    per_pair_power,
+    probability_of_improvement,
+    seeds_needed,
+)
 from zoo.metrics.keys import metric_key
 from zoo.sweep.names import trial_params
 
 ALPHA, MIN_SEEDS = 0.05, 3
 HOLDS, FAILS, INCONCLUSIVE, NOT_TESTED = "holds", "does not hold", "inconclusive", "not tested"
 VERDICTS = (HOLDS, FAILS, INCONCLUSIVE, NOT_TESTED)
-TEST = (f"{RULE} Otherwise, one-sided Welch t-test per pair of rows across seeds: a claim holds when every pair has "
-        f"p < {ALPHA} and its weakest pair's p stays under {ALPHA} after Holm's correction across the claims of its "
-        f"sweep, does not hold when some pair is reversed at p < {ALPHA}/k (k pairs), and is inconclusive otherwise "
-        f"or with fewer than {MIN_SEEDS} seeds a row. Metrics the registry declares deterministic (params, FLOPs, "
-        "peak memory) are decided by the sign of the difference. Δ: the difference of means in the claimed "
-        f"direction; d: Cohen's d; detectable d: the smallest d the seeds detect with {POWER:.0%} power at "
-        f"p < {ALPHA} (about 2.5 for 3 seeds a row: only large effects can show).")
+TEST = (f"{RULE} Otherwise, one-sided Welch t-test per pair of rows across seeds. Each claim is two decisions, "
+        f"holds (every pair p < {ALPHA}; the claim's p is its weakest pair's) and does not hold (some pair reversed; "
+        "its p is the smallest reversed p times the claim's k pairs), and every decision of a sweep file goes "
+        f"through one Holm family at {ALPHA} (for one pair, Holm over two-sided tests); inconclusive otherwise or with "
+        f"fewer than {MIN_SEEDS} seeds a row. Metrics the registry declares deterministic (params, FLOPs, peak "
+        "memory) are decided by the sign of the difference. Δ: the difference of means in the claimed direction; "
+        "g: Hedges' g (Cohen's d with the small-sample correction); detectable g: the smallest g the test as run "
+        f"detects with {POWER:.0%} power (each of the k pairs at Holm's strictest level, {ALPHA}/decisions, and all "
+        "k together); for an inconclusive claim, the seeds a row would need for that power at the smallest observed "
+        "g of its pairs, and P(improvement), the probability that a seed of the better row beats one of the other "
+        "in its weakest pair (rliable's).")
 FORM = "write it as 'A > B on METRIC' (or A < B < C, or A > B, C: rows as in the table, one metric)"
 
 
@@ -102,11 +114,12 @@ class Pair:
     a: str
     b: str
     diff: float      # mean(a) - mean(b), signed so that > 0 is the claimed direction
-    d: float         # Cohen's d of that difference (pooled std); inf for a deterministic metric
+    d: float         # Hedges' g of that difference (pooled std, small-sample corrected); inf for a deterministic metric
     t: float
     p: float         # one-sided p of the claimed direction
     p_reverse: float
     n: tuple[int, int]
+    improvement: float = math.nan  # P(a seed of a beats a seed of b in the claimed direction)
 
 
 @dataclasses.dataclass
@@ -115,17 +128,43 @@ class Verdict:
     verdict: str
     reason: str
     pairs: list[Pair]
-    p_holm: float | None = None  # the weakest pair's p, Holm-adjusted across the claims of its sweep file
+    p_holm: float | None = None     # the holds decision's p (weakest pair), Holm-adjusted across the file's decisions
+    p_reverse_holm: float | None = None  # the does-not-hold decision's p (k x smallest reversed p), Holm-adjusted
+    decisions: int = 2              # the size of the Holm family it was judged in
 
     @property
     def weakest(self) -> Pair | None:
         return max(self.pairs, key=lambda p: (p.p, -p.d, -p.diff)) if self.pairs else None  # ties: the smallest margin
 
     @property
+    def tested(self) -> bool:
+        return bool(self.pairs) and self.verdict != NOT_TESTED and not math.isnan(self.weakest.t)
+
+    @property
+    def p_reverse(self) -> float:
+        """The does-not-hold decision's raw p: the smallest reversed p, Bonferroni over the claim's pairs."""
+        return min(1.0, len(self.pairs) * min(p.p_reverse for p in self.pairs))
+
+    @property
+    def level(self) -> float:
+        """The per-pair level the test as run needs in the worst case: Holm's first step."""
+        return ALPHA / max(self.decisions, 1)
+
+    @property
     def detectable(self) -> float | None:
-        """The smallest d its seeds could detect (80 % power at ALPHA); None when not tested by a t-test."""
+        """The smallest g its seeds detect with POWER, all k pairs at Holm's strictest level; None when no t-test."""
         w = self.weakest
-        return None if w is None or math.isnan(w.t) else detectable_d(*w.n, alpha=ALPHA)
+        if w is None or math.isnan(w.t):
+            return None
+        return detectable_d(*w.n, alpha=self.level, power=per_pair_power(len(self.pairs)))
+
+    @property
+    def seeds_needed(self) -> int | None:
+        """Seeds a row for POWER at the smallest observed g of its pairs (the test as run); None: never."""
+        if not self.tested:
+            return None
+        g = min(p.d for p in self.pairs)
+        return seeds_needed(g, self.level, per_pair_power(len(self.pairs)))
 
     def statistic(self) -> str:
         w = self.weakest
@@ -135,8 +174,17 @@ class Verdict:
         if math.isnan(w.t):
             return f"{n}Δ = {w.diff:+.3g}, {self.reason} (n = {w.n[0]}, {w.n[1]})"
         holm_p = f", Holm p = {_p(self.p_holm)}" if self.p_holm is not None else ""
-        return (f"{n}Δ = {w.diff:+.3g}, d = {w.d:.2f}, t = {w.t:.2f}, p = {_p(w.p)}{holm_p} (n = {w.n[0]}, {w.n[1]}; "
-                f"detectable d ≥ {self.detectable:.1f})")
+        reverse = (f"; reversal p = {_p(self.p_reverse)}, Holm p = {_p(self.p_reverse_holm)}"
+                   if self.p_reverse_holm is not None and self.verdict != HOLDS else "")
+        text = (f"{n}Δ = {w.diff:+.3g}, g = {w.d:.2f}, t = {w.t:.2f}, p = {_p(w.p)}{holm_p}{reverse} "
+                f"(n = {w.n[0]}, {w.n[1]}; detectable g ≥ {self.detectable:.1f} with {len(self.pairs)} "
+                f"pair{'s' if len(self.pairs) > 1 else ''} in {self.decisions} decisions)")
+        if self.verdict == INCONCLUSIVE:
+            need = self.seeds_needed
+            text += (f"; needs ≈ {need} seeds a row" if need is not None else
+                     "; no seed count reaches it (an observed effect against the claim, or too small)")
+            text += f"; P(improvement) = {w.improvement:.2f}"
+        return text
 
 
 def _p(p: float) -> str:
@@ -144,7 +192,7 @@ def _p(p: float) -> str:
 
 
 def compare(x: np.ndarray, y: np.ndarray, op: str, deterministic: bool = False) -> tuple[float, ...]:
-    """(diff, d, t, p, p_reverse) for the claim mean(x) OP mean(y), one-sided Welch. A deterministic metric (declared
+    """(diff, g, t, p, p_reverse) for the claim mean(x) OP mean(y), one-sided Welch. A deterministic metric (declared
     in the metric registry: params, FLOPs) is decided by the sign of the difference, with t = NaN."""
     sign = 1.0 if op == ">" else -1.0
     diff = sign * (x.mean() - y.mean())
@@ -155,28 +203,49 @@ def compare(x: np.ndarray, y: np.ndarray, op: str, deterministic: bool = False) 
     if pooled <= 1e-12 * max(abs(x.mean()), abs(y.mean()), 1.0):  # seeds that agree on a stochastic metric
         return diff, math.nan, math.nan, 1.0, 1.0
     t, p = stats.ttest_ind(x, y, equal_var=False, alternative="greater" if op == ">" else "less")
-    return diff, diff / pooled, sign * float(t), float(p), 1.0 - float(p)
+    return diff, hedges_g(x, y, sign), sign * float(t), float(p), 1.0 - float(p)
+
+
+def _same(a: Chance, b: Chance) -> bool:
+    return (a.value, a.chance, a.ceiling) == (b.value, b.chance, b.ceiling)
 
 
 def chance_rows(claim: Claim, runs: pd.DataFrame, names: dict[str, str], facts: MetricFacts) -> list[str]:
-    """One line per row of the claim at chance on its metric family (zoo.analysis.chance), or whose chance cannot
-    be told; empty when every row learned, or the metric has no chance reference (losses, params, FLOPs)."""
+    """One line per reason the claim cannot be tested (zoo.analysis.chance): a row that has not learned on its
+    family's primary metric (or whose learning cannot be told), or a row claimed better that is at chance on the
+    claim's own metric; empty when the metric has no chance reference (losses, params, FLOPs). A row claimed worse at
+    chance on the claimed metric is a measured outcome, not a reason."""
     ref = facts.chance_of(claim.metric)
     if ref is None:
         return []
+    primary = ref.learned_on
+    rows = [r for g in claim.groups for r in g]
+    better = [r for g in claim.groups[:-1] for r in g]  # every group but the last is claimed better than the next
     out = []
-    for row in (r for g in claim.groups for r in g):
-        low, text = at_chance(runs[runs["config"] == names.get(row, row)], ref)
+    for row in rows:
+        low, text = at_chance(runs[runs["config"] == names.get(row, row)], primary)
         if low is None or low:
-            out.append(f"{row} {'at chance' if low else 'unknown'}: {text}")
+            out.append(f"{row} {'has not learned' if low else 'unknown'} on {primary.value}: {text}")
+    if not _same(ref, primary):
+        for row in better:
+            low, text = at_chance(runs[runs["config"] == names.get(row, row)], ref)
+            if low is None or low:
+                out.append(f"{row}, claimed better, {'at chance' if low else 'unknown'} on {ref.value}: {text}")
     return out
 
 
 def judge(claim: Claim, runs: pd.DataFrame, facts: MetricFacts, alpha: float = ALPHA,
           names: dict[str, str] | None = None) -> Verdict:
-    """`runs`: one row per trial with a `config` column (the table row) and metric columns as MLflow logs them;
+    """One claim judged as a file of its own (its two decisions one Holm family): see judge_report.
+    `runs`: one row per trial with a `config` column (the table row) and metric columns as MLflow logs them;
     `facts`: the metric registry's chance references and which metrics are deterministic (zoo.metrics.FACTS);
     `names`: a claim's row name -> its `config` label (row_names), when they differ."""
+    return decide([measure(claim, runs, facts, names)], alpha)[0]
+
+
+def measure(claim: Claim, runs: pd.DataFrame, facts: MetricFacts, names: dict[str, str] | None = None) -> Verdict:
+    """The claim's guard and its pairs' tests, before any decision: NOT_TESTED or INCONCLUSIVE with the reason, or
+    INCONCLUSIVE with its pairs for `decide`."""
     key = metric_key(claim.metric)
     names = names or {}
     labels = set(runs["config"]) if "config" in runs else set()
@@ -196,30 +265,45 @@ def judge(claim: Claim, runs: pd.DataFrame, facts: MetricFacts, alpha: float = A
     if few:
         return Verdict(claim, INCONCLUSIVE, f"fewer than {MIN_SEEDS} seeds: {', '.join(few)}", [])
     fixed = facts.is_deterministic(claim.metric)
-    pairs = [Pair(a, b, *compare(values[a], values[b], claim.op, fixed), (len(values[a]), len(values[b])))
+    sign = 1.0 if claim.op == ">" else -1.0
+    pairs = [Pair(a, b, *compare(values[a], values[b], claim.op, fixed), (len(values[a]), len(values[b])),
+                  probability_of_improvement(values[a], values[b], sign))
              for a, b in claim.pairs]
     if fixed:
-        reason = "deterministic metric (the metric registry says so): the sign decides"
-    elif any(math.isnan(p.t) for p in pairs):
+        verdict = HOLDS if all(p.p < 0.5 for p in pairs) else FAILS if any(p.p_reverse < 0.5 for p in pairs) else None
+        return Verdict(claim, verdict or INCONCLUSIVE,
+                       "deterministic metric (the metric registry says so): the sign decides", pairs)
+    if any(math.isnan(p.t) for p in pairs):
         return Verdict(claim, INCONCLUSIVE, "no spread across the seeds of a stochastic metric: Welch's test is "
                                             "undefined", pairs)
-    reversed_ = [p for p in pairs if p.p_reverse < alpha / len(pairs)]
-    if reversed_:
-        w = min(reversed_, key=lambda p: p.p_reverse)
-        return Verdict(claim, FAILS, f"{w.a} vs {w.b} reversed (p = {_p(w.p_reverse)} < {alpha}/{len(pairs)})", pairs)
-    if all(p.p < alpha for p in pairs):
-        return Verdict(claim, HOLDS, reason if fixed else f"every pair p < {alpha}", pairs)
-    return Verdict(claim, INCONCLUSIVE, reason if fixed else f"not significant at α = {alpha}", pairs)
+    return Verdict(claim, INCONCLUSIVE, "to be decided", pairs)
+
+
+def decide(verdicts: list[Verdict], alpha: float = ALPHA) -> list[Verdict]:
+    """Every tested claim's two decisions (holds, does not hold) as one Holm family: a claim holds when every pair has
+    p < alpha and its weakest pair's Holm-adjusted p < alpha; it does not hold when its reversal's Holm-adjusted p <
+    alpha; inconclusive otherwise."""
+    tested = [v for v in verdicts if v.tested]
+    adjusted = holm([v.weakest.p for v in tested] + [v.p_reverse for v in tested])
+    for i, v in enumerate(tested):
+        v.decisions = 2 * len(tested)
+        v.p_holm, v.p_reverse_holm = adjusted[i], adjusted[len(tested) + i]
+        k = len(v.pairs)
+        if all(p.p < alpha for p in v.pairs) and v.p_holm < alpha:
+            v.verdict, v.reason = HOLDS, f"every pair p < {alpha}, the weakest under Holm over {v.decisions} decisions"
+        elif v.p_reverse_holm < alpha:
+            w = min(v.pairs, key=lambda p: p.p_reverse)
+            v.verdict, v.reason = FAILS, (f"{w.a} vs {w.b} reversed (p = {_p(w.p_reverse)}, x{k} pairs, Holm p = "
+                                          f"{_p(v.p_reverse_holm)} < {alpha} over {v.decisions} decisions)")
+        elif all(p.p < alpha for p in v.pairs):
+            v.verdict, v.reason = INCONCLUSIVE, f"p < {alpha}, but not after Holm's correction over {v.decisions} decisions"
+        else:
+            v.verdict, v.reason = INCONCLUSIVE, f"not significant at α = {alpha} after Holm over {v.decisions} decisions"
+    return verdicts
 
 
 def judge_report(report: dict, runs: pd.DataFrame, facts: MetricFacts, alpha: float = ALPHA) -> list[Verdict]:
-    """Every claim of a sweep's report block (as logged), against its trials (`config` names each row). A claim
-    holds only if its weakest pair's p survives Holm's correction across the file's tested claims."""
+    """Every claim of a sweep's report block (as logged), against its trials (`config` names each row), all of the
+    file's decisions in one Holm family."""
     names = row_names(list(dict.fromkeys(runs["config"]))) if "config" in runs else {}
-    verdicts = [judge(parse(text), runs, facts, alpha, names) for text in report.get("claims") or []]
-    tested = [v for v in verdicts if v.pairs and v.weakest is not None and not math.isnan(v.weakest.t)]
-    for v, adjusted in zip(tested, holm([v.weakest.p for v in tested]), strict=True):
-        v.p_holm = adjusted
-        if v.verdict == HOLDS and adjusted >= alpha:
-            v.verdict, v.reason = INCONCLUSIVE, f"p < {alpha}, but not after Holm's correction over {len(tested)} claims"
-    return verdicts
+    return decide([measure(parse(text), runs, facts, names) for text in report.get("claims") or []], alpha)

@@ -1,43 +1,53 @@
-"""Does reconstruction rank action quality? The reconstruction-action mismatch of paper Fig. 1, across trials.
+"""Does reconstruction rank action quality? The reconstruction-action mismatch of paper Fig. 1, between presets.
 
-One metric per action family is rank-correlated with val/rec_loss over the trials: the probe (probe/mse; each other
-probed dataset, probe/<data>/mse, is a family of its own), utilization (the U@h the sweep's table names, else its
-longest horizon) and planning (planning/aggregate_norm). probe/r2 is not counted beside probe/mse: on one test set
-it is the same ranking. Rollout feature MSE (rollout/mse@k) is a multi-step reconstruction error, so it is shown
-apart and not counted as an action metric.
+One metric per action family is compared with val/rec_loss: the probe (probe/mse; each other probed dataset,
+probe/<data>/mse, is a family of its own), utilization (the U@h the sweep's table names, else its longest horizon)
+and planning (planning/aggregate_norm). probe/r2 is not counted beside probe/mse: on one test set it is the same
+ranking. Rollout feature MSE (rollout/mse@k) is a multi-step reconstruction error, so it is shown apart.
 
-alignment is Spearman's rho signed so that +1 means a lower reconstruction loss goes with better actions. The trials
-are presets x seeds, not independent draws, so its interval is a percentile bootstrap over presets: each resample
-draws presets with replacement and keeps all seeds of a drawn preset together. On each metric the paper's claim
-(reconstruction does not predict action quality) holds when the interval's upper bound is below ALIGNED, does not
-hold when its lower bound is above ALIGNED, and is inconclusive otherwise. A metric on which no trial is off chance
-(zoo.analysis.chance) is not counted: noise ranked against noise shows nothing.
+The claim is about models, so the unit is the preset: alignment is Spearman's ρ between the presets' MEAN
+reconstruction loss and their mean metric, signed so that +1 means a lower reconstruction loss goes with better
+actions. Seeds are not independent draws of a preset's quality: pooling them lets seed noise pull ρ toward 0, which
+would make "reconstruction does not predict" come out by itself. Presets at chance on the metric are dropped (noise
+ranked against noise shows nothing).
+
+The test is one-sided against ALIGNED (0.5, our margin; the paper states none), on Fisher's z of ρ with Bonett and
+Wright's standard error. The claim holds on a metric when ρ is significantly below ALIGNED x sqrt(r_rec r_metric),
+r the reliability of the preset means (1 - seed variance of a mean / variance between the means): seed noise
+shrinks ρ by about that factor, so the bar shrinks with it. It does not hold when ρ is significantly above ALIGNED
+(noise only makes that harder). Both decisions of every counted metric are one Holm family. With fewer than
+MIN_PRESETS presets there is no verdict: the alignment is reported with its interval and the presets a decision
+would need at the observed ρ.
 """
 from __future__ import annotations
 
+import math
 import re
 
 import numpy as np
 import pandas as pd
 from scipy import stats
 
-from zoo.analysis.chance import THRESHOLD, Chance, progress
+from zoo.analysis.chance import Chance, at_chance
 from zoo.analysis.facts import NO_FACTS, MetricFacts
+from zoo.analysis.power import holm
 
 REC = "val/rec_loss"
 ALIGNED = 0.5
-LEVEL = 0.95
-MIN_PRESETS = 4
-BOOTSTRAP = 2000
-HOLDS, FAILS, INCONCLUSIVE = "holds", "does not hold", "inconclusive"
+ALPHA = 0.05
+MIN_PRESETS = 8
+HOLDS, FAILS, INCONCLUSIVE, DESCRIPTIVE = "holds", "does not hold", "inconclusive", "descriptive"
 PROBE = re.compile(r"^probe/(\w+/)?mse$")
 UTIL = re.compile(r"^util/U_(\d+)$")
 ROLLOUT = re.compile(r"^rollout/mse_([2-9]|\d\d+)$")  # one step is the reconstruction itself
 PLANNING = "planning/aggregate_norm"
-RULE = (f"alignment: Spearman ρ between {REC} and the metric across trials, signed so that +1 means a lower "
-        f"reconstruction loss goes with better actions; interval: {LEVEL:.0%} bootstrap over presets (the seeds of a "
-        f"preset resampled together). The claim holds on a metric when the interval lies below {ALIGNED}, does not "
-        f"hold when it lies above, and is inconclusive when it spans {ALIGNED}.")
+RULE = (f"alignment: Spearman ρ between the presets' mean {REC} and their mean metric (presets at chance on the "
+        "metric dropped), signed so that +1 means a lower reconstruction loss goes with better actions; interval: "
+        f"one-sided {1 - ALPHA:.0%} bounds on Fisher's z. Our margin, not the paper's: the claim holds on a metric "
+        f"when ρ is significantly below {ALIGNED} (the bar scaled down by the preset means' reliability, since seed "
+        f"noise shrinks ρ), does not hold when significantly above {ALIGNED}, both decisions of every metric in one "
+        f"Holm family at {ALPHA}; with fewer than {MIN_PRESETS} presets the alignment is descriptive, with the "
+        "presets a decision would need.")
 
 
 def action_metrics(columns, named: list[str] = ()) -> list[str]:
@@ -59,93 +69,144 @@ def rank_alignment(rec: np.ndarray, metric: np.ndarray, higher_is_better: bool) 
     return float(-rho if higher_is_better else rho)
 
 
-def _rowwise_spearman(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Spearman's rho of each row pair of (B, n) arrays; NaN where a row is constant."""
-    rx, ry = stats.rankdata(x, axis=1), stats.rankdata(y, axis=1)
-    rx, ry = rx - rx.mean(1, keepdims=True), ry - ry.mean(1, keepdims=True)
-    denom = np.sqrt((rx**2).sum(1) * (ry**2).sum(1))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(denom > 0, (rx * ry).sum(1) / denom, np.nan)
+def reliability(values: pd.Series, presets: pd.Series) -> float:
+    """How much of the spread of the preset means is the presets', not their seeds': 1 - (mean seed variance / seeds
+    a preset) / variance of the means, in [0, 1]; 1 with one seed a preset (nothing to tell it by)."""
+    groups = values.groupby(presets.to_numpy())
+    means, n = groups.mean(), groups.count()
+    if (n < 2).any() or len(means) < 2:
+        return 1.0
+    between = float(means.var(ddof=1))
+    noise = float((groups.var(ddof=1) / n).mean())
+    return float(np.clip(1 - noise / between, 0.0, 1.0)) if between > 0 else 0.0
 
 
-def interval(rec, metric, presets, higher_is_better: bool, draws: int = BOOTSTRAP,
-             seed: int = 0) -> tuple[float, float]:
-    """The LEVEL percentile interval of the alignment, resampling presets with all their seeds."""
-    rec, metric, presets = np.asarray(rec, float), np.asarray(metric, float), np.asarray(presets)
-    groups = [np.flatnonzero(presets == p) for p in dict.fromkeys(presets)]
-    rng = np.random.default_rng(seed)
-    picks = rng.integers(len(groups), size=(draws, len(groups)))
-    sizes = {len(g) for g in groups}
-    if len(sizes) == 1:  # every preset has as many seeds: one array op
-        idx = np.stack(groups)[picks].reshape(draws, -1)
-        rhos = _rowwise_spearman(rec[idx], metric[idx])
-    else:
-        rhos = np.array([stats.spearmanr(rec[i], metric[i]).statistic
-                         for i in (np.concatenate([groups[g] for g in row]) for row in picks)])
-    aligned = -rhos if higher_is_better else rhos
-    tail = (1 - LEVEL) / 2 * 100
-    low, high = np.nanpercentile(aligned, [tail, 100 - tail])
-    return float(low), float(high)
+def z_se(rho: float, presets: int) -> float:
+    """Bonett and Wright's standard error of Fisher's z for Spearman's ρ."""
+    return math.sqrt((1 + rho**2 / 2) / (presets - 3))
 
 
-def verdict(low: float, high: float, presets: int) -> str:
-    if presets < MIN_PRESETS:
-        return INCONCLUSIVE
-    if high < ALIGNED:
-        return HOLDS
-    if low > ALIGNED:
-        return FAILS
-    return INCONCLUSIVE
+def _z(r: float) -> float:
+    return math.atanh(float(np.clip(r, -0.999999, 0.999999)))
 
 
-def _reason(state: str, low: float, high: float, presets: int) -> str:
-    if presets < MIN_PRESETS:
-        return f"too few presets to tell ({presets}, at least {MIN_PRESETS})"
-    return {HOLDS: f"small: the interval lies below {ALIGNED}, so reconstruction does not rank it (the claim holds)",
-            FAILS: f"aligned: the interval lies above {ALIGNED}, so better reconstruction goes with better actions "
-                   "(the claim does not hold)",
-            INCONCLUSIVE: f"inconclusive: the interval [{low:+.2f}, {high:+.2f}] spans {ALIGNED}"}[state]
+def decision_ps(rho: float, presets: int, shrink: float) -> tuple[float, float]:
+    """(p of "holds": ρ below ALIGNED x shrink, p of "does not hold": ρ above ALIGNED), one-sided on Fisher's z."""
+    if presets <= 3:
+        return 1.0, 1.0
+    se = z_se(rho, presets)
+    p_holds = float(stats.norm.cdf((_z(rho) - _z(ALIGNED * shrink)) / se)) if shrink > 0 else 1.0
+    return p_holds, float(stats.norm.sf((_z(rho) - _z(ALIGNED)) / se))
+
+
+def bounds(rho: float, presets: int, alpha: float = ALPHA) -> tuple[float, float]:
+    """One-sided (1 - alpha) lower and upper bounds of ρ on Fisher's z; (-1, 1) with 3 presets or fewer."""
+    if presets <= 3:
+        return -1.0, 1.0
+    q = stats.norm.ppf(1 - alpha) * z_se(rho, presets)
+    return math.tanh(_z(rho) - q), math.tanh(_z(rho) + q)
+
+
+def presets_needed(rho: float, shrink: float, alpha: float = ALPHA) -> int | None:
+    """Presets for the one-sided test at `alpha` to decide at the observed ρ (either way); None when ρ sits between
+    the two bars, where no number of presets decides."""
+    q = stats.norm.ppf(1 - alpha)
+    gaps = [_z(rho) - _z(ALIGNED), _z(ALIGNED * shrink) - _z(rho) if shrink > 0 else 0.0]
+    gap = max(gaps)
+    if gap <= 0:
+        return None
+    return max(4, math.ceil(3 + (1 + rho**2 / 2) * (q / gap) ** 2))
+
+
+def preset_means(trials: pd.DataFrame, metric: str) -> pd.DataFrame:
+    return trials.groupby("config", sort=False)[[REC, metric]].mean()
+
+
+def _off_chance(trials: pd.DataFrame, ref: Chance | None) -> tuple[list[str], list[str]]:
+    """(presets kept, presets at chance on the metric); every preset is kept when the metric has no reference or
+    its chance cannot be told."""
+    keep, dropped = [], []
+    for preset, rows in trials.groupby("config", sort=False):
+        low = at_chance(rows, ref)[0] if ref is not None else None
+        (dropped if low else keep).append(preset)
+    return keep, dropped
 
 
 def mismatch(runs: pd.DataFrame, facts: MetricFacts = NO_FACTS, named: list[str] = ()) -> pd.DataFrame:
-    """One row per action metric (counted) and per rollout horizon (shown apart): n trials, presets, Spearman's rho,
-    the alignment and its interval, the verdict. `runs`: one row per trial, a `config` column naming its preset;
-    `facts`: the metric registry's chance references and directions (zoo.metrics.FACTS)."""
+    """One row per action metric (counted) and per rollout horizon (shown apart): n trials, presets kept and
+    dropped, the alignment of the preset means, its one-sided bounds, the reliabilities, the verdict and its reason.
+    `runs`: one row per trial, a `config` column naming its preset; `facts`: the metric registry's chance references
+    and directions (zoo.metrics.FACTS)."""
     rows = []
     if REC not in runs:
         return pd.DataFrame(rows)
     counted = action_metrics(runs.columns, named)
     for metric in counted + sorted(c for c in runs.columns if ROLLOUT.match(c)):
-        columns = dict.fromkeys(["config", REC, metric, *_references(runs, facts.chance_of(metric))])
+        ref = facts.chance_of(metric)
+        columns = dict.fromkeys(["config", REC, metric, *_references(runs, ref)])
         trials = runs[list(columns)].dropna(subset=[REC, metric])
-        presets = trials["config"].nunique()
         if len(trials) < 3 or trials[REC].nunique() < 2 or trials[metric].nunique() < 2:
             continue
+        keep, dropped = _off_chance(trials, ref) if metric in counted else (list(trials["config"].unique()), [])
+        kept = trials[trials["config"].isin(keep)]
+        means = preset_means(kept, metric) if len(keep) else pd.DataFrame(columns=[REC, metric])
         higher = facts.higher_is_better(metric)
-        point = rank_alignment(trials[REC], trials[metric], higher)
-        low, high = interval(trials[REC], trials[metric], trials["config"], higher)
-        ref = facts.chance_of(metric)
-        share = progress(trials, ref) if ref is not None else None
-        at_chance = share is not None and bool((share.dropna() < THRESHOLD).all()) and share.notna().any()
+        point = rank_alignment(means[REC], means[metric], higher) if len(means) >= 3 else math.nan
+        shrink = math.sqrt(reliability(kept[REC], kept["config"]) * reliability(kept[metric], kept["config"])) \
+            if len(keep) >= 2 else 0.0
+        low, high = bounds(point, len(means)) if math.isfinite(point) else (math.nan, math.nan)
+        row = {"metric": metric, "n": len(trials), "presets": len(means), "dropped": ", ".join(dropped),
+               "alignment": point, "low": low, "high": high, "shrink": shrink, "counted": metric in counted,
+               "at_chance": metric in counted and not keep, "p_holds": math.nan, "p_fails": math.nan}
         if metric not in counted:
-            state, reason = "not counted", "a multi-step feature reconstruction error, not an action metric"
-        elif at_chance:
-            state, reason = "not counted", (f"at chance: no trial closes {THRESHOLD:.0%} of the way from chance to "
-                                            "the ceiling, so there is no action quality to rank")
+            row.update(counted=False, verdict="not counted",
+                       reason="a multi-step feature reconstruction error, not an action metric")
+        elif len(means) < 3 or not math.isfinite(point):
+            row.update(counted=False, verdict="not counted", reason=(
+                f"at chance: {len(dropped)} of {len(dropped) + len(keep)} presets at chance on the metric, "
+                "too few left to rank" if dropped else "fewer than 3 presets with a spread to rank"))
         else:
-            state = verdict(low, high, presets)
-            reason = _reason(state, low, high, presets)
-        rows.append({"metric": metric, "n": len(trials), "presets": presets,
-                     "spearman": stats.spearmanr(trials[REC], trials[metric]).statistic, "alignment": point,
-                     "low": low, "high": high, "counted": state != "not counted", "at_chance": at_chance,
-                     "verdict": state, "reason": reason})
-    return pd.DataFrame(rows)
+            row["p_holds"], row["p_fails"] = decision_ps(point, len(means), shrink)
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    return _decide(table) if len(table) else table
+
+
+def _decide(table: pd.DataFrame) -> pd.DataFrame:
+    """Holm over both decisions of every metric with MIN_PRESETS presets or more; the rest descriptive."""
+    decided = table.index[table["counted"] & (table["presets"] >= MIN_PRESETS)]
+    adjusted = holm(list(table.loc[decided, "p_holds"]) + list(table.loc[decided, "p_fails"]))
+    table["p_holds_holm"], table["p_fails_holm"] = math.nan, math.nan
+    table.loc[decided, "p_holds_holm"] = adjusted[:len(decided)]
+    table.loc[decided, "p_fails_holm"] = adjusted[len(decided):]
+    for i in table.index[table["counted"]]:
+        r = table.loc[i]
+        dropped = f"; dropped at chance: {r.dropped}" if r.dropped else ""
+        shown = f"ρ of means {r.alignment:+.2f}, bounds [{r.low:+.2f}, {r.high:+.2f}], bar {ALIGNED * r.shrink:.2f}"
+        if i not in decided:
+            need = presets_needed(r.alignment, r.shrink)
+            table.loc[i, "verdict"] = DESCRIPTIVE
+            table.loc[i, "reason"] = (f"descriptive, {r.presets} presets (a verdict needs {MIN_PRESETS}): {shown}; "
+                                      + (f"a decision would need ≈ {need} presets" if need else
+                                         "no number of presets decides at this ρ") + dropped)
+        elif r.p_holds_holm < ALPHA:
+            table.loc[i, ["verdict", "reason"]] = HOLDS, (f"small: {shown}, Holm p = {r.p_holds_holm:.2g} "
+                                                           f"(the claim holds){dropped}")
+        elif r.p_fails_holm < ALPHA:
+            table.loc[i, ["verdict", "reason"]] = FAILS, (f"aligned above {ALIGNED}: {shown}, Holm p = "
+                                                           f"{r.p_fails_holm:.2g} (the claim does not hold){dropped}")
+        else:
+            table.loc[i, ["verdict", "reason"]] = INCONCLUSIVE, (f"inconclusive: {shown}, Holm p = "
+                                                                  f"{min(r.p_holds_holm, r.p_fails_holm):.2g}"
+                                                                  f"{dropped}")
+    return table
 
 
 def _references(runs: pd.DataFrame, ref: Chance | None) -> list[str]:
     if ref is None:
         return []
-    return [r for r in dict.fromkeys((ref.value, ref.chance, ref.ceiling)) if isinstance(r, str) and r in runs]
+    refs = [ref, ref.learned_on]
+    return [r for c in refs for r in dict.fromkeys((c.value, c.chance, c.ceiling)) if isinstance(r, str) and r in runs]
 
 
 def conclusion(table: pd.DataFrame) -> str:
@@ -155,19 +216,22 @@ def conclusion(table: pd.DataFrame) -> str:
                 "trials.")
     counted = table[table["counted"]]
     chance = list(table.loc[table["at_chance"], "metric"])
-    at = f" Not counted, at chance on every trial: {', '.join(chance)}." if chance else ""
+    at = f" Not counted, at chance on every preset: {', '.join(chance)}." if chance else ""
     if not len(counted):
-        return ("Not tested: no action metric is off chance on any trial, so there is no action quality for "
+        return ("Not tested: no action metric is off chance on enough presets, so there is no action quality for "
                 f"reconstruction to rank.{at}")
     states = counted["verdict"]
-    holds, fails = list(counted.loc[states == HOLDS, "metric"]), list(counted.loc[states == FAILS, "metric"])
-    open_ = list(counted.loc[states == INCONCLUSIVE, "metric"])
-    if len(holds) == len(counted):
-        return (f"The paper's claim holds on this sweep: on every counted action metric ({', '.join(holds)}) the "
-                f"alignment's interval lies below {ALIGNED}.{at}")
-    if len(fails) == len(counted):
-        return (f"The paper's claim does not hold on this sweep: on every counted action metric ({', '.join(fails)}) "
-                f"better reconstruction goes with better actions (interval above {ALIGNED}).{at}")
-    parts = [f"holds on {', '.join(holds)}" if holds else "", f"does not hold on {', '.join(fails)}" if fails else "",
-             f"is inconclusive on {', '.join(open_)}" if open_ else ""]
-    return f"The paper's claim {'; '.join(p for p in parts if p)}.{at}"
+    if (states == DESCRIPTIVE).all():
+        return (f"No verdict: fewer than {MIN_PRESETS} presets off chance on every counted metric, so the alignment "
+                f"is descriptive (each row says how many presets a decision would need).{at}")
+    groups = {s: list(counted.loc[states == s, "metric"]) for s in (HOLDS, FAILS, INCONCLUSIVE, DESCRIPTIVE)}
+    if len(groups[HOLDS]) == len(counted):
+        return (f"The paper's claim holds on this sweep: on every counted action metric ({', '.join(groups[HOLDS])}) "
+                f"the presets' alignment is significantly below {ALIGNED}.{at}")
+    if len(groups[FAILS]) == len(counted):
+        return (f"The paper's claim does not hold on this sweep: on every counted action metric "
+                f"({', '.join(groups[FAILS])}) better reconstruction goes with better actions (above {ALIGNED}).{at}")
+    words = {HOLDS: "holds on", FAILS: "does not hold on", INCONCLUSIVE: "is inconclusive on",
+             DESCRIPTIVE: "has no verdict (too few presets) on"}
+    parts = [f"{words[s]} {', '.join(m)}" for s, m in groups.items() if m]
+    return f"The paper's claim {'; '.join(parts)}.{at}"

@@ -182,6 +182,7 @@ class ProbeConfig:
             raise ValueError("eval.probe.seeds is empty: list at least one seed")
 
 
+PROBE_MARGIN = 0.1  # an R² gap to the re-initialised IDM under 0.1 is within what seeds and probes move
 PROBED = re.compile(r"^probe/(\w+/)?(mse|r2)$")
 
 
@@ -191,7 +192,8 @@ def probe_chance(key: str) -> Chance | None:
     if not match:
         return None
     prefix = f"probe/{match.group(1) or ''}"
-    return Chance(f"{prefix}r2", f"{prefix}r2_random_idm", 1.0)
+    primary = Chance("probe/r2", "probe/r2_random_idm", 1.0, PROBE_MARGIN)  # the in-domain probe: has it learned?
+    return Chance(f"{prefix}r2", f"{prefix}r2_random_idm", 1.0, PROBE_MARGIN, primary)
 
 
 def probe_references(key: str) -> tuple[str, ...]:

@@ -89,9 +89,16 @@ def utilization(lam, s: torch.Tensor, z: torch.Tensor, z_mean: torch.Tensor,
     return utilization_from_errors(err_action, err_constant, horizons)
 
 
+UTIL_MARGIN = 5.0  # points of U: under THRESHOLD's 10 of 100, so the fraction decides while chance is 0
+
+
 def utilization_chance(key: str) -> Chance | None:
     """U@h is at chance at 0 (the inferred latents steer no better than the mean latent), at its ceiling at 100 %."""
-    return Chance(key, 0.0, 100.0) if re.fullmatch(r"util/U_\d+", key) else None
+    if not re.fullmatch(r"util/U_\d+", key):
+        return None
+    # learned is asked at one step, where every conditioning steers if it steers at all; a longer horizon's U at 0
+    # is then a measured outcome (App. B.8: AdaLN's U falls off with h)
+    return Chance(key, 0.0, 100.0, UTIL_MARGIN, Chance("util/U_1", 0.0, 100.0, UTIL_MARGIN))
 
 
 @METRICS.register("util", config=HorizonsConfig, keys=("util/U@*", "util/E_action@*", "util/E_constant@*"),

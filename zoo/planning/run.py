@@ -217,13 +217,17 @@ def planning_metrics(lam: LAM, cfg: DictConfig, device, pc: PlanConfig) -> dict[
     return values
 
 
+PLAN_MARGIN = 5.0  # success points above random: 10 episodes a task move success by 10 points a success
+
+
 def planning_chance(key: str) -> Chance | None:
     """A task's success against the random policy's, up to the Simulator's; the aggregate against the random one's."""
+    aggregate = Chance("planning/aggregate_norm", f"planning/aggregate_norm{RANDOM}", 100.0, PLAN_MARGIN)
     if key == "planning/aggregate_norm":
-        return Chance(key, f"{key}{RANDOM}", 100.0)
+        return aggregate
     task = key.removeprefix("planning/success_")
     if task != key and not key.endswith(RANDOM):
-        return Chance(key, f"{key}{RANDOM}", f"planning/sim_success_{task}")
+        return Chance(key, f"{key}{RANDOM}", f"planning/sim_success_{task}", PLAN_MARGIN, aggregate)
     return None
 
 
