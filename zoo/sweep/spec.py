@@ -91,6 +91,14 @@ class Paper:
 
 
 @dataclasses.dataclass
+class Deviation:
+    """One departure of the sweep's recipe from the paper's protocol, and why (zoo results prints it)."""
+
+    what: str = "???"     # e.g. "FDM steps: 200 (the paper's FDMs train on 8000 clips)"
+    reason: str = "???"   # the measurement or constraint that justified it, with its numbers
+
+
+@dataclasses.dataclass
 class Report:
     metrics: list[str] = dataclasses.field(default_factory=list)
     table: str = ""  # the paper table the sweep reproduces (zoo table)
@@ -98,6 +106,9 @@ class Report:
     paper: Paper | None = None
     claims: list[str] = dataclasses.field(default_factory=list)  # zoo.analysis.claims: e.g. "at > adaln on util/U@15"
     note: str = ""  # how this sweep differs from the paper's setting (zoo results prints it)
+    # departures of the recipe from the paper's protocol, each with its reason; a verdict under any of them is "under
+    # this recipe". Chosen for the table as a whole, before its verdict is seen (docs/learning.md)
+    deviations: list[Deviation] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass

@@ -40,3 +40,8 @@ report:
   note: >-
     The paper trains each row 50k steps on real video and probes on Block Pushing; here each row trains the cpu
     scale's widths for 1000 steps on the built-in shapes world and is probed on its held-out episodes.
+  deviations:
+    - what: "1000 steps at lr 3e-4 on the built-in shapes world at the cpu scale (the paper: 50k steps on real video)"
+      reason: "2 CPU cores; at lr 1e-3 one seed per DeepConv row stayed at chance, at 3e-4 18 of 18 trials learn (docs/learning.md)"
+    - what: "z standardised (bottleneck norm) and frame_l2 reconstruction, the cpu scale's defaults"
+      reason: "AQ-IDM's z collapses without norm in this budget; per-token L2 holds the DeepConv rows at chance (docs/learning.md)"

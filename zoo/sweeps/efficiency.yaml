@@ -36,3 +36,6 @@ report:
     The cpu scale's widths, one CPU thread, not the paper's GPU: ratios between rows carry over at best roughly,
     since FLOPs per frame scale with the widths and a CPU has no GPU's parallelism. `zoo bench efficiency --scale
     paper` measures the paper's sizes.
+  deviations:
+    - what: "the cpu scale's widths on one CPU thread (the paper: paper scale on one A6000)"
+      reason: "no GPU in the default setting; `zoo bench efficiency --scale paper` measures the paper's sizes"

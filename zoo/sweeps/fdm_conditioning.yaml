@@ -1,18 +1,17 @@
 # Paper App. B.8 (utilization, Tab. 14): pretrain act_lam, freeze its encoder, adapter, IDM (and decoder),
 # then train the five FDMs x seeds on the same frozen states and latents and report
-# U(h) = (E_constant - E_action) / E_constant * 100 at h = 1, 4, 8, 15. U is a state-space error, so each FDM is
-# trained on the state-space objective (our reading: the paper does not name the FDMs' loss in this protocol),
-# teacher-forced next states plus the FDM's own rollout: U scores rollouts (loss/state.yaml, docs/learning.md).
-# The default (built-in world, cpu scale, 3 seeds) takes about 30 minutes on 2 CPU cores (2026-12-22; its pretrain
-# 4.5 of them, cached for the next run; the rollout term doubles a trial's time, 100 FDM steps leave Add at chance):
-# `make run`.
+# U(h) = (E_constant - E_action) / E_constant * 100 at h = 1, 4, 8, 15. Each FDM is trained on the paper's own
+# objective for its FDMs, the teacher-forced next state (loss/state.yaml; the paper names no other for this
+# protocol). The rollout-trained FDMs are a declared variant beside it: sweeps/fdm_conditioning_rollout.yaml.
+# The default (built-in world, cpu scale, 3 seeds) took about 19 minutes on 2 CPU cores before the rollout term was
+# added (BENCHMARKS.md; its pretrain 4.5 of them, cached for the next run): `make run`.
 name: fdm_conditioning
 description: Action utilization of five FDM conditioning mechanisms on a frozen act_lam encoder, adapter and IDM.
 base:
   preset: act_lam
   scale: cpu
   data: shapes
-  # the trials: each FDM learns the frozen states' next step and its own rollout (loss/state.yaml), scored on 200 test
+  # the trials: each FDM learns the frozen states' next step, teacher-forced (loss/state.yaml), scored on 200 test
   # windows spread over the 80 test episodes (all 1000 add ~1.5 min a trial, ~11 min to the job, for a change in U
   # below a tenth of its seed spread: BENCHMARKS.md, docs/learning.md)
   # lr 1e-3 (the cpu scale's is 3e-4): the job's U spreads, times and cached pretrain were measured at 1e-3 (200 FDM
@@ -32,7 +31,7 @@ report:
   table: utilization (paper Tab. 14, App. B.8)
   metrics: [util/U@1, util/U@4, util/U@8, util/U@15]
   paper:
-    source: Tab. 14 (App. B.8), the average over SSv2, RT-1, RECON and LoopNav (4 training seeds, like ours)
+    source: Tab. 14 (App. B.8), the average over SSv2, RT-1, RECON and LoopNav (4 training seeds; ours 3)
     values:
       add:    {util/U@1: 20.4, util/U@4: 24.2, util/U@8: 25.7, util/U@15: 27.5}
       concat: {util/U@1: 20.7, util/U@4: 24.2, util/U@8: 25.5, util/U@15: 25.2}
@@ -48,3 +47,10 @@ report:
   note: >-
     The paper pretrains ACT-LAM for 50k steps on real videos and trains ~18M-parameter FDMs on 8000 clips; here the
     pretrain stage has 450 steps and each FDM 200 steps on the built-in shapes world, at the cpu scale's widths.
+  deviations:   # chosen for the table as a whole before its verdict (docs/learning.md)
+    - what: "data and scale: the built-in shapes world at the cpu scale's widths, not SSv2/RT-1/RECON/LoopNav"
+      reason: "no GPU and no video datasets in the default setting; compare orderings, not values"
+    - what: "pretrain 450 steps (the paper: 50k), FDMs 200 steps at lr 1e-3 on 200 test windows"
+      reason: "2 CPU cores; 1000 windows move U by under a tenth of its seed spread (BENCHMARKS.md)"
+    - what: "3 training seeds (the paper: 4)"
+      reason: "time: each seed is 5 FDM trials"

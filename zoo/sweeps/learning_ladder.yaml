@@ -32,8 +32,8 @@ grid:
     - {<<: *state32aq, name: +adapter_decoder_32+aq_idm+norm_z, bottleneck: norm}
     # the other IDMs (issue 24): into the minimal LAM, then the Baseline's parts one at a time around DeepConv
     - &deepconv {<<: *minimal, name: +deepconv_idm, idm: deepconv}
-    - {<<: *minimal, name: +mformer_idm, idm: mformer}
-    - {<<: *minimal, name: +mformer_idm+difference, idm: mformer, idm.input: difference}   # CoMo's input
+    - {<<: *minimal, name: +mformer_idm, idm: mformer, idm.input: pair}   # Moto's input, as measured
+    - {<<: *minimal, name: +mformer_idm+difference, idm: mformer}   # CoMo's input (the default)
     - {<<: *deepconv, name: +deepconv_idm+adapter_decoder_32, adapter: mlp, decoder: initial_frame_fusion,
        dims.state: 32}
     - {<<: *deepconv, name: +deepconv_idm+dila_fdm, fdm: dila}
@@ -42,8 +42,8 @@ grid:
     # every row of component_ablation and idm_extraction under the cpu default (frame_l2), and the Baseline as it was
     - {name: baseline+rec_token_l2, preset: baseline, loss.rec: l2}
     - {name: baseline, preset: baseline}
-    - {name: baseline+mformer_idm, preset: baseline, idm: mformer}
-    - {name: baseline+mformer_idm+difference, preset: baseline, idm: mformer, idm.input: difference}
+    - {name: baseline+mformer_idm, preset: baseline, idm: mformer, idm.input: pair}
+    - {name: baseline+mformer_idm+difference, preset: baseline, idm: mformer}
     - {name: baseline_at, preset: baseline_at}
     - {name: baseline_aq, preset: baseline_aq}
     - {name: plain_lam, preset: plain_lam}

@@ -1,5 +1,6 @@
-# Paper Fig. 1 / Sec. 4.5: does a model that reconstructs well also learn good actions? Presets x seeds; zoo report
-# computes the rank correlation between val/rec_loss and each action metric across these trials.
+# Paper Sec. 1, Fig. 1 and App. D.1 (the reconstruction-action mismatch): does a model that reconstructs well also
+# learn good actions? Presets x seeds; zoo report correlates the presets' mean val/rec_loss with their mean action
+# metrics (zoo.analysis.mismatch: no verdict under 8 presets, so with these 6 it is descriptive).
 name: mismatch
 description: Reconstruction against action quality across presets and seeds.
 base:
@@ -20,13 +21,17 @@ report:
   table: reconstruction-action mismatch (paper Fig. 1)
   metrics: [val/rec_loss, val/grid_loss, val/action_loss, probe/mse, util/U@8, rollout/mse@8]
   # Fig. 1's caption: "Although PlainLAM achieves the lowest reconstruction loss, ACT-LAM yields substantially lower
-  # grid and action losses and the highest success rate." (success: the planning sweep). Each row's grid and action
-  # losses are in its own state space, as in the paper's figure.
+  # grid and action losses and the highest success rate." (success: the planning sweep). Only the first is claimed:
+  # each row's grid and action losses are in its own learned state or latent space, so comparing them across models
+  # measures the spaces' scales as much as their quality (shown in the table, not judged).
   claims:
     - plain_lam < act_lam on val/rec_loss
-    - act_lam < plain_lam on val/grid_loss
-    - act_lam < plain_lam on val/action_loss
   note: >-
     Fig. 1 shows curves, not a table, so there is no paper column; the claims are its caption's ordering, and the
     rank correlations below test the mismatch across every trial. The mild nuisance world adds a distractor sprite,
     background texture and camera jitter that a reconstructor must model and an action need not.
+  deviations:
+    - what: "the mild nuisance world at the cpu scale, 600 steps (the paper: real video, 50k steps)"
+      reason: "the strongest nuisance level where the minimal LAM and act_lam learn (gaps +0.90, +0.82); plain_lam takes 21 minutes a trial at 600 steps (docs/learning.md)"
+    - what: "Fig. 1's grid- and action-loss orderings not claimed"
+      reason: "each model's losses are in its own state or latent space, so their comparison measures scale as much as quality"

@@ -31,3 +31,8 @@ report:
   note: >-
     VP² needs MuJoCo scenes we cannot ship; these are the built-in reach and push tasks with the paper's protocol at
     the cpu scale's budget (10 episodes per task, 32 MPPI samples, short adapter fit and finetune).
+  deviations:
+    - what: "the built-in reach and push tasks, not VP²'s RoboSuite and RoboDesk scenes"
+      reason: "VP² needs MuJoCo scenes we cannot ship"
+    - what: "10 episodes a task, 32 MPPI samples, short adapter fit and finetune, cpu scale, 3 seeds (the paper: 4)"
+      reason: "2 CPU cores"
