@@ -88,7 +88,7 @@ def test_table_and_report_show_the_paper_column_and_verdicts(fake_sweep, capsys,
     out = capsys.readouterr().out
     assert "| fdm | util/U@15 ↑ | util/U@15 (paper) |" in out
     assert "| at | 41.000 ± 1.000 | 46.3 |" in out and "| add | **42.000 ± 1.000** | – |" in out
-    assert "| at > adaln on util/U@15 | **holds** | Δ = +10, d = 10.00" in out
+    assert "| at > adaln on util/U@15 | **holds** | Δ = +10, g = 8.00" in out
     assert "| at > add on util/U@15 | **inconclusive** |" in out
     page = tmp_path / "claimed.html"
     assert zoo(["report", "claimed", "--tracking-uri", uri, "--out", str(page)]) == 0
@@ -105,7 +105,7 @@ def test_zoo_results_writes_every_sweep_and_logs_a_copy(fake_sweep, tmp_path, ca
     assert "| mismatch | not run in this store yet: `zoo sweep mismatch` |" in text
     assert f"Run: parent `{parent}`, finished, 9 of 9 trials finished" in text
     assert "Paper column: Tab. B.10." in text and "| at > adaln on util/U@15 | **holds** |" in text
-    assert "one-sided Welch t-test" in text and "closes at least 10% of the way" in text
+    assert "one-sided Welch t-test" in text and "clears chance by at least 10%" in text
     assert "1 of 2 sweeps measured, 1 claims hold, 0 do not, 1 inconclusive, 0 not tested" in capsys.readouterr().out
     client = mlflow.MlflowClient(uri)
     logged = client.search_runs([e.experiment_id for e in client.search_experiments()], "tags.`zoo.role` = 'results'")
@@ -198,7 +198,8 @@ def test_results_assembles_a_table_from_its_parts_and_judges_it_only_when_it_is_
                             ("demo_short", ["grid.fdm=[adaln]", "base.overrides=[train.steps=5]"])]:
         spec = dataclasses.asdict(load("parts_demo", [f"name={name}", *overrides]))
         fdm = spec["grid"]["fdm"][0]
-        trials = {f"fdm={fdm} seed={s}": {"util/U_15": (40.0 if fdm == "at" else 30.0) + s} for s in range(3)}
+        trials = {f"fdm={fdm} seed={s}": {"util/U_1": 50.0, "util/U_15": (40.0 if fdm == "at" else 30.0) + s}
+                  for s in range(3)}
         _, parent, ids = log_sweep(uri, name, trials, spec=spec)
         client.set_tag(parent, "zoo.command", f"zoo sweep parts_demo name={name} " + " ".join(overrides))
         client.set_tag(parent, "mlflow.source.git.commit", "a" * 40)

@@ -105,12 +105,21 @@ def correlations(sweep: SweepRuns) -> str:
     table = mismatch(sweep.runs, FACTS, named)
     if not len(table):
         return ""
-    lines = [(f"Reconstruction against action quality across {int(table['n'].max())} trials of "
-              f"{int(table['presets'].max())} presets. {RULE}"), "",
-             "| metric | n | presets | alignment | 95 % interval | verdict |", "|---|---|---|---|---|---|"]
+    lines = [(f"Reconstruction against action quality across {int(table['n'].max())} trials, between the presets' "
+              "means (the rule is stated at the top)."), "",
+             "| metric | n | presets | alignment of means | one-sided 95 % bounds | verdict |", "|---|---|---|---|---|---|"]
     lines += [f"| {r.metric} | {r.n} | {r.presets} | {r.alignment:+.2f} | [{r.low:+.2f}, {r.high:+.2f}] | "
               f"{r.reason} |" for r in table.itertuples()]
     return "\n".join(lines + ["", f"**{conclusion(table)}**"])
+
+
+def deviations_text(deviations: list[dict]) -> str:
+    """The sweep's declared departures from the paper's protocol, each with its reason."""
+    if not deviations:
+        return "Deviations from the paper's protocol: none declared."
+    lines = [("Deviations from the paper's protocol (chosen for the table as a whole, before its verdict; a "
+              "verdict below holds under this recipe):")]
+    return "\n".join(lines + [f"- {d.get('what', '?')}: {d.get('reason', '?')}" for d in deviations])
 
 
 @dataclasses.dataclass
@@ -200,11 +209,12 @@ def _section(name: str, spec, sweep: SweepRuns, facts: str, verdicts: list, part
     parts = [f'<a id="{name}"></a>\n\n## {name}' + (f": {table}" if table else ""), spec.description, facts]
     if sweep.report.get("note"):
         parts.append(f"Setting: {sweep.report['note']}")
+    parts.append(deviations_text(sweep.report.get("deviations") or []))
     if paper.get("source"):
         parts.append(f"Paper column: {paper['source']}.")
     parts.append(sweep_table(sweep, "md") if len(sweep.runs) else "No trial has logged yet.")
-    if verdicts:
-        parts.append(format_claims(verdicts, "md").rsplit("\n\n", 1)[0])  # the test is stated once, at the top
+    if verdicts:  # the test is stated once, at the top
+        parts.append(format_claims(verdicts, "md", bool(sweep.report.get("deviations"))).rsplit("\n\n", 1)[0])
     if corr := correlations(sweep):
         parts.append(corr)
     if parts_run:
@@ -228,7 +238,11 @@ def page(sections: list[Section], uri: str) -> str:
         "(the section says which). Every number is ours (mean ± sample std over seeds) "
         "unless its column says paper; the paper's numbers come from its own datasets and scale, so compare "
         "orderings, not values."),
+        ("**Recipes.** Each sweep runs the paper's protocol unless its section lists a deviation, each with its "
+         "reason; a recipe is chosen for a table as a whole, before the table's verdict is seen, and a verdict under "
+         "a deviated recipe says \"under this recipe\". The sweep file's `report.deviations` declares them."),
         f"**Verdicts.** {TEST}",
+        f"**Mismatch.** {RULE}",
         "\n".join(rows),
     ]
     return "\n\n".join(head) + "\n\n" + "\n".join(s.text for s in sections)

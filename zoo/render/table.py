@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from registry import ConfigError, typed_config
-from zoo.analysis.claims import TEST, Verdict, judge_report, row_names
+from zoo.analysis.claims import FAILS, HOLDS, TEST, Verdict, judge_report, row_names
 from zoo.analysis.summary import best_rows, pareto_front, summarise
 from zoo.metrics import FACTS, higher_is_better, is_reference, references
 from zoo.metrics.keys import metric_key
@@ -121,13 +121,24 @@ def paper_rows(sweep: SweepRuns) -> dict[str, dict[str, float]]:
     return {names.get(r, r): values for r, values in (paper.get("values") or {}).items()}
 
 
-def format_claims(verdicts: list[Verdict], fmt: str = "md") -> str:
-    """The claims with their verdicts and statistics (md or html); '' without claims."""
+UNDER_RECIPE = "under this recipe"
+
+
+def shown_verdict(verdict: str, deviated: bool) -> str:
+    """A decision reached under a recipe that departs from the paper's says so."""
+    return f"{verdict} {UNDER_RECIPE}" if deviated and verdict in (HOLDS, FAILS) else verdict
+
+
+def format_claims(verdicts: list[Verdict], fmt: str = "md", deviated: bool = False) -> str:
+    """The claims with their verdicts and statistics (md or html); '' without claims. `deviated`: the sweep declares
+    departures from the paper's protocol (report.deviations), so a decision is "under this recipe"."""
     if not verdicts:
         return ""
-    rows = [(v.claim.text, v.verdict, v.statistic() if v.pairs else v.reason) for v in verdicts]
+    rows = [(v.claim.text, shown_verdict(v.verdict, deviated), v.statistic() if v.pairs else v.reason)
+            for v in verdicts]
     if fmt == "html":
-        trs = "".join(f'<tr><td>{html.escape(c)}</td><td class="{v.replace(" ", "-")}"><b>{html.escape(v)}</b></td>'
+        trs = "".join(f'<tr><td>{html.escape(c)}</td><td class="{v.removesuffix(" " + UNDER_RECIPE).replace(" ", "-")}">'
+                      f'<b>{html.escape(v)}</b></td>'
                       f"<td>{html.escape(s)}</td></tr>" for c, v, s in rows)
         return (f"<table><thead><tr><th>claim</th><th>verdict</th><th>statistic</th></tr></thead><tbody>{trs}"
                 f"</tbody></table><p>{html.escape(TEST)}</p>")
@@ -137,7 +148,7 @@ def format_claims(verdicts: list[Verdict], fmt: str = "md") -> str:
 
 
 def claims_table(sweep: SweepRuns, fmt: str = "md") -> str:
-    return format_claims(judge_report(sweep.report, sweep.runs, FACTS), fmt)
+    return format_claims(judge_report(sweep.report, sweep.runs, FACTS), fmt, bool(sweep.report.get("deviations")))
 
 
 def table_metrics(sweep: SweepRuns, metrics: list[str] | None = None) -> list[str]:
