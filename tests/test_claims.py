@@ -222,3 +222,34 @@ def test_results_assembles_a_table_from_its_parts_and_judges_it_only_when_it_is_
     assert "**Claims not judged** (1 not tested)" in text and "git cannot compare them here" in text
     assert "row fdm=adaln's trials resolved to different configs (data.episodes)" in text
     assert "| [parts_demo](#parts_demo) | 1 | 0 | 0 | 0 | 1 |" in text
+
+
+def test_a_later_part_does_not_replace_a_finished_point_unless_asked(log_sweep, tmp_path, monkeypatch):
+    """The same points finished twice: the first part keeps them and the rerun is listed as not taken; with
+    --replace-finished the newest is taken and the older trials are listed as replaced."""
+    import time
+
+    from zoo.sweep.spec import load
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sweeps").mkdir()
+    (tmp_path / "sweeps" / "parts_demo.yaml").write_text(PARTS_FILE)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    client = mlflow.MlflowClient(uri)
+    for name, fdm, base in [("demo_at", "at", 40.0), ("demo_adaln", "adaln", 30.0), ("demo_at_again", "at", 20.0)]:
+        overrides = [f"grid.fdm=[{fdm}]"]
+        spec = dataclasses.asdict(load("parts_demo", [f"name={name}", *overrides]))
+        trials = {f"fdm={fdm} seed={s}": {"util/U_1": 50.0, "util/U_15": base + s} for s in range(3)}
+        _, parent, _ = log_sweep(uri, name, trials, spec=spec)
+        client.set_tag(parent, "zoo.command", f"zoo sweep parts_demo name={name} " + " ".join(overrides))
+        client.set_tag(parent, "mlflow.source.git.commit", "a" * 40)
+        time.sleep(0.05)  # parts are ordered by their start
+    out = tmp_path / "RESULTS.md"
+    assert zoo(["results", "parts_demo", "--tracking-uri", uri, "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "- `demo_at`, 3 trials taken" in text and "| at > adaln on util/U@15 | **holds** |" in text
+    assert text.count("of `demo_at_again` (run `") == 3 and "not taken: `demo_at` finished that point first" in text
+    assert zoo(["results", "parts_demo", "--tracking-uri", uri, "--out", str(out), "--replace-finished"]) == 0
+    text = out.read_text()
+    assert "- `demo_at_again`, 3 trials taken" in text and text.count("replaced by the newer `demo_at_again`") == 3
+    assert "| at > adaln on util/U@15 | **does not hold** |" in text  # 21 against 31: the rerun reverses it

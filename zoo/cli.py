@@ -88,6 +88,9 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     results.add_argument("sweeps", nargs="*", help="default: every sweep file with report.paper or report.claims")
     results.add_argument("--out", help="default: RESULTS.md at the project root")
     results.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+    results.add_argument("--replace-finished", action="store_true",
+                         help="an assembled table takes each point from the newest part that finished it (default: "
+                              "the first; the trials left out are listed either way)")
 
     ui = sub.add_parser("ui", help="the MLflow UI on this project's store, bound to 127.0.0.1")
     ui.add_argument("--port", type=port, default=0, help="default: a free port")
@@ -186,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "results":
             from zoo.render.results_md import main as results_main
 
-            return results_main(args.sweeps, args.out, args.tracking_uri)
+            return results_main(args.sweeps, args.out, args.tracking_uri, args.replace_finished)
         if args.command == "ui":
             from zoo.ui import main as ui_main
 

@@ -151,7 +151,7 @@ def renamed_section(sweep: SweepRuns, file: str, spec) -> str:
     return "\n\n".join(p for p in [f"### {file}, run as `{sweep.name}`", description, facts, sweep_table(sweep, "md")] if p)
 
 
-def section(name: str, uri: str) -> Section:
+def section(name: str, uri: str, replace_finished: bool = False) -> Section:
     spec = load(name)
     renamed = renamed_runs(name, uri)
     try:
@@ -161,7 +161,7 @@ def section(name: str, uri: str) -> Section:
     built, file_spec = None, dataclasses.asdict(spec)
     if sweep is None or not set(points(file_spec)) <= set(_finished(sweep)):
         candidates = sorted(renamed + ([sweep] if sweep else []), key=lambda s: s.parent.info.start_time, reverse=True)
-        built = assemble(file_spec, candidates)
+        built = assemble(file_spec, candidates, replace_finished)
     parts_run = "\n\n".join(renamed_section(s, name, spec) for s in renamed
                           if not built or not any(s is u for u in built.used))
     if built:
@@ -189,6 +189,9 @@ def assembled_section(name: str, spec, built: Assembled, parts_run: str) -> Sect
         taken = built.taken(part)
         lines.append(f"- `{part.name}`, {taken} trial{'s' if taken > 1 else ''} taken: "
                      + "; ".join(run_facts(part, name, spec)))
+    if built.superseded:
+        lines.append("\nFinished trials not taken (a finished point is not replaced by a later part unless asked):")
+        lines += [f"- {s}" for s in built.superseded]
     if built.problems:
         claims = len(built.sweep.report.get("claims") or [])
         lines.append(f"\n**Claims not judged** ({claims} not tested): " + "; ".join(built.problems))
@@ -248,12 +251,12 @@ def page(sections: list[Section], uri: str) -> str:
     return "\n\n".join(head) + "\n\n" + "\n".join(s.text for s in sections)
 
 
-def main(names: list[str] | None, out: str | None, tracking_uri: str | None) -> int:
+def main(names: list[str] | None, out: str | None, tracking_uri: str | None, replace_finished: bool = False) -> int:
     uri = resolve_uri(tracking_uri)
     require_store(uri)
     for name in names or []:
         load(name)  # an unknown sweep fails here, in one line
-    sections = [section(name, uri) for name in (names or paper_sweeps())]
+    sections = [section(name, uri, replace_finished) for name in (names or paper_sweeps())]
     text = page(sections, uri)
     path = Path(out) if out else state_root() / "RESULTS.md"
     path.write_text(text)

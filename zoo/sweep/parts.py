@@ -1,8 +1,10 @@
 """A sweep's table assembled from its parts: runs of its file under other names (`zoo sweep FILE name=X "grid=..."`)
 that together finished every grid point of the file.
 
-A point comes from the newest part that finished it, and only from a part that ran the file's base and the file's
-definition of that point. The table is judged as if the file had run in one go only when it is that table: every
+A point comes from the part that finished it first, and only from a part that ran the file's base and the file's
+definition of that point. A later part that finished the same point again does not replace it unless asked
+(`zoo results --replace-finished`: then the newest is taken); either way the trials left out are listed, so a
+selective rerun of the points one dislikes shows. The table is judged as if the file had run in one go only when it is that table: every
 row's trials resolved to one config but the seed, and the parts ran the same code (one commit, or commits whose
 Python is the same and whose YAML parses the same: comments may differ). Otherwise the problems say why not.
 """
@@ -29,6 +31,7 @@ class Assembled:
     sweep: SweepRuns        # the union of the points taken, under the file's spec and the newest part's parent
     used: list[SweepRuns]   # the parts that gave a point, newest first
     problems: list[str]     # why its claims cannot be judged; empty when they can
+    superseded: list[str] = dataclasses.field(default_factory=list)  # one line per finished trial not taken
 
     def taken(self, part: SweepRuns) -> int:
         return int(self.sweep.runs["run_id"].isin(part.runs["run_id"]).sum())
@@ -39,14 +42,17 @@ def points(spec: dict) -> dict[str, list[str]]:
     return {t.name: t.overrides for t in trials(typed_config(SweepSpec, spec, "sweep"))}
 
 
-def assemble(file_spec: dict, candidates: list[SweepRuns]) -> Assembled | None:
+def assemble(file_spec: dict, candidates: list[SweepRuns], replace_finished: bool = False) -> Assembled | None:
     """The file's table from `candidates` (its runs under any name, newest first); None when they do not finish
-    every point of its grid between them, or the file is a search (its points are sampled, not named)."""
+    every point of its grid between them, or the file is a search (its points are sampled, not named). A point
+    finished by several parts is taken from the oldest, or with `replace_finished` from the newest."""
     if file_spec.get("search"):
         return None
     wanted = points(file_spec)
     taken: dict[str, tuple[SweepRuns, pd.Series]] = {}
-    for part in candidates:
+    left: list[tuple[SweepRuns, pd.Series, SweepRuns]] = []  # (part, trial, the part whose trial was taken)
+    order = candidates if replace_finished else candidates[::-1]  # the first to take a point keeps it
+    for part in order:
         if part.spec.get("base") != file_spec["base"]:
             continue  # another recipe: its rows are an ablation of the file, not a part of it
         try:
@@ -56,12 +62,23 @@ def assemble(file_spec: dict, candidates: list[SweepRuns]) -> Assembled | None:
         for _, trial in part.runs[part.runs["status"] == "FINISHED"].iterrows():
             if trial["name"] in same and trial["name"] not in taken:
                 taken[trial["name"]] = (part, trial)
+            elif trial["name"] in same and taken[trial["name"]][1]["run_id"] != trial["run_id"]:
+                left.append((part, trial, taken[trial["name"]][0]))
     if set(taken) != set(wanted):
         return None
     used = [p for p in candidates if any(p is part for part, _ in taken.values())]
     runs = pd.DataFrame([trial for _, trial in (taken[n] for n in wanted)]).reset_index(drop=True)
     sweep = SweepRuns(used[0].uri, used[0].parent, file_spec, runs)
-    return Assembled(sweep, used, _row_problems(sweep) + _code_problems(used))
+    return Assembled(sweep, used, _row_problems(sweep) + _code_problems(used), superseded_lines(left, replace_finished))
+
+
+def superseded_lines(left: list[tuple[SweepRuns, pd.Series, SweepRuns]], replace_finished: bool) -> list[str]:
+    """One line per finished trial a point was not taken from, naming the part that gave the point instead."""
+    if replace_finished:
+        return [f"`{t['name']}` of `{p.name}` (run `{t['run_id']}`) replaced by the newer `{by.name}` "
+                "(--replace-finished)" for p, t, by in left]
+    return [f"`{t['name']}` of `{p.name}` (run `{t['run_id']}`) not taken: `{by.name}` finished that point first; "
+            "`zoo results --replace-finished` takes the newest" for p, t, by in left]
 
 
 def _row_problems(sweep: SweepRuns) -> list[str]:
