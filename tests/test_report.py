@@ -51,16 +51,18 @@ def test_correlations_match_scipy(sweep_store):
     # one-step rollout is the reconstruction itself
     assert sorted(table.index) == ["probe/mse", "rollout/mse_4", "util/U_8"]
     assert list(mismatch(runs, ["val/rec_loss", "util/U@1"])["metric"]) == ["probe/mse", "util/U_1", "rollout/mse_4"]
+    def means(values):  # per preset (fdm), in trial order: the unit of the mismatch is the model
+        return np.asarray(values).reshape(3, 2).mean(1)
+
     for metric, values in {"probe/mse": PROBE, "util/U_8": UTIL8, "rollout/mse_4": ROLLOUT4}.items():
         row = table.loc[metric]
-        assert row.spearman == pytest.approx(stats.spearmanr(REC, values)[0])
+        sign = -1 if metric.startswith("util") else 1
+        assert row.alignment == pytest.approx(sign * stats.spearmanr(means(REC), means(values))[0])
         assert row.n == len(REC) and row.presets == 3 and row.low <= row.high
-    assert table.loc["probe/mse", "alignment"] == pytest.approx(stats.spearmanr(REC, PROBE)[0])
-    assert table.loc["util/U_8", "alignment"] == pytest.approx(-stats.spearmanr(REC, UTIL8)[0])
     assert table.loc["rollout/mse_4", "verdict"] == "not counted" and not table.loc["rollout/mse_4", "counted"]
     for metric in ("probe/mse", "util/U_8"):  # 3 presets: however strong, too few independent models to tell
-        assert table.loc[metric, "verdict"] == "inconclusive" and "too few presets" in table.loc[metric, "reason"]
-    assert conclusion(table.reset_index()) == "The paper's claim is inconclusive on probe/mse, util/U_8."
+        assert table.loc[metric, "verdict"] == "descriptive" and "a verdict needs 8" in table.loc[metric, "reason"]
+    assert conclusion(table.reset_index()).startswith("No verdict: fewer than 8 presets")
 
 
 def test_report_has_every_section_and_valid_pngs(sweep_store, tmp_path, capsys):
@@ -80,8 +82,8 @@ def test_report_has_every_section_and_valid_pngs(sweep_store, tmp_path, capsys):
         with Image.open(io.BytesIO(png)) as img:
             img.verify()
     assert "<b>1.100 ± 0.141</b>" in page  # the table: add's val/rec_loss is the best (lowest) mean
-    assert "is inconclusive on probe/mse, util/U_8" in page
-    assert "is inconclusive on probe/mse, util/U_8" in capsys.readouterr().out
+    assert "No verdict: fewer than 8 presets" in page
+    assert "No verdict: fewer than 8 presets" in capsys.readouterr().out
     import mlflow
 
     logged = [a.path for a in mlflow.MlflowClient(uri).list_artifacts(parent, "report")]
@@ -124,9 +126,10 @@ def test_probes_at_chance_on_every_trial_are_not_counted_as_a_weak_correlation(f
     assert table.loc["probe/mse", "verdict"] == "not counted" and table.loc["probe/mse", "at_chance"]
     assert table.loc["probe/mse", "reason"].startswith("at chance")
     text = conclusion(table.reset_index())
-    assert text.startswith("Not tested: no action metric is off chance") and "every trial: probe/mse" in text
-    # the same probes one trial off chance are counted again
-    trials[NAMES[0]]["probe/r2"] = 0.5
+    assert text.startswith("Not tested: no action metric is off chance") and "every preset: probe/mse" in text
+    # the same probes off chance on every seed are counted again
+    for name, p in zip(NAMES, PROBE):
+        trials[name]["probe/r2"], trials[name]["probe/mse"] = 0.5, p  # preset means that differ, to be ranked
     uri, _, _ = fake_sweep("learned_demo", trials, {"metrics": ["val/rec_loss", "probe/mse"]})
     table = mismatch(open_sweep("learned_demo", uri).runs).set_index("metric")
     assert not table["at_chance"].any() and table.loc["probe/mse", "counted"]
