@@ -27,7 +27,7 @@ VARIANTS = {  # name: (config overrides, LayerNorm on each patch's difference be
     "mlp": (["idm=mlp"], False),
     "deepconv": (["idm=deepconv"], False),
     "aq": (["idm=aq"], False),
-    "mformer_pair": (["idm=mformer"], False),
+    "mformer_pair": (["idm=mformer", "idm.input=pair"], False),  # mformer.yaml defaults to the difference
     "mformer_difference": (["idm=mformer", "idm.input=difference"], False),
     "mformer_difference+norm": (["idm=mformer", "idm.input=difference"], True),
 }
