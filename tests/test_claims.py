@@ -13,7 +13,9 @@ from zoo.metrics import FACTS
 
 
 def _runs(rows: dict[str, list[float]], key: str = "util/U_15") -> pd.DataFrame:
-    return pd.DataFrame([{"config": c, key: v} for c, values in rows.items() for v in values])
+    # every row learned at one step (the utilization family's primary metric), so the claim at h is what is tested
+    learned = {"util/U_1": 50.0} if key.startswith("util/U_") else {}
+    return pd.DataFrame([{"config": c, **learned, key: v} for c, values in rows.items() for v in values])
 
 
 def test_parse_chains_groups_and_pairs():
@@ -73,7 +75,7 @@ def test_claim_on_a_metric_no_trial_logged_is_inconclusive():
     assert v.verdict == INCONCLUSIVE and v.reason == "no trial logged util/U@99" and not v.pairs
 
 
-TRIALS = {f"fdm={f} seed={s}": {"util/U_15": base + s, "val/rec_loss": 1.0 + s / 10}
+TRIALS = {f"fdm={f} seed={s}": {"util/U_1": 50.0 + s, "util/U_15": base + s, "val/rec_loss": 1.0 + s / 10}
           for f, base in (("at", 40.0), ("adaln", 30.0), ("add", 41.0)) for s in range(3)}
 REPORT = {"table": "utilization", "metrics": ["util/U@15"],
           "paper": {"source": "Tab. B.10", "values": {"at": {"util/U@15": 46.3}, "adaln": {"util/U@15": 30.0}}},
@@ -86,7 +88,7 @@ def test_table_and_report_show_the_paper_column_and_verdicts(fake_sweep, capsys,
     out = capsys.readouterr().out
     assert "| fdm | util/U@15 ↑ | util/U@15 (paper) |" in out
     assert "| at | 41.000 ± 1.000 | 46.3 |" in out and "| add | **42.000 ± 1.000** | – |" in out
-    assert "| at > adaln on util/U@15 | **holds** | Δ = +10, d = 10.00" in out
+    assert "| at > adaln on util/U@15 | **holds** | Δ = +10, g = 8.00" in out
     assert "| at > add on util/U@15 | **inconclusive** |" in out
     page = tmp_path / "claimed.html"
     assert zoo(["report", "claimed", "--tracking-uri", uri, "--out", str(page)]) == 0
@@ -103,7 +105,7 @@ def test_zoo_results_writes_every_sweep_and_logs_a_copy(fake_sweep, tmp_path, ca
     assert "| mismatch | not run in this store yet: `zoo sweep mismatch` |" in text
     assert f"Run: parent `{parent}`, finished, 9 of 9 trials finished" in text
     assert "Paper column: Tab. B.10." in text and "| at > adaln on util/U@15 | **holds** |" in text
-    assert "one-sided Welch t-test" in text and "closes at least 10% of the way" in text
+    assert "one-sided Welch t-test" in text and "clears chance by at least 10%" in text
     assert "1 of 2 sweeps measured, 1 claims hold, 0 do not, 1 inconclusive, 0 not tested" in capsys.readouterr().out
     client = mlflow.MlflowClient(uri)
     logged = client.search_runs([e.experiment_id for e in client.search_experiments()], "tags.`zoo.role` = 'results'")
@@ -196,7 +198,8 @@ def test_results_assembles_a_table_from_its_parts_and_judges_it_only_when_it_is_
                             ("demo_short", ["grid.fdm=[adaln]", "base.overrides=[train.steps=5]"])]:
         spec = dataclasses.asdict(load("parts_demo", [f"name={name}", *overrides]))
         fdm = spec["grid"]["fdm"][0]
-        trials = {f"fdm={fdm} seed={s}": {"util/U_15": (40.0 if fdm == "at" else 30.0) + s} for s in range(3)}
+        trials = {f"fdm={fdm} seed={s}": {"util/U_1": 50.0, "util/U_15": (40.0 if fdm == "at" else 30.0) + s}
+                  for s in range(3)}
         _, parent, ids = log_sweep(uri, name, trials, spec=spec)
         client.set_tag(parent, "zoo.command", f"zoo sweep parts_demo name={name} " + " ".join(overrides))
         client.set_tag(parent, "mlflow.source.git.commit", "a" * 40)
@@ -219,3 +222,34 @@ def test_results_assembles_a_table_from_its_parts_and_judges_it_only_when_it_is_
     assert "**Claims not judged** (1 not tested)" in text and "git cannot compare them here" in text
     assert "row fdm=adaln's trials resolved to different configs (data.episodes)" in text
     assert "| [parts_demo](#parts_demo) | 1 | 0 | 0 | 0 | 1 |" in text
+
+
+def test_a_later_part_does_not_replace_a_finished_point_unless_asked(log_sweep, tmp_path, monkeypatch):
+    """The same points finished twice: the first part keeps them and the rerun is listed as not taken; with
+    --replace-finished the newest is taken and the older trials are listed as replaced."""
+    import time
+
+    from zoo.sweep.spec import load
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sweeps").mkdir()
+    (tmp_path / "sweeps" / "parts_demo.yaml").write_text(PARTS_FILE)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    client = mlflow.MlflowClient(uri)
+    for name, fdm, base in [("demo_at", "at", 40.0), ("demo_adaln", "adaln", 30.0), ("demo_at_again", "at", 20.0)]:
+        overrides = [f"grid.fdm=[{fdm}]"]
+        spec = dataclasses.asdict(load("parts_demo", [f"name={name}", *overrides]))
+        trials = {f"fdm={fdm} seed={s}": {"util/U_1": 50.0, "util/U_15": base + s} for s in range(3)}
+        _, parent, _ = log_sweep(uri, name, trials, spec=spec)
+        client.set_tag(parent, "zoo.command", f"zoo sweep parts_demo name={name} " + " ".join(overrides))
+        client.set_tag(parent, "mlflow.source.git.commit", "a" * 40)
+        time.sleep(0.05)  # parts are ordered by their start
+    out = tmp_path / "RESULTS.md"
+    assert zoo(["results", "parts_demo", "--tracking-uri", uri, "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "- `demo_at`, 3 trials taken" in text and "| at > adaln on util/U@15 | **holds** |" in text
+    assert text.count("of `demo_at_again` (run `") == 3 and "not taken: `demo_at` finished that point first" in text
+    assert zoo(["results", "parts_demo", "--tracking-uri", uri, "--out", str(out), "--replace-finished"]) == 0
+    text = out.read_text()
+    assert "- `demo_at_again`, 3 trials taken" in text and text.count("replaced by the newer `demo_at_again`") == 3
+    assert "| at > adaln on util/U@15 | **does not hold** |" in text  # 21 against 31: the rerun reverses it

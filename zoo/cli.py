@@ -90,6 +90,9 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
     results.add_argument("sweeps", nargs="*", help="default: every sweep file with report.paper or report.claims")
     results.add_argument("--out", help="default: RESULTS.md at the project root")
     results.add_argument("--tracking-uri", help="MLflow store (default: sqlite under mlruns/ at the project root)")
+    results.add_argument("--replace-finished", action="store_true",
+                         help="an assembled table takes each point from the newest part that finished it (default: "
+                              "the first; the trials left out are listed either way)")
 
     export = sub.add_parser("export", help="a finished sweep to a folder of text files: zoo export fdm_conditioning")
     export.add_argument("sweep", help="a sweep name, a sweep file or a parent run id")
@@ -213,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "results":
             from zoo.render.results_md import main as results_main
 
-            return results_main(args.sweeps, args.out, args.tracking_uri)
+            return results_main(args.sweeps, args.out, args.tracking_uri, args.replace_finished)
         if args.command == "export":
             from zoo.record.export import main as export_main
 

@@ -107,12 +107,21 @@ def correlations(sweep: SweepRuns) -> str:
     table = mismatch(sweep.runs, FACTS, named)
     if not len(table):
         return ""
-    lines = [(f"Reconstruction against action quality across {int(table['n'].max())} trials of "
-              f"{int(table['presets'].max())} presets. {RULE}"), "",
-             "| metric | n | presets | alignment | 95 % interval | verdict |", "|---|---|---|---|---|---|"]
+    lines = [(f"Reconstruction against action quality across {int(table['n'].max())} trials, between the presets' "
+              "means (the rule is stated at the top)."), "",
+             "| metric | n | presets | alignment of means | one-sided 95 % bounds | verdict |", "|---|---|---|---|---|---|"]
     lines += [f"| {r.metric} | {r.n} | {r.presets} | {r.alignment:+.2f} | [{r.low:+.2f}, {r.high:+.2f}] | "
               f"{r.reason} |" for r in table.itertuples()]
     return "\n".join(lines + ["", f"**{conclusion(table)}**"])
+
+
+def deviations_text(deviations: list[dict]) -> str:
+    """The sweep's declared departures from the paper's protocol, each with its reason."""
+    if not deviations:
+        return "Deviations from the paper's protocol: none declared."
+    lines = [("Deviations from the paper's protocol (chosen for the table as a whole, before its verdict; a "
+              "verdict below holds under this recipe):")]
+    return "\n".join(lines + [f"- {d.get('what', '?')}: {d.get('reason', '?')}" for d in deviations])
 
 
 @dataclasses.dataclass
@@ -144,14 +153,14 @@ def renamed_section(sweep: SweepRuns, file: str, spec) -> str:
     return "\n\n".join(p for p in [f"### {file}, run as `{sweep.name}`", description, facts, sweep_table(sweep, "md")] if p)
 
 
-def section(name: str, sources: Sources) -> Section:
+def section(name: str, sources: Sources, replace_finished: bool = False) -> Section:
     spec = load(name)
     renamed = renamed_runs(name, sources)
     sweep = sources.newest(name)  # None: never run in the store or the record
     built, file_spec = None, dataclasses.asdict(spec)
     if sweep is None or not set(points(file_spec)) <= set(_finished(sweep)):
         candidates = sorted(renamed + ([sweep] if sweep else []), key=lambda s: s.parent.info.start_time, reverse=True)
-        built = assemble(file_spec, candidates)
+        built = assemble(file_spec, candidates, replace_finished)
     shown = [s for s in renamed if not built or not any(s is u for u in built.used)]
     parts_run = "\n\n".join(renamed_section(s, name, spec) for s in shown)
     if built:
@@ -179,6 +188,9 @@ def assembled_section(name: str, spec, built: Assembled, parts_run: str) -> Sect
         taken = built.taken(part)
         lines.append(f"- `{part.name}`, {taken} trial{'s' if taken > 1 else ''} taken: "
                      + "; ".join(run_facts(part, name, spec)))
+    if built.superseded:
+        lines.append("\nFinished trials not taken (a finished point is not replaced by a later part unless asked):")
+        lines += [f"- {s}" for s in built.superseded]
     if built.problems:
         claims = len(built.sweep.report.get("claims") or [])
         lines.append(f"\n**Claims not judged** ({claims} not tested): " + "; ".join(built.problems))
@@ -199,11 +211,12 @@ def _section(name: str, spec, sweep: SweepRuns, facts: str, verdicts: list, part
     parts = [f'<a id="{name}"></a>\n\n## {name}' + (f": {table}" if table else ""), spec.description, facts]
     if sweep.report.get("note"):
         parts.append(f"Setting: {sweep.report['note']}")
+    parts.append(deviations_text(sweep.report.get("deviations") or []))
     if paper.get("source"):
         parts.append(f"Paper column: {paper['source']}.")
     parts.append(sweep_table(sweep, "md") if len(sweep.runs) else "No trial has logged yet.")
-    if verdicts:
-        parts.append(format_claims(verdicts, "md").rsplit("\n\n", 1)[0])  # the test is stated once, at the top
+    if verdicts:  # the test is stated once, at the top
+        parts.append(format_claims(verdicts, "md", bool(sweep.report.get("deviations"))).rsplit("\n\n", 1)[0])
     if corr := correlations(sweep):
         parts.append(corr)
     if parts_run:
@@ -237,17 +250,21 @@ def page(sections: list[Section], sources: Sources) -> str:
         "(the section says which). Every number is ours (mean ± sample std over seeds) "
         "unless its column says paper; the paper's numbers come from its own datasets and scale, so compare "
         "orderings, not values."),
+        ("**Recipes.** Each sweep runs the paper's protocol unless its section lists a deviation, each with its "
+         "reason; a recipe is chosen for a table as a whole, before the table's verdict is seen, and a verdict under "
+         "a deviated recipe says \"under this recipe\". The sweep file's `report.deviations` declares them."),
         f"**Verdicts.** {TEST}",
+        f"**Mismatch.** {RULE}",
         "\n".join(rows),
     ]
     return "\n\n".join(head) + "\n\n" + "\n".join(s.text for s in sections)
 
 
-def main(names: list[str] | None, out: str | None, tracking_uri: str | None) -> int:
+def main(names: list[str] | None, out: str | None, tracking_uri: str | None, replace_finished: bool = False) -> int:
     for name in names or []:
         load(name)  # an unknown sweep fails here, in one line
     sources, store = open_sources(tracking_uri)
-    sections = [section(name, sources) for name in (names or paper_sweeps())]
+    sections = [section(name, sources, replace_finished) for name in (names or paper_sweeps())]
     text = page(sections, sources)
     path = Path(out) if out else state_root() / "RESULTS.md"
     from zoo.atomic import atomic_write  # here, not at the top: one hunk in a file others edit
