@@ -54,6 +54,7 @@ def _normalised(text: str) -> str:
     text = re.sub(r"data:image/png;base64,[A-Za-z0-9+/=]+", "data:image/png;base64,PNG", text)
     text = re.sub(r"\b[0-9a-f]{32}\b", "RUN_ID", text)
     text = re.sub(r"\d{4}-\d{2}-\d{2}[ T]\d{2}:\d{2}(:\d{2})?( UTC)?", "DATE", text)
+    text = re.sub(r"wall time \d+\.\d min", "wall time N min", text)  # the fake sweeps' real seconds, load-dependent
     return re.sub(r"sqlite:///\S+?mlflow\.db", "STORE", text)
 
 
