@@ -175,7 +175,8 @@ class TrainStep:
 
         c = self.loss_cfg  # as the training loop: no extra IDM pass or decoder for a loss term weighted 0
         with self.autocast:
-            out = self.forward(f, consistency=c.lambda_a > 0, symmetry=c.lambda_s > 0, reconstruct=c.lambda_r > 0)
+            out = self.forward(f, consistency=c.lambda_a > 0, symmetry=c.lambda_s > 0, reconstruct=c.lambda_r > 0,
+                               rollout=c.lambda_rollout > 0)
             loss, _ = lam_loss(out, c)
         if loss.requires_grad:
             loss.backward()
