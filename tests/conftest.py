@@ -4,6 +4,7 @@ import pytest
 import torch
 
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+os.environ.setdefault("ZOO_ESTIMATE", "0")  # no dry run or sweep calibrates its time estimate (test_estimate.py does)
 os.environ.setdefault("ZOO_CORES", "1")  # train.threads=0 shares one core: one torch thread per test process
 torch.set_num_threads(1)  # tests are tiny; threads only add noise on 2 shared cores
 

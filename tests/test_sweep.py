@@ -50,13 +50,15 @@ def _check_saved_view(client, parent, children):
     return state
 
 
-def test_grid_sweep_one_parent_four_children(tmp_path):
+def test_grid_sweep_one_parent_four_children(tmp_path, monkeypatch):
+    monkeypatch.setenv("ZOO_ESTIMATE", "1")  # its time estimate is logged beside its wall time
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = _sweep(tmp_path, "t_grid", grid={"fdm": ["add", "at"], "seed": [0, 1]},
                   report={"metrics": ["util/U@1", "probe/mse"]})
     assert run(str(path), tracking_uri=uri) == 0
     client, parents, children = _runs(uri)
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    assert {"sweep/estimate_min", "sweep/session_min"} <= set(parents[0].data.metrics)
     assert sorted(r.info.run_name for r in children) == ["fdm=add seed=0", "fdm=add seed=1", "fdm=at seed=0",
                                                         "fdm=at seed=1"]
     for r in children:

@@ -8,6 +8,7 @@ import hashlib
 import json
 import logging
 import math
+import os
 import random
 import shlex
 import sys
@@ -208,6 +209,8 @@ def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
 
     system = SystemSampler(cfg.tracking.get("system_metrics", 0))
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(t.bf16) and device.type == "cuda")
+    if t.compile:  # compiled graphs in the project's cache, so the next trial and run load them (BENCHMARKS.md)
+        os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(cache_dir("inductor")))
     forward = torch.compile(lam) if t.compile else lam  # shares lam's weights; checkpoints still save lam
     bar = tqdm(total=t.steps, initial=step, disable=not progress, dynamic_ncols=True, file=sys.stderr, desc="train",
                mininterval=0.5 if _terminal(sys.stderr) else 30)  # a log file gets a line every 30 s

@@ -22,7 +22,7 @@ from zoo.sweep.worker import trial_fn
 from zoo.tracking import SESSION_METRIC, Tag, init_store, resolve_uri, store_id, tag_filter
 
 
-def dry_run(spec: SweepSpec, configs: list, concurrency: int) -> int:
+def dry_run(spec: SweepSpec, configs: list, concurrency: int, tracking_uri: str | None = None) -> int:
     import torch
 
     space, tune_config = tune_objects(spec, concurrency, [], 1.0, "cpu")
@@ -49,6 +49,10 @@ def dry_run(spec: SweepSpec, configs: list, concurrency: int) -> int:
              if searcher else "")
           + (f", ASHA on {scheduler.metric} (grace {spec.search.scheduler.grace_period}, max_t {scheduler._max_t})"
              if scheduler else "") + f", {concurrency} at once")
+    from zoo.sweep.estimate import describe, enabled, estimate, pretrain_cached
+
+    if enabled():
+        print(describe(estimate(spec, configs, concurrency, pretrain_cached(spec, tracking_uri))))
     return 0
 
 
@@ -82,7 +86,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
                           f"{spec.max_concurrent})")
     concurrency = max_concurrent or spec.max_concurrent
     if is_dry_run:
-        return dry_run(spec, configs, concurrency)
+        return dry_run(spec, configs, concurrency, tracking_uri)
     import mlflow
     import ray
     from ray import tune
@@ -120,6 +124,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             _save_session(ray_dir, spec.name, {"exp_dir": exp_dir, "parent_run_id": parent_id, "uri": uri,
                                                "storage": storage})
         client.update_run(parent_id, status="RUNNING")
+        _log_estimate(client, parent_id, spec, configs, concurrency, uri)
         session_started = time.time()
         if resume and client.get_run(parent_id).data.tags.get(Tag.ERROR):
             client.delete_tag(parent_id, Tag.ERROR)  # the interruption it recorded is over
@@ -220,6 +225,22 @@ def _check_parent(client, parent_id: str, name: str, uri: str) -> None:
     except MlflowException:
         raise ConfigError(f"--resume: the parent run {parent_id} of sweep '{name}' is not in {uri} (the store was "
                           "deleted or replaced since); run the sweep without --resume") from None
+
+
+def _log_estimate(client, parent_id: str, spec: SweepSpec, configs: list, concurrency: int, uri: str) -> None:
+    """The dry run's estimate (sweep/estimate_min), beside the sweep/session_min this session will log."""
+    from zoo.sweep.estimate import ESTIMATE_METRIC, enabled, estimate, pretrain_cached
+
+    if not enabled():
+        return
+    try:
+        e = estimate(spec, configs, concurrency, pretrain_cached(spec, uri))
+    except Exception as err:  # noqa: BLE001 (an estimate must never stop a sweep)
+        print(f"[sweep] no time estimate ({type(err).__name__}: {err})", file=sys.stderr)
+        return
+    step = len(client.get_metric_history(parent_id, ESTIMATE_METRIC))
+    client.log_metric(parent_id, ESTIMATE_METRIC, e["minutes"], step=step)
+    print(f"[sweep] estimate: about {max(1, round(e['minutes']))} min on this machine", flush=True)
 
 
 def _log_session(client, parent_id: str, started: float) -> None:

@@ -1,0 +1,34 @@
+"""`zoo sweep --dry-run`'s time estimate: calibrated once per machine and model kind, then read from the cache."""
+import json
+
+import pytest
+import yaml
+
+from zoo.cli import main as zoo
+from zoo.sweep.estimate import PER_TRIAL_S, machine_key, pack
+
+
+def test_trials_are_packed_into_the_slots_and_slowed_past_the_cores():
+    assert pack([10.0] * 4, slots=2, cores=2) == pytest.approx(2 * (10 + PER_TRIAL_S))
+    assert pack([10.0] * 4, slots=4, cores=2) == pytest.approx(2 * (10 + PER_TRIAL_S))  # 4 at once, half speed each
+    assert pack([30.0, 10.0, 10.0], slots=2, cores=2) == pytest.approx(30 + PER_TRIAL_S)
+    assert pack([], slots=2, cores=2) == 0
+
+
+def test_a_dry_run_prints_an_estimate_and_caches_its_calibration(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("ZOO_ESTIMATE", "1")
+    monkeypatch.setenv("ZOO_HOME", str(tmp_path))
+    path = tmp_path / "t_est.yaml"
+    path.write_text(yaml.safe_dump({"name": "t_est", "grid": {"fdm": ["add", "at"], "seed": [0, 1]}, "base": {
+        "preset": "act_lam", "scale": "tiny", "data": "shapes",
+        "overrides": ["eval.metrics=[util]", "eval.windows=32", "train.steps=20"]}}))
+    assert zoo(["sweep", str(path), "--dry-run"]) == 0
+    first = capsys.readouterr().out
+    assert "min on this machine" in first and "calibrated 2 model kind(s) now" in first, first
+    cache = json.loads((tmp_path / ".cache" / "estimate" / f"{machine_key()}.json").read_text())
+    assert len(cache) == 2 and all(c["step_s"] > 0 and c["eval_window_s"] >= 0 for c in cache.values())
+    assert zoo(["sweep", str(path), "--dry-run"]) == 0
+    second = capsys.readouterr().out
+    assert "calibrated" not in second  # the second dry run measures nothing
+    line = lambda out: next(x for x in out.splitlines() if "estimate:" in x)  # noqa: E731
+    assert line(first).split(" [")[0] == line(second)

@@ -1,0 +1,215 @@
+"""`zoo sweep --dry-run`'s time estimate: step costs measured on this machine, then the sweep's schedule.
+
+Calibration, per model kind (the LAM's parts and widths, what is frozen, which loss terms train): a few training
+steps, a few validation forwards and the trial's evaluation families on random windows at two sizes (fixed cost +
+cost per window), all at one torch thread, as a trial runs, in CPU seconds (so a busy machine does not inflate them: the estimate is
+for this machine with its cores free). Cached under .cache/estimate/<machine>.json, one entry
+per kind and scale, so a second dry run measures nothing. Random inputs cost what real ones do (no step depends on
+the values) except planning, which needs the world: it is left out and said so.
+
+A trial = steps x step + validations + evaluation + a fixed per-trial cost (Ray worker, data, MLflow, checkpoints);
+the trials are packed into `concurrency` slots in grid order, slowed when more run than there are cores; the
+pretrain stage (unless cached in the store) runs first. The sweep logs the estimate on its parent run
+(`sweep/estimate_min` beside `sweep/wall_min`), so each run checks it.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import re
+import time
+from pathlib import Path
+
+from zoo import cache_dir
+
+PER_TRIAL_S = 5.0    # a trial's process-side cost outside training and evaluation (BENCHMARKS.md: ~1-5 s)
+PER_SWEEP_S = 20.0   # Ray start and stop, the store, the table (BENCHMARKS.md: 11-18 s, more on a fresh store)
+UNCALIBRATED = ("planning",)  # needs the real world's episodes; not timed on random windows
+ESTIMATE_METRIC = "sweep/estimate_min"  # on the parent run, beside sweep/session_min (zoo.tracking)
+CALIBRATION = 2      # the version of what is measured: a new one invalidates the cache
+
+
+def enabled() -> bool:
+    """ZOO_ESTIMATE=0 turns the calibration off (the test suite does: its dry runs would each calibrate)."""
+    return os.environ.get("ZOO_ESTIMATE", "1") != "0"
+
+
+def machine_key() -> str:
+    """CPU model and core count: calibrations are reused on the same machine only."""
+    cpu = platform.machine()
+    try:
+        names = re.findall(r"^model name\s*:\s*(.+)$", Path("/proc/cpuinfo").read_text(), re.MULTILINE)
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    return re.sub(r"[^A-Za-z0-9]+", "-", f"{cpu}-{os.cpu_count()}cores").strip("-").lower()
+
+
+def kind_key(cfg, frozen: list[str]) -> str:
+    from omegaconf import OmegaConf
+
+    from zoo.config import loss_config
+
+    c = OmegaConf.to_container(cfg, resolve=True)
+    loss = loss_config(cfg)
+    kind = {k: c.get(k) for k in ("idm", "fdm", "processor", "decoder", "bottleneck", "adapter", "dims", "encoder")}
+    kind.update(frozen=sorted(frozen), batch=c["train"]["batch_size"], val_windows=c["train"]["val_windows"],
+                compile=c["train"].get("compile"), metrics=sorted(c["eval"]["metrics"] or []),
+                eval={m: c["eval"].get(m) for m in c["eval"]["metrics"] or []}, version=CALIBRATION,
+                terms=[loss.lambda_a > 0, loss.lambda_s > 0, loss.lambda_r > 0, loss.lambda_rollout > 0])
+    return hashlib.sha256(json.dumps(kind, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def calibrate(cfg, frozen: list[str], steps: int = 3) -> dict:
+    """Seconds of one training step, one validation batch, and the evaluation's fixed and per-window cost."""
+    import numpy as np
+    import torch
+
+    from components.losses import lam_loss
+    from zoo.config import build_lam, loss_config
+    from zoo.metrics import evaluate
+    from zoo.metrics.efficiency import TrainStep
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as a trial at resources.cpu 1
+    try:
+        torch.manual_seed(0)
+        lam = build_lam(cfg)
+        lam.freeze(frozen)
+        d, b = cfg.dims, int(cfg.train.batch_size)
+        shape = (b, d.frames, d.grid**2, d.feat)
+        step = TrainStep(lam, frames=shape, device="cpu", loss_cfg=loss_config(cfg), lr=float(cfg.train.lr),
+                         compile=bool(cfg.train.get("compile")))
+        step()  # first-call allocations (and, compiled, the compile: not a per-step cost)
+        step_s = min(_cpu_seconds(step) for _ in range(steps))
+        model, x = step.model, step.x
+        model.eval()
+        with torch.no_grad():
+            lam_loss(model(x), loss_config(cfg))
+            val_s = _cpu_seconds(lambda: lam_loss(model(x), loss_config(cfg)))
+        metrics = [m for m in (cfg.eval.metrics or []) if m not in UNCALIBRATED]
+        eval_s = {}
+        for n in (16, 48):
+            g = torch.Generator().manual_seed(n)
+            feats = torch.randn(n, d.frames, d.grid**2, d.feat, generator=g)
+            actions = torch.rand(n, d.frames - 1, 2, generator=g) * 2 - 1
+            start = time.process_time()
+            if metrics:
+                evaluate(model, feats_train=feats, feats_test=feats, actions_test=actions,
+                         labels_test=torch.randint(0, 4, (n, d.frames - 1), generator=g),
+                         episodes_test=np.arange(n) // 4, metrics=metrics, device="cpu",
+                         configs={m: cfg.eval.get(m) for m in metrics})
+            eval_s[n] = time.process_time() - start
+        per_window = max(0.0, (eval_s[48] - eval_s[16]) / 32)
+        return {"step_s": step_s, "val_batch_s": val_s, "eval_fixed_s": max(0.0, eval_s[16] - 16 * per_window),
+                "eval_window_s": per_window, "skipped": [m for m in cfg.eval.metrics or [] if m in UNCALIBRATED]}
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _cpu_seconds(fn) -> float:
+    """CPU seconds of fn() at one thread: what it takes on an idle core, unlike wall time on a shared machine."""
+    start = time.process_time()
+    fn()
+    return time.process_time() - start
+
+
+def _cost(cfg, frozen: list[str], cache: dict, measured: list) -> tuple[float, list[str]]:
+    """Seconds one run of `cfg` trains and evaluates, from the cached or a fresh calibration of its kind."""
+    key = f"{cfg.scale}-{kind_key(cfg, frozen)}"
+    if key not in cache:
+        cache[key] = calibrate(cfg, frozen)
+        measured.append(key)
+    c = cache[key]
+    t = cfg.train
+    validations = math.ceil(int(t.steps) / int(t.val_every))
+    val = validations * math.ceil(int(t.val_windows) / int(t.batch_size)) * c["val_batch_s"]
+    evaluation = c["eval_fixed_s"] + c["eval_window_s"] * int(cfg.eval.windows) if cfg.eval.metrics else 0.0
+    return int(t.steps) * c["step_s"] + val + evaluation, c["skipped"]
+
+
+def pack(durations: list[float], slots: int, cores: int) -> float:
+    """Wall seconds of trials started in order on `slots` slots, each running as soon as one frees; with more
+    running than cores, each is slowed by running / cores."""
+    slow = max(1.0, min(slots, len(durations)) / max(cores, 1))
+    ends = [0.0] * max(1, min(slots, len(durations)))
+    for d in durations:
+        i = ends.index(min(ends))
+        ends[i] += (d + PER_TRIAL_S) * slow
+    return max(ends) if durations else 0.0
+
+
+def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None = None) -> dict:
+    """{'minutes', 'pretrain_min', 'trials_min', 'calibrated' (kinds measured now), 'skipped', 'searched'}."""
+    from zoo.config import load_config
+    from zoo.sweep.spec import base_overrides, trial_count
+
+    path = cache_dir("estimate", f"{machine_key()}.json")
+    try:
+        cache = json.loads(path.read_text())
+    except (OSError, ValueError):
+        cache = {}
+    measured: list[str] = []
+    skipped: set[str] = set()
+    frozen = list(spec.pretrain.freeze) if spec.pretrain else list(configs[0].train.get("freeze") or [])
+    pretrain_s = 0.0
+    if spec.pretrain and not pretrain_cached:
+        pcfg = load_config(base_overrides(spec) + list(spec.pretrain.overrides))
+        pretrain_s, s = _cost(pcfg, list(pcfg.train.get("freeze") or []), cache, measured)
+        # the pretrain task takes every slot's core: its steps run on that many threads, its evaluation mostly not
+        pretrain_s /= max(1.0, min(concurrency, os.cpu_count() or 1) ** 0.5)
+        skipped.update(s)
+    durations = []
+    for cfg in configs:
+        seconds, s = _cost(cfg, frozen or list(cfg.train.get("freeze") or []), cache, measured)
+        durations.append(seconds)
+        skipped.update(s)
+    n = trial_count(spec)
+    if len(durations) < n:  # a search: every sampled trial costs what the base's does
+        durations = durations * n
+    trials_s = pack(durations, concurrency, os.cpu_count() or 1)
+    if measured:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(cache, indent=1))
+    return {"minutes": (PER_SWEEP_S + pretrain_s + trials_s) / 60, "pretrain_min": pretrain_s / 60,
+            "trials_min": trials_s / 60, "calibrated": measured, "skipped": sorted(skipped),
+            "pretrain_cached": bool(pretrain_cached)}
+
+
+def describe(e: dict) -> str:
+    parts = [f"about {max(1, round(e['minutes']))} min on this machine"]
+    if e["pretrain_min"]:
+        parts.append(f"pretrain {e['pretrain_min']:.1f} min")
+    elif e["pretrain_cached"]:
+        parts.append("pretrain cached in the store")
+    parts.append(f"trials {e['trials_min']:.1f} min")
+    line = "  estimate: " + ", ".join(parts)
+    if e["skipped"]:
+        line += f" (without {', '.join(e['skipped'])}: not calibrated)"
+    if e["calibrated"]:
+        line += f" [calibrated {len(e['calibrated'])} model kind(s) now, cached in .cache/estimate]"
+    return line
+
+
+def pretrain_cached(spec, tracking_uri: str | None) -> bool | None:
+    """Whether the store holds this sweep's pretrain (None: no pretrain stage, or a store that cannot be read;
+    a local store that does not exist yet is not created)."""
+    if not spec.pretrain:
+        return None
+    from zoo.config import load_config
+    from zoo.sweep.pretrain import cached_pretrain
+    from zoo.sweep.spec import base_overrides
+    from zoo.tracking import resolve_uri
+    from zoo.train import run_key
+
+    uri = resolve_uri(tracking_uri)
+    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).exists():
+        return False
+    cfg = load_config(base_overrides(spec) + list(spec.pretrain.overrides))
+    try:
+        return cached_pretrain(uri, f"{run_key(cfg)}-{cfg.train.steps}steps") is not None
+    except Exception:  # noqa: BLE001 (a store that cannot be read: the estimate counts the pretrain)
+        return None
