@@ -36,11 +36,13 @@ lock:
 run: setup
 	$(BIN)/zoo sweep fdm_conditioning
 
+# Two workers, each test file in one (its fixtures and Ray sweeps stay together): the suite uses both cores.
+PYTEST_WORKERS ?= -n 2 --dist loadfile
 test: setup
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q $(PYTEST_WORKERS)
 
 lint: setup
 	$(BIN)/ruff check zoo components registry.py tests benchmarks
 
 test-fast: setup
-	$(BIN)/pytest -q -m "not slow"
+	$(BIN)/pytest -q $(PYTEST_WORKERS) -m "not slow"

@@ -1,6 +1,7 @@
 """Compiled against eager training at a scale, side by side in one run, one torch thread (issue 43).
 
     python benchmarks/compile_train.py steps      # per-step ms, eager vs compiled, and the optimizer variants
+    python benchmarks/compile_train.py warm       # a fresh process's compile on the cache `steps` filled
     python benchmarks/compile_train.py trial      # whole FDM trials (subprocesses): eager, compiled cold, warm cache
 
 `steps`: the pretrain step (act_lam, loss=paper) and the FDM trial's step (adapter, IDM and decoder frozen,
@@ -74,6 +75,25 @@ def steps(scale: str, rounds: int) -> dict:
     return out
 
 
+def warm(scale: str, names: list[str]) -> dict:
+    """In a fresh process on the inductor cache `steps` filled (TORCHINDUCTOR_CACHE_DIR): the first compiled calls,
+    i.e. what the compile costs a trial that finds its graphs cached."""
+    import torch
+
+    torch.set_num_threads(1)
+    out = {}
+    for name in names:
+        eager, compiled = _step(name, scale), _step(name, scale, compile=True)
+        eager.timed()
+        start = time.perf_counter()
+        first = [compiled.timed() for _ in range(3)]
+        wall = time.perf_counter() - start
+        step = statistics.median([eager.timed() for _ in range(3)])
+        out[name] = {"first_calls_s": first, "compile_s": wall - 3 * step, "eager_step_s": step}
+        print(name, out[name], flush=True)
+    return out
+
+
 def _trial_child(scale: str, n: int, compile: bool) -> None:
     """One FDM trial's training in this process; prints its wall seconds and the compile share."""
     from zoo.config import load_config
@@ -114,7 +134,7 @@ def trial(scale: str, n: int, cache: str | None = None) -> dict:
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("what", choices=["steps", "trial", "_child"])
+    p.add_argument("what", choices=["steps", "warm", "trial", "_child"])
     p.add_argument("--scale", default="cpu")
     p.add_argument("--rounds", type=int, default=10)
     p.add_argument("--trial-steps", type=int, default=200)
@@ -124,7 +144,10 @@ def main() -> None:
     a = p.parse_args()
     if a.what == "_child":
         return _trial_child(a.scale, a.trial_steps, a.compile)
-    res = steps(a.scale, a.rounds) if a.what == "steps" else trial(a.scale, a.trial_steps, a.cache)
+    if a.what == "warm":
+        res = warm(a.scale, list(STEPS)[::-1])
+    else:
+        res = steps(a.scale, a.rounds) if a.what == "steps" else trial(a.scale, a.trial_steps, a.cache)
     if a.json:
         a.json.write_text(json.dumps(res, indent=1))
 
