@@ -30,5 +30,5 @@ def test_a_dry_run_prints_an_estimate_and_caches_its_calibration(tmp_path, monke
     assert zoo(["sweep", str(path), "--dry-run"]) == 0
     second = capsys.readouterr().out
     assert "calibrated" not in second  # the second dry run measures nothing
-    line = lambda out: next(x for x in out.splitlines() if "estimate:" in x)  # noqa: E731
+    line = lambda out: next(x for x in out.splitlines() if "estimate:" in x)
     assert line(first).split(" [")[0] == line(second)

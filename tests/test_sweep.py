@@ -75,6 +75,7 @@ def test_grid_sweep_one_parent_four_children(tmp_path, monkeypatch):
         {"mode": "tag", "groupByData": "fdm"}]
 
 
+@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep and the failed trial
 def test_optuna_search_logs_sampled_weights(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = _sweep(tmp_path, "t_search", search={
@@ -90,6 +91,7 @@ def test_optuna_search_logs_sampled_weights(tmp_path):
         assert 0.01 <= float(g) <= 0.5 and 0.0 <= float(v) <= 0.1
 
 
+@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep and the failed trial
 def test_a_search_on_the_validation_probe_with_a_chosen_sampler(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = _sweep(tmp_path, "t_probe_search", search={
@@ -265,6 +267,7 @@ def test_the_eta_of_a_resumed_sweep_counts_only_the_trials_it_ended(tmp_path, ca
     assert lines[1].endswith("ETA 6.0 min"), lines
 
 
+@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep and the failed trial
 def test_seeds_inside_a_search_and_the_best_trial_on_the_parent(tmp_path):
     """grid: {seed: [...]} with a search: each sampled point trains once per seed (Tune's Repeater tells Optuna the
     mean); the parent run names its best trial and that trial's sampled values."""
@@ -289,6 +292,7 @@ def test_seeds_inside_a_search_and_the_best_trial_on_the_parent(tmp_path):
     assert parents[0].data.metrics["best/val/probe_r2"] == max(r.data.metrics["val/probe_r2"] for r in children)
 
 
+@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep and the failed trial
 def test_a_multi_objective_search(tmp_path, capsys):
     """metric and mode as lists: Optuna searches both objectives, the table marks the Pareto front."""
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"

@@ -2,8 +2,8 @@
 
 Calibration, per model kind (the LAM's parts and widths, what is frozen, which loss terms train): a few training
 steps, a few validation forwards and the trial's evaluation families on random windows at two sizes (fixed cost +
-cost per window), all at one torch thread, as a trial runs, in CPU seconds (so a busy machine does not inflate them: the estimate is
-for this machine with its cores free). Cached under .cache/estimate/<machine>.json, one entry
+cost per window), all at one torch thread, as a trial runs. On a shared machine each time is divided by how much slower a reference
+matmul ran around it than its best (`_slowdown`), so the estimate is for this machine with its cores free. Cached under .cache/estimate/<machine>.json, one entry
 per kind and scale, so a second dry run measures nothing. Random inputs cost what real ones do (no step depends on
 the values) except planning, which needs the world: it is left out and said so.
 
@@ -20,6 +20,7 @@ import math
 import os
 import platform
 import re
+import statistics
 import time
 from pathlib import Path
 
@@ -29,7 +30,7 @@ PER_TRIAL_S = 5.0    # a trial's process-side cost outside training and evaluati
 PER_SWEEP_S = 20.0   # Ray start and stop, the store, the table (BENCHMARKS.md: 11-18 s, more on a fresh store)
 UNCALIBRATED = ("planning",)  # needs the real world's episodes; not timed on random windows
 ESTIMATE_METRIC = "sweep/estimate_min"  # on the parent run, beside sweep/session_min (zoo.tracking)
-CALIBRATION = 2      # the version of what is measured: a new one invalidates the cache
+CALIBRATION = 3      # the version of what is measured: a new one invalidates the cache
 
 
 def enabled() -> bool:
@@ -84,37 +85,56 @@ def calibrate(cfg, frozen: list[str], steps: int = 3) -> dict:
         step = TrainStep(lam, frames=shape, device="cpu", loss_cfg=loss_config(cfg), lr=float(cfg.train.lr),
                          compile=bool(cfg.train.get("compile")))
         step()  # first-call allocations (and, compiled, the compile: not a per-step cost)
-        step_s = min(_cpu_seconds(step) for _ in range(steps))
+        slow = [_slowdown()]
+        step_s = statistics.median(_seconds(step) for _ in range(steps))
+        slow.append(_slowdown())
         model, x = step.model, step.x
         model.eval()
         with torch.no_grad():
             lam_loss(model(x), loss_config(cfg))
-            val_s = _cpu_seconds(lambda: lam_loss(model(x), loss_config(cfg)))
+            val_s = _seconds(lambda: lam_loss(model(x), loss_config(cfg)))
         metrics = [m for m in (cfg.eval.metrics or []) if m not in UNCALIBRATED]
         eval_s = {}
         for n in (16, 48):
             g = torch.Generator().manual_seed(n)
             feats = torch.randn(n, d.frames, d.grid**2, d.feat, generator=g)
             actions = torch.rand(n, d.frames - 1, 2, generator=g) * 2 - 1
-            start = time.process_time()
+            start = time.perf_counter()
             if metrics:
                 evaluate(model, feats_train=feats, feats_test=feats, actions_test=actions,
                          labels_test=torch.randint(0, 4, (n, d.frames - 1), generator=g),
                          episodes_test=np.arange(n) // 4, metrics=metrics, device="cpu",
                          configs={m: cfg.eval.get(m) for m in metrics})
-            eval_s[n] = time.process_time() - start
-        per_window = max(0.0, (eval_s[48] - eval_s[16]) / 32)
-        return {"step_s": step_s, "val_batch_s": val_s, "eval_fixed_s": max(0.0, eval_s[16] - 16 * per_window),
-                "eval_window_s": per_window, "skipped": [m for m in cfg.eval.metrics or [] if m in UNCALIBRATED]}
+            eval_s[n] = time.perf_counter() - start
+        slow.append(_slowdown())
+        f = sum(slow) / len(slow)
+        per_window = max(0.0, (eval_s[48] - eval_s[16]) / 32) / f
+        return {"step_s": step_s / f, "val_batch_s": val_s / f,
+                "eval_fixed_s": max(0.0, eval_s[16] / f - 16 * per_window), "eval_window_s": per_window,
+                "slowdown": f, "skipped": [m for m in cfg.eval.metrics or [] if m in UNCALIBRATED]}
     finally:
         torch.set_num_threads(threads)
 
 
-def _cpu_seconds(fn) -> float:
-    """CPU seconds of fn() at one thread: what it takes on an idle core, unlike wall time on a shared machine."""
-    start = time.process_time()
+def _slowdown(n: int = 300) -> float:
+    """How much slower than its best this process runs now: the wall time of n small matmuls against n times the
+    fastest one (which ran uninterrupted on a free core). Other jobs' share of the cores divides it out."""
+    import torch
+
+    a, b = torch.randn(256, 256), torch.randn(256, 256)
+    times = []
+    start = time.perf_counter()
+    for _ in range(n):
+        t = time.perf_counter()
+        a @ b
+        times.append(time.perf_counter() - t)
+    return max(1.0, (time.perf_counter() - start) / (n * min(times)))
+
+
+def _seconds(fn) -> float:
+    start = time.perf_counter()
     fn()
-    return time.process_time() - start
+    return time.perf_counter() - start
 
 
 def _cost(cfg, frozen: list[str], cache: dict, measured: list) -> tuple[float, list[str]]:
