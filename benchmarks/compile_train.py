@@ -48,12 +48,12 @@ def _step(name: str, scale: str, compile: bool = False, optimizer: dict | None =
     return step
 
 
-def steps(scale: str, rounds: int) -> dict:
+def steps(scale: str, rounds: int, names: list[str]) -> dict:
     import torch
 
     torch.set_num_threads(1)
     out = {}
-    for name in STEPS:
+    for name in names:
         eager, compiled = _step(name, scale), _step(name, scale, compile=True)
         eager.timed()
         first = [compiled.timed() for _ in range(3)]  # the first call compiles; the second may recompile once
@@ -139,15 +139,16 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=10)
     p.add_argument("--trial-steps", type=int, default=200)
     p.add_argument("--compile", action="store_true")
+    p.add_argument("--only", action="append", choices=list(STEPS), help="steps, warm: this step kind (repeatable)")
     p.add_argument("--json", type=Path)
     p.add_argument("--cache", help="trial: an inductor cache folder already holding the graphs")
     a = p.parse_args()
     if a.what == "_child":
         return _trial_child(a.scale, a.trial_steps, a.compile)
     if a.what == "warm":
-        res = warm(a.scale, list(STEPS)[::-1])
+        res = warm(a.scale, a.only or list(STEPS)[::-1])
     else:
-        res = steps(a.scale, a.rounds) if a.what == "steps" else trial(a.scale, a.trial_steps, a.cache)
+        res = steps(a.scale, a.rounds, a.only or list(STEPS)) if a.what == "steps" else trial(a.scale, a.trial_steps, a.cache)
     if a.json:
         a.json.write_text(json.dumps(res, indent=1))
 
