@@ -55,6 +55,8 @@ def test_grid_sweep_one_parent_four_children(tmp_path, monkeypatch):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = _sweep(tmp_path, "t_grid", grid={"fdm": ["add", "at"], "seed": [0, 1]},
                   report={"metrics": ["util/U@1", "probe/mse"]})
+    monkeypatch.setenv("ZOO_HOME", str(tmp_path))  # its own estimate cache, calibrated by the dry run
+    assert run(str(path), tracking_uri=uri, is_dry_run=True) == 0
     assert run(str(path), tracking_uri=uri) == 0
     client, parents, children = _runs(uri)
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"

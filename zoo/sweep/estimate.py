@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from zoo import cache_dir
+from zoo.atomic import atomic_write
 
 PER_TRIAL_S = 5.0    # a trial's process-side cost outside training and evaluation (BENCHMARKS.md: ~1-5 s)
 PER_SWEEP_S = 20.0   # Ray start and stop, the store, the table (BENCHMARKS.md: 11-18 s, more on a fresh store)
@@ -137,10 +138,16 @@ def _seconds(fn) -> float:
     return time.perf_counter() - start
 
 
-def _cost(cfg, frozen: list[str], cache: dict, measured: list) -> tuple[float, list[str]]:
-    """Seconds one run of `cfg` trains and evaluates, from the cached or a fresh calibration of its kind."""
+class NotCalibrated(LookupError):
+    """A model kind with no cached calibration, where the caller asked not to measure one."""
+
+
+def _cost(cfg, frozen: list[str], cache: dict, measured: list, measure: bool = True) -> tuple[float, list[str]]:
+    """Seconds one run of `cfg` trains and evaluates, from the cached or (with `measure`) a fresh calibration."""
     key = f"{cfg.scale}-{kind_key(cfg, frozen)}"
     if key not in cache:
+        if not measure:
+            raise NotCalibrated(key)
         cache[key] = calibrate(cfg, frozen)
         measured.append(key)
     c = cache[key]
@@ -162,8 +169,9 @@ def pack(durations: list[float], slots: int, cores: int) -> float:
     return max(ends) if durations else 0.0
 
 
-def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None = None) -> dict:
-    """{'minutes', 'pretrain_min', 'trials_min', 'calibrated' (kinds measured now), 'skipped', 'searched'}."""
+def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None = None, measure: bool = True) -> dict:
+    """{'minutes', 'pretrain_min', 'trials_min', 'calibrated' (kinds measured now), 'skipped', 'searched'}.
+    measure=False reads cached calibrations only (NotCalibrated otherwise): a real sweep spends no time on them."""
     from zoo.config import load_config
     from zoo.sweep.spec import base_overrides, trial_count
 
@@ -178,13 +186,13 @@ def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None
     pretrain_s = 0.0
     if spec.pretrain and not pretrain_cached:
         pcfg = load_config(base_overrides(spec) + list(spec.pretrain.overrides))
-        pretrain_s, s = _cost(pcfg, list(pcfg.train.get("freeze") or []), cache, measured)
+        pretrain_s, s = _cost(pcfg, list(pcfg.train.get("freeze") or []), cache, measured, measure)
         # the pretrain task takes every slot's core: its steps run on that many threads, its evaluation mostly not
         pretrain_s /= max(1.0, min(concurrency, os.cpu_count() or 1) ** 0.5)
         skipped.update(s)
     durations = []
     for cfg in configs:
-        seconds, s = _cost(cfg, frozen or list(cfg.train.get("freeze") or []), cache, measured)
+        seconds, s = _cost(cfg, frozen or list(cfg.train.get("freeze") or []), cache, measured, measure)
         durations.append(seconds)
         skipped.update(s)
     n = trial_count(spec)
@@ -193,7 +201,7 @@ def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None
     trials_s = pack(durations, concurrency, os.cpu_count() or 1)
     if measured:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(cache, indent=1))
+        atomic_write(path, json.dumps(cache, indent=1))
     return {"minutes": (PER_SWEEP_S + pretrain_s + trials_s) / 60, "pretrain_min": pretrain_s / 60,
             "trials_min": trials_s / 60, "calibrated": measured, "skipped": sorted(skipped),
             "pretrain_cached": bool(pretrain_cached)}

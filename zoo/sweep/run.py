@@ -249,12 +249,16 @@ def _check_parent(client, parent_id: str, name: str, uri: str) -> None:
 
 def _log_estimate(client, parent_id: str, spec: SweepSpec, configs: list, concurrency: int, uri: str) -> None:
     """The dry run's estimate (sweep/estimate_min), beside the sweep/session_min this session will log."""
-    from zoo.sweep.estimate import ESTIMATE_METRIC, enabled, estimate, pretrain_cached
+    from zoo.sweep.estimate import ESTIMATE_METRIC, NotCalibrated, enabled, estimate, pretrain_cached
 
     if not enabled():
         return
     try:
-        e = estimate(spec, configs, concurrency, pretrain_cached(spec, uri))
+        e = estimate(spec, configs, concurrency, pretrain_cached(spec, uri), measure=False)
+    except NotCalibrated:  # calibrating here would cost the sweep minutes: the dry run does it once per machine
+        print(f"[sweep] no time estimate logged: `zoo sweep {spec.name} --dry-run` calibrates one for this machine",
+              flush=True)
+        return
     except Exception as err:  # noqa: BLE001 (an estimate must never stop a sweep)
         print(f"[sweep] no time estimate ({type(err).__name__}: {err})", file=sys.stderr)
         return
