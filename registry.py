@@ -70,7 +70,8 @@ def closest(name: str, choices) -> str:
     """`did you mean 'x'? available: a, b` for an unknown name."""
     choices = sorted(choices)
     # `aq_idm` means `aq` more than `pool_idm`: a name that extends a choice (or is cut from one) wins over spelling
-    stems = sorted((c for c in choices if c and (name.startswith(c) or c.startswith(name))), key=len, reverse=True)
+    stems = sorted((c for c in choices if c and (name.startswith(c) or c.startswith(name))),
+                   key=lambda c: difflib.SequenceMatcher(None, name, c).ratio(), reverse=True)
     match = stems[:1] or difflib.get_close_matches(name, choices, n=1, cutoff=0.5)
     hint = f"did you mean '{match[0]}'? " if match else ""
     return f"{hint}available: {', '.join(choices) or '(none)'}"

@@ -113,7 +113,10 @@ def _resumed_whole(home: Path, *again: str) -> None:
         if run.data.tags.get("zoo.role") == "trial":  # its checkpoint artifact (what a copy on a full disk cut) is whole
             got = client.download_artifacts(run.info.run_id, "checkpoint", str(home / f"dl-{run.info.run_id}"))
             assert checkpoint.broken(Path(got)) is None, run.info.run_name
-    assert "Failed to fetch metrics" not in done.stderr, done.stderr[-2000:]  # Tune's torn result.json was trimmed
+    # Tune's torn result.json was trimmed: no trial's metrics fail to parse. A trial the full disk stopped before Tune
+    # wrote any result file is only named by Tune ("were not found"), and its run finished above.
+    torn = [line for line in done.stderr.splitlines() if "Could not fetch metrics" in line and "not found" not in line]
+    assert not torn, done.stderr[-2000:]
 
 
 def _nothing_half_written(home: Path) -> None:

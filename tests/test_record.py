@@ -232,7 +232,8 @@ def test_parts_from_the_record_are_judged_by_their_exported_code(log_sweep, tmp_
     client = mlflow.MlflowClient(uri)
     for commit, fdm in [("a" * 40, "at"), ("b" * 40, "adaln")]:
         spec = dataclasses.asdict(load("parts_demo", [f"name=demo_{fdm}", f"grid.fdm=[{fdm}]"]))
-        trials = {f"fdm={fdm} seed={s}": {"util/U_15": (40.0 if fdm == "at" else 30.0) + s} for s in range(3)}
+        trials = {f"fdm={fdm} seed={s}": {"util/U_1": 50.0 + s, "util/U_15": (40.0 if fdm == "at" else 30.0) + s}
+                  for s in range(3)}  # U@1: the family's primary metric, which the guard asks first
         _, parent, _ = log_sweep(uri, f"demo_{fdm}", trials, spec=spec)
         client.set_tag(parent, "zoo.command", f"zoo sweep parts_demo name=demo_{fdm} grid.fdm=[{fdm}]")
         client.set_tag(parent, "mlflow.source.git.commit", commit)

@@ -9,7 +9,7 @@ base:
   preset: act_lam
   scale: cpu
   data: shapes
-  overrides: [adapter=identity, fdm=conv, decoder=identity, dims.state=128,
+  overrides: [adapter=identity, fdm=conv, decoder=identity, 'dims.state=\${dims.feat}',
               dims.frames=4, loss.rec=mse, loss.lambda_r=1.0, loss.lambda_g=0.0, loss.lambda_a=0.0,
               loss.lambda_s=0.0, loss.lambda_v=0.0, train.lr=1.0e-3, train.steps=300, train.val_every=150,
               train.ckpt_every=150, data.episodes=100, data.length=16, "data.windows={train: 1000, val: 100, test: 300}",
