@@ -36,11 +36,7 @@ def fsync_file(path: Path) -> None:
 def fsync_dir(folder: Path) -> None:
     """Makes a rename in folder durable; some filesystems cannot open a folder, and then there is nothing to do."""
     with contextlib.suppress(OSError):
-        fd = os.open(folder, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        fsync_file(folder)
 
 
 def fsync_tree(folder: Path) -> None:
