@@ -6,7 +6,8 @@ For each run (a 32-hex id, or a unique prefix of one in the store) and each acti
 (`data.action`), its checkpoint is probed as `eval.probe_data` probes it: the linear probe's R² beside its two
 references, the re-initialised IDM's (chance) and raw Δf's (a linear readout of the feature change, not a bound on a
 trained IDM). It tells an action space whose variance is mostly state (Push-T's absolute targets) from one the
-latent should carry (its steps): docs/learning.md, the Push-T probe. Read-only: nothing is logged.
+latent should carry (its steps): docs/learning.md, "The Push-T column does not test the IDMs at the cpu scale".
+Read-only: nothing is logged.
 """
 from __future__ import annotations
 

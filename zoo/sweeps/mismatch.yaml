@@ -9,9 +9,9 @@ base:
   # the action (0.65): docs/learning.md. On the hard level (data=shapes_nuisance) nothing learns (Δf 0.08)
   data: shapes_nuisance_mild
   # 600 steps, not the cpu scale's 1000: plain_lam (its STT) takes 21 minutes a trial at 600 on one thread, and
-  # there every seed of both rows clears its random IDM by 0.3 or more (docs/learning.md, 2026-12-18). 300 test
-  # windows spread over the test episodes. Fig. 1's caption needs only "grid.preset=[plain_lam,act_lam]": 51 minutes
-  # on 2 cores; the whole grid about 2.5 hours.
+  # there every seed of both rows clears its random IDM by 0.3 or more (docs/learning.md, "The mismatch on the mild
+  # world"). 300 test windows spread over the test episodes. Fig. 1's caption needs only
+  # "grid.preset=[plain_lam,act_lam]": 51 minutes on 2 cores; the whole grid about 2.5 hours.
   overrides: ["eval.metrics=[probe,util,rollout]", eval.windows=300, train.steps=600]
 grid:
   # plain_lam (with the STT) is Fig. 1's best reconstructor; plain_lam_no_stt is the same model as baseline.
