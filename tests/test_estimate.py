@@ -25,10 +25,11 @@ def test_a_dry_run_prints_an_estimate_and_caches_its_calibration(tmp_path, monke
     assert zoo(["sweep", str(path), "--dry-run"]) == 0
     first = capsys.readouterr().out
     assert "min on this machine" in first and "calibrated 2 model kind(s) now" in first, first
+    assert "timing 2 model kind(s)" in first and "model kind 2/2" in first  # said before it measures
     cache = json.loads((tmp_path / ".cache" / "estimate" / f"{machine_key()}.json").read_text())
     assert len(cache) == 2 and all(c["step_s"] > 0 and c["eval_window_s"] >= 0 for c in cache.values())
     assert zoo(["sweep", str(path), "--dry-run"]) == 0
     second = capsys.readouterr().out
-    assert "calibrated" not in second  # the second dry run measures nothing
+    assert "calibrated" not in second and "timing" not in second  # the second dry run measures nothing
     line = lambda out: next(x for x in out.splitlines() if "estimate:" in x)
     assert line(first).split(" [")[0] == line(second)

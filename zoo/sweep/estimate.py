@@ -142,12 +142,19 @@ class NotCalibrated(LookupError):
     """A model kind with no cached calibration, where the caller asked not to measure one."""
 
 
-def _cost(cfg, frozen: list[str], cache: dict, measured: list, measure: bool = True) -> tuple[float, list[str]]:
+def _key(cfg, frozen: list[str]) -> str:
+    return f"{cfg.scale}-{kind_key(cfg, frozen)}"
+
+
+def _cost(cfg, frozen: list[str], cache: dict, measured: list, measure: bool = True,
+          progress=None) -> tuple[float, list[str]]:
     """Seconds one run of `cfg` trains and evaluates, from the cached or (with `measure`) a fresh calibration."""
-    key = f"{cfg.scale}-{kind_key(cfg, frozen)}"
+    key = _key(cfg, frozen)
     if key not in cache:
         if not measure:
             raise NotCalibrated(key)
+        if progress:
+            progress(len(measured) + 1)
         cache[key] = calibrate(cfg, frozen)
         measured.append(key)
     c = cache[key]
@@ -169,9 +176,11 @@ def pack(durations: list[float], slots: int, cores: int) -> float:
     return max(ends) if durations else 0.0
 
 
-def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None = None, measure: bool = True) -> dict:
+def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None = None, measure: bool = True,
+             announce=None) -> dict:
     """{'minutes', 'pretrain_min', 'trials_min', 'calibrated' (kinds measured now), 'skipped', 'searched'}.
-    measure=False reads cached calibrations only (NotCalibrated otherwise): a real sweep spends no time on them."""
+    measure=False reads cached calibrations only (NotCalibrated otherwise): a real sweep spends no time on them.
+    `announce(line)` hears, before anything is measured, how many model kinds will be and each as it starts."""
     from zoo.config import load_config
     from zoo.sweep.spec import base_overrides, trial_count
 
@@ -183,16 +192,24 @@ def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None
     measured: list[str] = []
     skipped: set[str] = set()
     frozen = list(spec.pretrain.freeze) if spec.pretrain else list(configs[0].train.get("freeze") or [])
+    pcfg = load_config(base_overrides(spec) + list(spec.pretrain.overrides)) if spec.pretrain else None
+    runs = [(pcfg, list(pcfg.train.get("freeze") or []))] if pcfg is not None and not pretrain_cached else []
+    runs += [(cfg, frozen or list(cfg.train.get("freeze") or [])) for cfg in configs]
+    todo = len({_key(cfg, f) for cfg, f in runs} - set(cache))
+    progress = None
+    if measure and todo and announce:
+        announce(f"  timing {todo} model kind(s) for the estimate, once on this machine (a few training steps and the "
+                 f"evaluation each, ~10-60 s at the cpu scale; cached in .cache/estimate; ZOO_ESTIMATE=0 skips)")
+        progress = lambda i: announce(f"    model kind {i}/{todo}")
     pretrain_s = 0.0
-    if spec.pretrain and not pretrain_cached:
-        pcfg = load_config(base_overrides(spec) + list(spec.pretrain.overrides))
-        pretrain_s, s = _cost(pcfg, list(pcfg.train.get("freeze") or []), cache, measured, measure)
+    if pcfg is not None and not pretrain_cached:
+        pretrain_s, s = _cost(pcfg, runs[0][1], cache, measured, measure, progress)
         # the pretrain task takes every slot's core: its steps run on that many threads, its evaluation mostly not
         pretrain_s /= max(1.0, min(concurrency, os.cpu_count() or 1) ** 0.5)
         skipped.update(s)
     durations = []
-    for cfg in configs:
-        seconds, s = _cost(cfg, frozen or list(cfg.train.get("freeze") or []), cache, measured, measure)
+    for cfg, f in runs[len(runs) - len(configs):]:
+        seconds, s = _cost(cfg, f, cache, measured, measure, progress)
         durations.append(seconds)
         skipped.update(s)
     n = trial_count(spec)

@@ -54,8 +54,10 @@ def dry_run(spec: SweepSpec, configs: list, concurrency: int, tracking_uri: str 
              if scheduler else "") + f", {concurrency} at once")
     from zoo.sweep.estimate import describe, enabled, estimate, pretrain_cached
 
-    if enabled():
-        print(describe(estimate(spec, configs, concurrency, pretrain_cached(spec, tracking_uri))))
+    if enabled():  # the validation above is shown first: a first dry run then times the model kinds
+        sys.stdout.flush()
+        print(describe(estimate(spec, configs, concurrency, pretrain_cached(spec, tracking_uri),
+                                announce=lambda line: print(line, flush=True))))
     return 0
 
 
