@@ -121,10 +121,10 @@ def test_the_guard_asks_the_right_row():
     tested = judge(parse("at > adaln on util/U@8"), runs, FACTS)
     assert tested.verdict == CLAIM_HOLDS, tested.reason
     v = judge(parse("adaln > at on util/U@8"), runs, FACTS)
-    assert v.verdict == NOT_TESTED and v.reason.startswith("adaln, claimed better, at chance on util/U_8")
+    assert v.verdict == NOT_TESTED and v.reason.startswith("adaln, claimed better, at chance on util/U@8")
     runs.loc[runs["config"] == "adaln", "util/U_1"] = [59.0, 3.0, 60.0]  # one seed never steers
     v = judge(parse("at > adaln on util/U@8"), runs, FACTS)
-    assert v.verdict == NOT_TESTED and v.reason.startswith("adaln has not learned on util/U_1")
+    assert v.verdict == NOT_TESTED and v.reason.startswith("adaln has not learned on util/U@1")
     # the Push-T probe: learned in-domain, at chance on Push-T; claimed worse there is a measured outcome
     probe = _runs({"aq": {"probe/r2": [0.8] * 3, "probe/r2_random_idm": [0.3] * 3, "probe/pusht/r2": [0.6, 0.62, 0.58],
                           "probe/pusht/r2_random_idm": [0.3] * 3, "probe/pusht/mse": [0.010, 0.011, 0.009]},

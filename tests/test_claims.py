@@ -102,7 +102,7 @@ def test_zoo_results_writes_every_sweep_and_logs_a_copy(fake_sweep, tmp_path, ca
     assert zoo(["results", "fdm_conditioning", "mismatch", "--tracking-uri", uri, "--out", str(out)]) == 0
     text = out.read_text()
     assert "| [fdm_conditioning](#fdm_conditioning) | 2 | 1 | 0 | 1 | 0 |" in text
-    assert "| mismatch | not run in this store yet: `zoo sweep mismatch` |" in text
+    assert "| mismatch | not in the record or the store yet: `zoo sweep mismatch` |" in text
     assert f"Run: parent `{parent}`, finished, 9 of 9 trials finished" in text
     assert "Paper column: Tab. B.10." in text and "| at > adaln on util/U@15 | **holds** |" in text
     assert "one-sided Welch t-test" in text and "clears chance by at least 10%" in text
@@ -163,9 +163,9 @@ def test_results_shows_a_part_of_a_sweep_run_under_another_name(log_sweep, tmp_p
     client.set_tag(part, "zoo.command", "zoo sweep fdm_conditioning name=fdm_long 'grid.fdm=[at]'")
     assert zoo(["results", "fdm_conditioning", "mismatch", "--tracking-uri", uri, "--out", str(out)]) == 0
     text = out.read_text()
-    assert "not run in this store yet: `zoo sweep fdm_conditioning`; [parts of it](#fdm_conditioning) were" in text
+    assert "not in the record or the store yet: `zoo sweep fdm_conditioning`; [parts of it](#fdm_conditioning) were" in text
     assert "### fdm_conditioning, run as `fdm_long`" in text and f"Run: parent `{part}`" in text
-    assert "| mismatch | not run in this store yet: `zoo sweep mismatch` |" in text  # no part of it ran
+    assert "| mismatch | not in the record or the store yet: `zoo sweep mismatch` |" in text  # no part of it ran
     _, whole, _ = log_sweep(uri, "fdm_conditioning", TRIALS, REPORT)
     assert zoo(["results", "fdm_conditioning", "--tracking-uri", uri, "--out", str(out)]) == 0
     text = out.read_text()

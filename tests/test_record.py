@@ -205,7 +205,7 @@ def test_results_reads_the_record_alone_and_the_record_with_its_store_the_same(l
         pages[where] = out.read_text()
     assert pages["record"] == pages["both"] == pages["imported"]
     assert "from the record `results/`, whose newest run ended" in pages["record"]
-    assert f"Run: parent `{parent}`" in pages["record"] and "not run in this store yet" not in pages["record"]
+    assert f"Run: parent `{parent}`" in pages["record"] and "not in the record or the store yet" not in pages["record"]
     assert not (tmp_path / "none").exists()  # the record alone: no store made, no copy logged
     capfd.readouterr()
 

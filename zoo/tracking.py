@@ -15,7 +15,7 @@ from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
 from zoo import PACKAGE_DIR, state_root
-from zoo.metrics.keys import metric_key
+from zoo.keys import metric_key
 
 EXPERIMENT = "lam-zoo"
 CHECKPOINT_ARTIFACT = "checkpoint"  # a finished run's final checkpoint (safetensors + state.json), in MLflow

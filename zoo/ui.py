@@ -17,7 +17,7 @@ import time
 import urllib.parse
 import urllib.request
 
-from zoo.metrics.keys import metric_key
+from zoo.keys import metric_key
 from zoo.sweep.names import trial_params
 from zoo.sweep.stored import child_runs, logged_spec, sweep_parents
 from zoo.tracking import Tag, artifact_root, init_store, resolve_uri, tag_filter

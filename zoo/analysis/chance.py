@@ -27,6 +27,8 @@ import dataclasses
 import numpy as np
 import pandas as pd
 
+from zoo.keys import metric_name
+
 THRESHOLD = 0.1
 NOISE = 2.0  # the reference's seed std allowed for: a seed must clear the reference's noise, not only its mean
 RULE = (f"A seed has learned on a metric when it clears chance by at least {THRESHOLD:.0%} of the way to the ceiling "
@@ -101,6 +103,6 @@ def at_chance(runs: pd.DataFrame, ref: Chance) -> tuple[bool | None, str]:
     top = float(np.nanmean(_column(runs, ref.ceiling)))
     against = f"chance {level:.3g}" + (f" ({ref.chance} with its seed noise)" if isinstance(ref.chance, str) else "")
     low = int((share < 0).sum())
-    text = (f"{ref.value} {value:.3g} against {against}; {low} of {len(share)} seeds under "
+    text = (f"{metric_name(ref.value)} {value:.3g} against {against}; {low} of {len(share)} seeds under "
             f"{bar(level, top, ref.margin):.3g}")
     return low > 0, text

@@ -35,7 +35,7 @@ from zoo.analysis.power import (
     probability_of_improvement,
     seeds_needed,
 )
-from zoo.metrics.keys import metric_key
+from zoo.keys import metric_key, metric_name
 from zoo.sweep.names import trial_params
 
 ALPHA, MIN_SEEDS = 0.05, 3
@@ -225,12 +225,12 @@ def chance_rows(claim: Claim, runs: pd.DataFrame, names: dict[str, str], facts: 
     for row in rows:
         low, text = at_chance(runs[runs["config"] == names.get(row, row)], primary)
         if low is None or low:
-            out.append(f"{row} {'has not learned' if low else 'unknown'} on {primary.value}: {text}")
+            out.append(f"{row} {'has not learned' if low else 'unknown'} on {metric_name(primary.value)}: {text}")
     if not _same(ref, primary):
         for row in better:
             low, text = at_chance(runs[runs["config"] == names.get(row, row)], ref)
             if low is None or low:
-                out.append(f"{row}, claimed better, {'at chance' if low else 'unknown'} on {ref.value}: {text}")
+                out.append(f"{row}, claimed better, {'at chance' if low else 'unknown'} on {metric_name(ref.value)}: {text}")
     return out
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 
 from registry import ConfigError
-from zoo.metrics.keys import metric_key
+from zoo.keys import metric_key
 
 
 def summarise(runs: pd.DataFrame, metrics: list[str]) -> pd.DataFrame:

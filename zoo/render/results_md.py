@@ -166,7 +166,7 @@ def section(name: str, sources: Sources, replace_finished: bool = False) -> Sect
     if built:
         return dataclasses.replace(assembled_section(name, spec, built, parts_run), sweeps=[*built.used, *shown])
     if sweep is None:
-        text = (f'<a id="{name}"></a>\n\n## {name}\n\n{spec.description}\n\nNot run in this store yet: '
+        text = (f'<a id="{name}"></a>\n\n## {name}\n\n{spec.description}\n\nNot in the record or the store yet: '
                 f'`zoo sweep {name}`.' + (f" Parts of it were, under other names:\n\n{parts_run}" if parts_run else "")
                 + "\n")
         return Section(name, text, {}, False, bool(parts_run), shown)
@@ -243,7 +243,7 @@ def page(sections: list[Section], sources: Sources) -> str:
                         f"{s.counts[FAILS]} | {s.counts[INCONCLUSIVE]} | {s.counts[NOT_TESTED]} |")
         else:
             shown = f"; [parts of it](#{s.name}) were" if s.parts else ""
-            rows.append(f"| {s.name} | not run in this store yet: `zoo sweep {s.name}`{shown} | | | | |")
+            rows.append(f"| {s.name} | not in the record or the store yet: `zoo sweep {s.name}`{shown} | | | | |")
     head = [
         "# Results: the paper's claims, measured",
         (f"Written by `zoo results` from {provenance(sections, sources)}; each section is the newest run of its sweep, or its table assembled from runs of parts of it "

@@ -16,8 +16,8 @@ from registry import ConfigError, typed_config
 from zoo.analysis.claims import FAILS, HOLDS, TEST, Verdict, judge_report, row_names
 from zoo.analysis.summary import best_rows, pareto_front, summarise
 from zoo.atomic import atomic_write
+from zoo.keys import metric_key
 from zoo.metrics import FACTS, higher_is_better, is_reference, references
-from zoo.metrics.keys import metric_key
 from zoo.sweep.names import trial_params
 from zoo.sweep.spec import Search
 from zoo.sweep.stored import SweepRuns, child_runs, open_sweep

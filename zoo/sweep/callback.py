@@ -15,8 +15,8 @@ from ray.tune import Callback
 from zoo.config import load_config
 from zoo.diskfull import FULL_TEXT
 from zoo.faults import fault
+from zoo.keys import metric_key
 from zoo.metrics import higher_is_better
-from zoo.metrics.keys import metric_key
 from zoo.sweep.names import trial_params
 from zoo.sweep.spec import trial_count, trial_overrides
 from zoo.tracking import (
