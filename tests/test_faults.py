@@ -34,8 +34,11 @@ FEW = ["train.steps=6", "train.val_every=3", "train.ckpt_every=3"]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("point", POINTS)
+@pytest.mark.parametrize("point", [*POINTS, "metric_batch+cut_state"])
 def test_kill_at_a_fault_point_then_resume_loses_and_doubles_nothing(point, tmp_path):
+    """`+cut_state`: the kill (or a full disk) also cut Tune's state file in the sweep folder, as Tune copies it there
+    without a rename; --resume puts back its last whole copy (zoo/sweep/tune_state.py)."""
+    point, cut_state = point.removesuffix("+cut_state"), point.endswith("+cut_state")
     sweep = tmp_path / "t_fault.yaml"
     sweep.write_text(yaml.safe_dump({
         "name": "t_fault", "base": {"preset": "act_lam", "scale": "tiny", "overrides": ["eval.metrics=[util]", *FEW]},
@@ -60,6 +63,9 @@ def test_kill_at_a_fault_point_then_resume_loses_and_doubles_nothing(point, tmp_
         assert code == 0, log
     else:  # the driver died: --resume continues
         assert code == -signal.SIGKILL, log
+        if cut_state:
+            state = max((tmp_path / ".cache" / "ray").glob("t_fault-*/experiment_state-*.json"))
+            state.write_bytes(state.read_bytes()[: state.stat().st_size // 2])
         resumed = subprocess.run(cmd + ["--resume"], cwd=tmp_path, env=env, capture_output=True, text=True,
                                  timeout=300, check=False)
         assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-3000:]

@@ -20,6 +20,7 @@ from zoo.stopping import sigterm_as_ctrl_c
 from zoo.sweep import cluster
 from zoo.sweep.pretrain import pretrain_stage
 from zoo.sweep.spec import SweepSpec, Trial, load_trials, search_seeds, spec_hash, trial_count, trials
+from zoo.sweep.tune_state import KeepStateWhole, mend
 from zoo.sweep.tuner import trial_name, trial_resources, tune_objects
 from zoo.sweep.worker import trial_fn
 from zoo.tracking import SESSION_METRIC, Tag, init_store, resolve_uri, store_id, tag_filter
@@ -133,6 +134,8 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
             if resume and tune.Tuner.can_restore(exp_dir):
                 _trim_torn_logs(exp_dir)
+                if "://" not in exp_dir:
+                    mend(Path(exp_dir))
                 # The run config, our callback included, is restored from Tune's own pickle of it.
                 tuner = tune.Tuner.restore(exp_dir, trainable, resume_unfinished=True, resume_errored=True)
             else:
@@ -142,7 +145,7 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
                                        name=name, storage_path=storage, verbose=0,
                                        log_to_file=True,  # each trial's stdout/stderr: a failed one's go to its run
                                        callbacks=[MlflowSweepCallback(uri, experiment_id, parent_id, spec,
-                                                                      trial_name)],
+                                                                      trial_name), KeepStateWhole()],
                                        # the final checkpoint is the run's artifact; one before it covers a retry
                                        checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
                                        # a retried trial (a preempted node) resumes from its checkpoint, same run
