@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import fnmatch
+import functools
 import importlib
 import re
 from collections.abc import Callable
@@ -77,9 +78,15 @@ def closest(name: str, choices) -> str:
     return f"{hint}available: {', '.join(choices) or '(none)'}"
 
 
+@functools.lru_cache(maxsize=256)
+def _schema(config_cls: type) -> DictConfig:
+    """A dataclass's OmegaConf schema, built once: merge copies it, and building it costs more than the merge."""
+    return OmegaConf.structured(config_cls)
+
+
 def typed_config(config_cls: type, node: Any, path: str):
     """Merge a YAML node into a dataclass; an unknown key or wrong type names its key path."""
-    schema = OmegaConf.structured(config_cls)
+    schema = _schema(config_cls)
     try:
         merged = OmegaConf.merge(schema, node if node is not None else {})
         return OmegaConf.to_object(merged)

@@ -1,6 +1,7 @@
 """Compose the config with Hydra and turn it into components: `load_config` -> `build_lam`."""
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import math
@@ -96,16 +97,40 @@ def _explain(err: Exception, overrides: list[str]) -> ConfigError:
 
 def load_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = "config") -> DictConfig:
     """The resolved config for hydra-style overrides like ['preset=baseline', 'scale=tiny', 'idm=aq']."""
+    return finish(composed(overrides, config_name))
+
+
+def composed(overrides: list[str] | tuple[str, ...] = (), config_name: str = "config") -> DictConfig:
+    """Hydra's composition, unresolved and unvalidated (`finish` does both): a copy of the one this process made for
+    the same overrides and YAML files, as a composition costs ~0.3 s and a sweep file's validation makes dozens."""
     from zoo import plugins
 
     plugins.load()  # a user's own components register before their names are looked up
-    overrides = [_normalise(o) for o in overrides]
-    _parse(overrides)
+    overrides = tuple(_normalise(o) for o in overrides)
+    return copy.deepcopy(_composed(overrides, config_name, tuple(_search_path()), _yaml_signature()))
+
+
+@functools.lru_cache(maxsize=512)
+def _composed(overrides: tuple[str, ...], config_name: str, search_path: tuple[str, ...], _files) -> DictConfig:
+    _parse(list(overrides))
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-            cfg = compose(config_name, overrides=overrides + _search_path())
+            return compose(config_name, overrides=[*overrides, *search_path])
     except (HydraException, OmegaConfBaseException) as err:
-        raise _explain(err, overrides) from None
+        raise _explain(err, list(overrides)) from None
+
+
+def _yaml_signature() -> tuple:
+    """Every config YAML's path, size and mtime: a composition is reused only while none of them changed."""
+    from zoo.plugins import user_conf
+
+    folders = [CONF_DIR, *([user_conf()] if user_conf() else [])]
+    return tuple((str(p), p.stat().st_size, p.stat().st_mtime_ns) for folder in folders
+                 for p in sorted(folder.rglob("*.yaml")))
+
+
+def finish(cfg: DictConfig) -> DictConfig:
+    """Resolve a composed config's interpolations and validate it, in place."""
     OmegaConf.resolve(cfg)
     validate(cfg)
     return cfg

@@ -11,6 +11,7 @@ Every run records the modules loaded and their source (`recorded()`), so that it
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import os
@@ -40,7 +41,7 @@ def names() -> list[str]:
 def load() -> None:
     """Import every plugin module not imported yet (cheap after the first call)."""
     wanted = names()
-    points = {ep.value: ep for ep in entry_points(group=GROUP)}
+    points = _entry_points()
     if not set(wanted) - set(_loaded) and not set(points) - set(_loaded):
         return
     root = str(project_root())
@@ -58,6 +59,13 @@ def load() -> None:
         if value not in _loaded:
             module = point.load()
             _loaded[value] = getattr(sys.modules.get(value.split(":")[0]) or module, "__file__", None) or ""
+
+
+@functools.cache
+def _entry_points() -> dict:
+    """Installed packages' plugins, read once per process: scanning every package's metadata takes ~30 ms, and load()
+    runs before each composition (a package installed meanwhile counts from the next process on)."""
+    return {ep.value: ep for ep in entry_points(group=GROUP)}
 
 
 def recorded() -> dict[str, str]:

@@ -27,7 +27,7 @@ from zoo.metrics import FACTS
 from zoo.record.sources import Sources, open_sources
 from zoo.render.table import format_claims, sweep_table
 from zoo.sweep.parts import Assembled, assemble, points
-from zoo.sweep.spec import load, spec_hash, sweep_names
+from zoo.sweep.spec import read, spec_hash, sweep_names
 from zoo.sweep.stored import SweepRuns, open_sweep
 from zoo.tracking import SESSION_METRIC, Tag, init_store
 
@@ -36,7 +36,7 @@ def paper_sweeps() -> list[str]:
     """The sweep files whose report names the paper's numbers or claims."""
     out = []
     for name in sweep_names():
-        spec = load(name)
+        spec = read(name)
         if spec.report.paper is not None or spec.report.claims:
             out.append(name)
     return out
@@ -59,7 +59,7 @@ def _minutes(ms: int) -> str:
 
 
 def run_facts(sweep: SweepRuns, name: str, spec) -> list[str]:
-    """`spec`: the sweep file as it is now (load(name)), to tell whether it changed since the run."""
+    """`spec`: the sweep file as it is now (read(name)), to tell whether it changed since the run."""
     info = sweep.parent.info
     finished = int((sweep.runs["status"] == "FINISHED").sum())
     wall = _minutes(info.end_time - info.start_time) if info.end_time else "still running"
@@ -93,7 +93,7 @@ def _as_run(sweep: SweepRuns, spec):
     parts = shlex.split(sweep.parent.data.tags.get(Tag.COMMAND, ""))
     if len(parts) > 3 and parts[:2] == ["zoo", "sweep"]:
         try:
-            return load(parts[2], parts[3:])
+            return read(parts[2], parts[3:])
         except ConfigError:  # the file moved, or its keys no longer take these overrides: compare the file alone
             pass
     return spec
@@ -154,7 +154,7 @@ def renamed_section(sweep: SweepRuns, file: str, spec) -> str:
 
 
 def section(name: str, sources: Sources, replace_finished: bool = False) -> Section:
-    spec = load(name)
+    spec = read(name)
     renamed = renamed_runs(name, sources)
     sweep = sources.newest(name)  # None: never run in the store or the record
     built, file_spec = None, dataclasses.asdict(spec)
@@ -262,7 +262,7 @@ def page(sections: list[Section], sources: Sources) -> str:
 
 def main(names: list[str] | None, out: str | None, tracking_uri: str | None, replace_finished: bool = False) -> int:
     for name in names or []:
-        load(name)  # an unknown sweep fails here, in one line
+        read(name)  # an unknown sweep fails here, in one line
     sources, store = open_sources(tracking_uri)
     sections = [section(name, sources, replace_finished) for name in (names or paper_sweeps())]
     text = page(sections, sources)

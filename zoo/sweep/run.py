@@ -19,7 +19,7 @@ from zoo.diskfull import NOTHING_TO_RESUME, full_disk
 from zoo.stopping import sigterm_as_ctrl_c
 from zoo.sweep import cluster
 from zoo.sweep.pretrain import pretrain_stage
-from zoo.sweep.spec import SweepSpec, Trial, load_trials, search_seeds, spec_hash, trial_count, trials
+from zoo.sweep.spec import SweepSpec, Trial, load_trials, search_seeds, seedless, spec_hash, trial_count, trials
 from zoo.sweep.tune_state import KeepStateWhole, mend
 from zoo.sweep.tuner import trial_name, trial_resources, tune_objects
 from zoo.sweep.worker import trial_fn
@@ -35,9 +35,12 @@ def dry_run(spec: SweepSpec, configs: list, concurrency: int, tracking_uri: str 
         searcher.set_search_properties(searcher.metric, searcher.mode, space)
     rows = []
     named = trials(spec) if spec.search is None else [Trial("(sampled by Optuna)", [], {})]
+    counted = {}
     for t, cfg in zip(named, configs, strict=True):  # composed once, by load_trials
-        with torch.device("meta"):
-            params = sum(build_lam(cfg).part_params().values())
+        if seedless(t) not in counted:  # a seed changes no shape
+            with torch.device("meta"):
+                counted[seedless(t)] = sum(build_lam(cfg).part_params().values())
+        params = counted[seedless(t)]
         rows.append((t.name, cfg.idm.name, cfg.fdm.name, cfg.processor.name, params))
     seeds = search_seeds(spec)
     times = f" x {spec.search.num_samples}" + (f" points x {len(seeds)} seeds" if seeds else "") if spec.search else ""

@@ -17,7 +17,7 @@ from omegaconf.errors import OmegaConfBaseException
 from registry import ConfigError, closest, typed_config
 from zoo import SHIPPED_SWEEPS
 from zoo.analysis.claims import parse, resolve, row_names
-from zoo.config import build_lam, load_config
+from zoo.config import build_lam, composed, finish, load_config
 from zoo.sweep.names import grid_name, row_label, value_text
 
 
@@ -165,6 +165,17 @@ def load(file: str, overrides: list[str] = ()) -> SweepSpec:
 
 def load_trials(file: str, overrides: list[str] = ()) -> tuple[SweepSpec, list]:
     """The validated spec and its trials' composed configs (one for a search: the base and a sampled point)."""
+    spec, file_rows = _typed(file, overrides)
+    return spec, validate(spec, file_rows)
+
+
+def read(file: str, overrides: list[str] = ()) -> SweepSpec:
+    """The spec, its trials not composed (each costs a Hydra composition): for reading a file's report or
+    description, where `load` is for running it."""
+    return _typed(file, overrides)[0]
+
+
+def _typed(file: str, overrides: list[str]) -> tuple[SweepSpec, dict[str, str] | None]:
     path = find(file)
     try:
         node = OmegaConf.load(path)
@@ -190,8 +201,7 @@ def load_trials(file: str, overrides: list[str] = ()) -> tuple[SweepSpec, list]:
                               f"({getattr(err, 'problem', None) or err}); quote an item that holds [ ] or =, "
                               "e.g. \"base.overrides=['eval.metrics=[probe]',train.steps=400]\"") from None
         _select_named(node, named)
-    spec = typed_config(SweepSpec, node, "sweep")
-    return spec, validate(spec, file_rows)
+    return typed_config(SweepSpec, node, "sweep"), file_rows
 
 
 def _named_values(node: DictConfig) -> dict[str, tuple[dict[str, Any], bool]]:
@@ -335,14 +345,32 @@ def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
     import torch
 
     points = trials(spec) if spec.search is None else trials(spec)[:1]  # a search: its first seed stands for all
-    configs = [load_config(base_overrides(spec) + trial.overrides + _search_probe(spec)) for trial in points]
-    with torch.device("meta"):
-        for cfg in configs:
-            build_lam(cfg)
+    configs, built = [], set()
+    for trial in points:
+        cfg = _trial_config(spec, trial)
+        if seedless(trial) not in built:  # a seed changes no shape
+            built.add(seedless(trial))
+            with torch.device("meta"):
+                build_lam(cfg)
+        configs.append(cfg)
     if spec.search is not None:
         _check_search(spec.search, configs[0])
     _check_report(spec, configs, file_rows)
     return configs
+
+
+def seedless(trial: Trial) -> tuple[str, ...]:
+    """A trial's overrides but its seed: trials equal in these differ in seed alone."""
+    return tuple(o for o in trial.overrides if o.split("=", 1)[0] != "seed")
+
+
+def _trial_config(spec: SweepSpec, trial: Trial):
+    """A trial's config, as load_config composes it. Trials that differ in seed alone share one composition: the
+    seed is set in a copy before its interpolations are resolved, as Hydra's last override would set it."""
+    cfg = composed(base_overrides(spec) + list(seedless(trial)) + _search_probe(spec))
+    if "seed" in trial.params:
+        cfg.seed = trial.params["seed"]
+    return finish(cfg)
 
 
 SAMPLERS = ("tpe", "random", "cmaes", "gp", "qmc")

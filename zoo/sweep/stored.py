@@ -91,10 +91,10 @@ def logged_spec(client, run_id: str) -> dict | None:
 
 
 def _file_spec(name: str) -> dict:
-    from zoo.sweep.spec import load
+    from zoo.sweep.spec import read
 
     try:
-        return dataclasses.asdict(load(name))
+        return dataclasses.asdict(read(name))
     except ConfigError:
         return {"name": name}
 
