@@ -42,11 +42,12 @@ run: setup
 
 # Two workers, each test file in one (its fixtures and Ray sweeps stay together): the suite uses both cores.
 PYTEST_WORKERS ?= -n 2 --dist loadfile
+# The slowest tests are printed at the end: where the suite's time goes, from every run (CI's included).
 test: setup
-	$(BIN)/pytest -q $(PYTEST_WORKERS)
+	$(BIN)/pytest -q $(PYTEST_WORKERS) --durations=25
 
 lint: setup
 	$(BIN)/ruff check zoo components registry.py tests benchmarks
 
 test-fast: setup
-	$(BIN)/pytest -q $(PYTEST_WORKERS) -m "not slow"
+	$(BIN)/pytest -q $(PYTEST_WORKERS) -m "not slow" --durations=15
