@@ -25,8 +25,8 @@ LOAD = "import sys, time; t = time.perf_counter(); from zoo.sweep.spec import lo
 
 def _seconds(code: Path, args: list[str], env: dict) -> float:
     started = time.perf_counter()
-    subprocess.run([sys.executable, *args], cwd=code, env={**env, "PYTHONPATH": str(code)}, check=True,
-                   capture_output=True, text=True)
+    env = {**env, "PYTHONPATH": str(code), "ZOO_RECORD": str(code / "results")}  # each code's own record
+    subprocess.run([sys.executable, *args], cwd=code, env=env, check=True, capture_output=True, text=True)
     return time.perf_counter() - started
 
 
