@@ -6,7 +6,7 @@ import pickle
 import pytest
 
 from registry import ConfigError
-from zoo.sweep.tune_state import COPIES, keep, mend, whole
+from zoo.sweep.tune_state import COPY, keep, mend, whole
 
 
 def _folder(tmp_path, trials=3):
@@ -55,9 +55,9 @@ def test_a_later_session_s_files_go_when_the_set_is_put_back(tmp_path):
 def test_whole_state_is_left_alone(tmp_path):
     folder = _folder(tmp_path)
     keep(folder)
-    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
     assert not mend(folder)
-    assert before == {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    assert before == {p.name: p.read_bytes() for p in folder.iterdir()}
 
 
 def test_a_cut_state_with_no_copy_is_one_line(tmp_path):
@@ -65,4 +65,4 @@ def test_a_cut_state_with_no_copy_is_one_line(tmp_path):
     _cut(next(folder.glob("experiment_state-*")))
     with pytest.raises(ConfigError, match=r"was cut .* no whole copy was kept; run the sweep again without --resume"):
         mend(folder)
-    assert not (folder / COPIES).exists()
+    assert not (folder / COPY).exists()

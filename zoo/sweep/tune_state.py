@@ -2,12 +2,12 @@
 
 Tune copies its state files (experiment_state-*.json, the searcher's) into the sweep's folder without a rename, so a
 full disk or a kill can cut one, and Tune then cannot restore the sweep: it starts the trials afresh under new ids,
-which would leave the runs so far orphaned. A callback keeps the last set that reads whole in `.zoo-whole/`
+which would leave the runs so far orphaned. A callback keeps the last set that reads whole in `.zoo-whole.json`
 (atomically); --resume puts that set back when a file of the folder's is cut.
 """
 from __future__ import annotations
 
-import contextlib
+import base64
 import json
 import pickletools
 import time
@@ -18,7 +18,7 @@ from ray.tune import Callback
 from registry import ConfigError
 from zoo.atomic import atomic_write
 
-COPIES = ".zoo-whole"
+COPY = ".zoo-whole.json"  # the last whole set: {file name: its bytes, base64}
 STATE_FILES = ("experiment_state-*.json", "basic-variant-state-*.json", "searcher-state-*.pkl")
 
 
@@ -41,17 +41,18 @@ def whole(data: bytes) -> bool:
 
 
 def keep(folder: Path) -> bool:
-    """Copy the folder's state files into folder/.zoo-whole if every one reads whole; -> whether it did."""
+    """Copy the folder's state files, as one file, into folder/.zoo-whole.json if every one reads whole; -> whether
+    it did. One file, so the copy is one moment's set whatever stops the write."""
     files = {p.name: p.read_bytes() for p in _state_files(folder)}
     if not any(name.startswith("experiment_state-") for name in files):
         return False
     if not all(whole(data) for data in files.values()):
         return False  # mid-copy, or cut: the last whole set stays
-    with contextlib.suppress(OSError):  # a full disk: the last whole set stays, and the sweep goes on
-        for name, data in files.items():
-            atomic_write(folder / COPIES / name, data)
-        return True
-    return False
+    try:
+        atomic_write(folder / COPY, json.dumps({name: base64.b64encode(data).decode() for name, data in files.items()}))
+    except OSError:  # a full disk: the last whole set stays, and the sweep goes on
+        return False
+    return True
 
 
 def mend(folder: Path) -> bool:
@@ -59,15 +60,16 @@ def mend(folder: Path) -> bool:
     cut = [p for p in _state_files(folder) if not whole(p.read_bytes())]
     if not cut:
         return False
-    copies = _state_files(folder / COPIES)
-    if not copies or not all(whole(p.read_bytes()) for p in copies):
+    try:
+        copies = {name: base64.b64decode(text) for name, text in json.loads((folder / COPY).read_text()).items()}
+    except (OSError, ValueError):
         raise ConfigError(f"--resume: Tune's sweep state {cut[0]} was cut (a full disk or a kill) and no whole copy "
-                          f"was kept; run the sweep again without --resume (its finished runs stay in MLflow)")
-    for path in cut:  # a file newer than the copies (a later session's) goes: the set must be one moment's
-        if not (folder / COPIES / path.name).exists():
+                          f"was kept; run the sweep again without --resume (its finished runs stay in MLflow)") from None
+    for path in _state_files(folder):  # the set put back is one moment's: a later session's files go
+        if path.name not in copies:
             path.unlink()
-    for copy in copies:
-        atomic_write(folder / copy.name, copy.read_bytes())
+    for name, data in copies.items():
+        atomic_write(folder / name, data)
     print(f"[sweep] Tune's state {cut[0].name} was cut (a full disk or a kill): resuming from its last whole copy")
     return True
 
