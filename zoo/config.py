@@ -125,8 +125,8 @@ def _yaml_signature() -> tuple:
     from zoo.plugins import user_conf
 
     folders = [CONF_DIR, *([user_conf()] if user_conf() else [])]
-    return tuple((str(p), p.stat().st_size, p.stat().st_mtime_ns) for folder in folders
-                 for p in sorted(folder.rglob("*.yaml")))
+    stats = ((p, p.stat()) for folder in folders for p in sorted(folder.rglob("*.yaml")))
+    return tuple((str(p), st.st_size, st.st_mtime_ns) for p, st in stats)
 
 
 def finish(cfg: DictConfig) -> DictConfig:

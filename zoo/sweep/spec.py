@@ -347,9 +347,9 @@ def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
     points = trials(spec) if spec.search is None else trials(spec)[:1]  # a search: its first seed stands for all
     configs, built = [], set()
     for trial in points:
-        cfg = _trial_config(spec, trial)
-        if seedless(trial) not in built:  # a seed changes no shape
-            built.add(seedless(trial))
+        cfg, shape = _trial_config(spec, trial), seedless(trial)
+        if shape not in built:  # a seed changes no shape
+            built.add(shape)
             with torch.device("meta"):
                 build_lam(cfg)
         configs.append(cfg)
