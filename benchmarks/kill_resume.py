@@ -22,7 +22,7 @@ from pathlib import Path
 import mlflow
 import yaml
 
-from zoo.tracking import Tag
+from zoo.store.tags import Role, Tag
 
 FEW = ["train.steps=30", "train.val_every=5", "train.ckpt_every=5"]
 
@@ -33,7 +33,7 @@ def check(uri: str) -> list[str]:
     runs = client.search_runs([client.get_experiment_by_name("lam-zoo").experiment_id], max_results=1000)
     problems = []
     roles = sorted(r.data.tags.get(Tag.ROLE, "?") for r in runs)
-    if roles != ["parent", "pretrain", "trial", "trial", "trial", "trial"]:
+    if roles != [Role.PARENT, Role.PRETRAIN] + [Role.TRIAL] * 4:
         problems.append(f"runs: {roles}")
     for r in runs:
         if r.info.status != "FINISHED":

@@ -20,7 +20,8 @@ from probe_dims import find_run
 from registry import ConfigError
 from zoo.data.errors import DataError
 from zoo.evaluate import load_trained
-from zoo.tracking import MlflowTracker, resolve_uri
+from zoo.store.uri import resolve_uri
+from zoo.tracking import MlflowTracker
 from zoo.train import probe_on_data
 
 

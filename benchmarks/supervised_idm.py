@@ -21,7 +21,7 @@ from torch import nn
 
 from zoo.config import build_lam, load_config
 from zoo.data.feature_data import FeatureData
-from zoo.tracking import default_uri
+from zoo.store.uri import default_uri
 
 VARIANTS = {  # name: (config overrides, LayerNorm on each patch's difference before the IDM)
     "mlp": (["idm=mlp"], False),

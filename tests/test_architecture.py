@@ -1,9 +1,11 @@
 """The shape of the package, from its source: no import cycle among zoo/ modules (function-local imports included),
-and the analysis wing pure (no MLflow, Ray or renderer)."""
+the analysis wing pure (no MLflow, Ray or renderer), the store package at the bottom, and run roles named by
+`Role` only."""
 import ast
 from pathlib import Path
 
 import zoo
+from zoo.store.tags import Role
 
 ROOT = Path(zoo.__file__).parent
 RENDERERS = ("zoo.render", "zoo.ui", "matplotlib")
@@ -67,3 +69,84 @@ def test_the_analysis_wing_imports_no_mlflow_ray_or_renderer():
                 if m in modules and m not in seen:
                     seen.add(m)
                     todo.append(m)
+
+
+def _in_store(name: str) -> bool:
+    return name == "zoo.store" or name.startswith("zoo.store.")
+
+
+def test_the_store_package_imports_nothing_from_zoo_above_it():
+    """zoo.store is the bottom layer: it may import zoo.store, the root package zoo (paths, which itself imports no
+    zoo module) and anything outside zoo; function-local imports count."""
+    modules = _modules()
+    assert not {m for m in _imports("zoo", modules["zoo"], modules) if m.startswith("zoo.")}, "zoo/__init__.py"
+    for name in filter(_in_store, modules):
+        upward = {m for m in _imports(name, modules[name], modules) if m.startswith("zoo.") and not _in_store(m)}
+        assert not upward, f"{name} imports {sorted(upward)}"
+
+
+ROLES = {role.value for role in Role}
+
+
+def _names_the_role(node: ast.AST) -> bool:
+    """`Tag.ROLE`, or the tag or column spelled out ("zoo.role", a frame's "role")."""
+    return (isinstance(node, ast.Attribute) and node.attr == "ROLE"
+            or isinstance(node, ast.Constant) and node.value in ("role", "zoo.role"))
+
+
+def _role_literals(node: ast.AST) -> list[ast.Constant]:
+    """Role strings as an operand or value: a bare constant, or the elements of a tuple, list or set."""
+    items = node.elts if isinstance(node, (ast.Tuple, ast.List, ast.Set)) else [node]
+    return [n for n in items if isinstance(n, ast.Constant) and n.value in ROLES]
+
+
+def role_strings(source: str) -> list[tuple[int, str]]:
+    """(line, value) of each role string written where a role is meant:
+    - the value of a dict entry keyed by the role tag (`{Tag.ROLE: "trial"}`, tags written or a search filter);
+    - a side of a comparison whose other side reads the role (`tags.get(Tag.ROLE) == "parent"`, `df["role"] == ...`);
+    - an argument of a call that also passes the role tag (`tags.get(Tag.ROLE, "trial")`, `set_tag(id, Tag.ROLE, ..)`);
+    - a value assigned to the role tag (`tags[Tag.ROLE] = "trial"`).
+    The same words elsewhere are other things (a config group `pretrain`, a Tune key `trial`, a folder `results`, a
+    run name) and are not flagged."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Dict):
+            found += [c for k, v in zip(node.keys, node.values) if k is not None and _names_the_role(k)
+                      for c in _role_literals(v)]
+        elif isinstance(node, ast.Compare):
+            sides = [node.left, *node.comparators]
+            for i, side in enumerate(sides):
+                if any(_names_the_role(n) for n in ast.walk(side)):
+                    found += [c for j, other in enumerate(sides) if j != i for c in _role_literals(other)]
+        elif isinstance(node, ast.Call):
+            args = [*node.args, *(k.value for k in node.keywords)]
+            if any(_names_the_role(a) for a in args):
+                found += [c for a in args for c in _role_literals(a)]
+        elif isinstance(node, ast.Assign) and any(isinstance(t, ast.Subscript) and _names_the_role(t.slice)
+                                                  for t in node.targets):
+            found += _role_literals(node.value)
+    return sorted({(c.lineno, c.value) for c in found})
+
+
+def test_role_strings_are_found_where_a_role_is_meant_only():
+    """The rule below, checked on itself: each kind of role use is flagged, the same words used otherwise are not."""
+    source = """
+tags = {Tag.ROLE: "trial", "sweep": name}
+a = run.data.tags.get(Tag.ROLE) == "parent"
+b = df[df["role"] == "trial"]
+c = tags.get(Tag.ROLE, "pretrain")
+tags[Tag.ROLE] = "results"
+d = run.data.tags.get(Tag.ROLE) in ("parent", "pretrain")
+e = cache_dir("pretrain", key), "trial" in config, config["trial"]["name"], {"results": rows, "name": "trial"}
+f = tags.get(Tag.ROLE) == Role.TRIAL
+"""
+    assert role_strings(source) == [(2, "trial"), (3, "parent"), (4, "trial"), (5, "pretrain"), (6, "results"),
+                                    (7, "parent"), (7, "pretrain")]
+
+
+def test_no_role_string_outside_the_store_package():
+    """A run's role is written and compared as `Role.X` (zoo/store/tags.py), never as its string."""
+    found = [f"{path.relative_to(ROOT.parent)}:{line}: {value!r}" for name, path in sorted(_modules().items())
+             if not _in_store(name)
+             for line, value in role_strings(path.read_text())]
+    assert not found, "role strings (use zoo.store.tags.Role): " + ", ".join(found)

@@ -13,8 +13,8 @@ import pytest
 
 from registry import ConfigError
 from zoo import SHIPPED_SWEEPS, state_root
+from zoo.store.uri import default_uri
 from zoo.sweep.spec import find
-from zoo.tracking import default_uri
 
 REPO = Path(__file__).resolve().parent.parent
 

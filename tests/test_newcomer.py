@@ -14,7 +14,7 @@ from registry import closest
 from zoo.cli import _parser, main
 from zoo.demo import learned_lines
 from zoo.listing import listing
-from zoo.tracking import resolve_uri
+from zoo.store.uri import resolve_uri
 
 REPO = Path(__file__).resolve().parent.parent
 

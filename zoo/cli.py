@@ -279,7 +279,7 @@ def _disk_full_line(err: Exception, args: argparse.Namespace) -> str | None:
     folder = Path.cwd()
     with contextlib.suppress(Exception):  # the line is what matters; the state folder, or this one, will do
         from zoo import state_root
-        from zoo.tracking import resolve_uri
+        from zoo.store.uri import resolve_uri
 
         folder = state_root()
         uri = resolve_uri(getattr(args, "tracking_uri", None))

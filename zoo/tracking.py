@@ -1,4 +1,5 @@
-"""MLflow: an absolute tracking URI, a store initialised once, flattened params, one-call logging helpers."""
+"""MLflow: a store initialised once, flattened params, one-call logging helpers, runs and trackers, checkpoint fetch
+(the store's vocabulary and URIs are in zoo/store)."""
 from __future__ import annotations
 
 import contextlib
@@ -14,141 +15,20 @@ from typing import Protocol
 from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
 
-from zoo import PACKAGE_DIR, state_root
-from zoo.keys import metric_key
+from zoo import PACKAGE_DIR
+from zoo.store.keys import metric_key
+from zoo.store.tags import Tag
+from zoo.store.uri import artifact_root, check_server, resolve_uri
 
 EXPERIMENT = "lam-zoo"
 CHECKPOINT_ARTIFACT = "checkpoint"  # a finished run's final checkpoint (safetensors + state.json), in MLflow
 SESSION_METRIC = "sweep/session_min"  # a parent run's minutes per `zoo sweep` session (one point per --resume)
-class Tag:
-    """The zoo's own MLflow tags, named once (filters: `tag_filter`)."""
-
-    ROLE = "zoo.role"  # parent (a sweep), trial, pretrain (a sweep's shared stage), results (zoo results' copy)
-    SWEEP = "zoo.sweep"  # the sweep's name, on its parent and children
-    ERROR = "zoo.error"  # why a run failed or was interrupted, and the command that continues it
-    COMMAND = "zoo.command"  # the command line that reproduces the run or sweep
-    OVERRIDES = "zoo.overrides"  # zoo train's overrides, as JSON
-    SPEC_HASH = "zoo.spec_hash"  # a sweep file's content hash, on its parent
-    CONFIG_HASH = "zoo.config_hash"  # a trial's resolved config hash
-    TRIAL_ID = "zoo.trial_id"  # Tune's trial id: a resumed sweep reopens the same child run
-    PRETRAIN_KEY = "zoo.pretrain_key"  # the pretrain stage's config key: a later sweep reuses the run
-    RUN_DIR = "zoo.run_dir"  # where the run's checkpoints are
-    DEVICE = "zoo.device"  # what it trained on
-    DATASET = "zoo.dataset"  # a sweep trial's dataset (name, digest, source), logged as an MLflow dataset input
-    NODE_IP = "zoo.node_ip"  # the Ray node it ran on
-    GPU_IDS = "zoo.gpu_ids"  # the GPUs Ray gave it
-    CUDA_VISIBLE_DEVICES = "zoo.cuda_visible_devices"
-    BASE_PRESET = "zoo.base_preset"  # a run that overrides a preset's slots: the preset, and what changed
-    CHANGED = "zoo.changed"
-    STOPPED_EARLY = "zoo.stopped_early"  # a trial ASHA stopped
-    BEST_TRIAL = "zoo.best_trial"  # on a sweep's parent: its best trial so far on its search or first report metric
-    BEST_RUN = "zoo.best_run_id"
-    BEST_VALUE = "zoo.best"  # zoo.best.<key>: the best trial's sampled value of each searched key
-    PLUGINS = "zoo.plugins"  # the plugin modules the run loaded (ZOO_PLUGINS, entry points), comma-separated
-    PLUGINS_HASH = "zoo.plugins_hash"  # one hash of their sources, logged as plugins/<module>.py
-    GRID = "grid"  # grid.<axis>: a grid trial's value of each axis as its name spells it (named values too)
-    PARENT = "mlflow.parentRunId"  # MLflow's own: a sweep's children
-    SOURCE_RUN = "zoo.source_run_id"  # an imported run: its id in the store it was exported from (zoo/record)
-    EXPORT = "zoo.export"  # an imported run: the exported sweep's original parent id (one import's runs)
-    IMPORTED = "zoo.imported"  # set last when a run's import is complete; a run without it is a killed import's
-
-
-def tag_filter(tags: dict[str, str], status: str | None = None) -> str:
-    """An MLflow search filter for runs with every one of these tags (and this status)."""
-    parts = [f"tags.`{key}` = '{value}'" for key, value in tags.items()]
-    return " and ".join(parts + ([f"attributes.status = '{status}'"] if status else []))
-
-
 RUN_ID = re.compile(r"^(runs:/)?([0-9a-f]{32})(/checkpoint)?/?$")
-
-
-def default_uri() -> str:
-    return f"sqlite:///{state_root() / 'mlruns' / 'mlflow.db'}"
-
-
-def resolve_uri(uri: str | None) -> str:
-    """`uri` (--tracking-uri), else $MLFLOW_TRACKING_URI, else the project's SQLite store; always absolute: trials run
-    in other working directories, where a relative one logs to a throwaway store."""
-    uri = uri or os.environ.get("MLFLOW_TRACKING_URI")
-    if not uri:
-        return default_uri()
-    if uri.startswith("sqlite:///") and not uri.startswith("sqlite:////"):
-        return f"sqlite:///{Path(uri[len('sqlite:///'):]).resolve()}"
-    if uri.startswith("file:") or "://" not in uri:
-        return plain_path_uri(uri)
-    return uri
-
-
-def plain_path_uri(uri: str) -> str:
-    """`--tracking-uri mlruns` or the path of mlflow.db, as an MLflow user would guess: that SQLite store (a folder
-    means its mlflow.db). MLflow's own reading, a file store, is in maintenance mode and fails with a traceback."""
-    from registry import ConfigError
-
-    path = Path(uri.removeprefix("file://").removeprefix("file:")).expanduser().resolve()
-    if path.is_dir() or not path.suffix:
-        if (path / "meta.yaml").is_file() or (path / "0" / "meta.yaml").is_file():
-            raise ConfigError(f"{path} is an MLflow file store, which zoo does not write: give a SQLite store "
-                              f"(--tracking-uri {path}/mlflow.db makes one there) or an http:// server")
-        path = path / "mlflow.db"
-    return f"sqlite:///{path}"
-
-
-def shown_uri(uri: str) -> str:
-    """A store as a report names it: a local one relative to the project folder (`mlruns/mlflow.db`), so a report
-    carries no machine's absolute paths; a server as its URI."""
-    if uri.startswith("sqlite:///"):
-        path = Path(uri[len("sqlite:///"):])
-        with contextlib.suppress(ValueError):
-            return str(path.resolve().relative_to(state_root()))
-        return path.name
-    return uri
-
-
-def require_store(uri: str) -> None:
-    """Commands that read a store (table, report, results) fail on a missing local one, without creating it."""
-    from registry import ConfigError
-
-    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
-        raise ConfigError(f"no MLflow store at {uri[len('sqlite:///'):]}: run a sweep first (zoo sweep NAME), or pass "
-                          "--tracking-uri for another store")
-
-
-def store_id(uri: str) -> str:
-    """A short name for a store, for the local caches that belong to one store (run dirs, sweep state)."""
-    import hashlib
-
-    return hashlib.sha256(resolve_uri(uri).encode()).hexdigest()[:8]
-
-
-def artifact_root(uri: str) -> str | None:
-    """Artifacts of a local SQLite store sit beside it (MLflow's default is relative to the CWD)."""
-    if uri.startswith("sqlite:///"):
-        return (Path(uri[len("sqlite:///"):]).parent / "artifacts").as_uri()
-    return None
 
 
 def experiment_name(configured: str | None = None) -> str:
     """$MLFLOW_EXPERIMENT_NAME, else the config's tracking.experiment, else lam-zoo."""
     return os.environ.get("MLFLOW_EXPERIMENT_NAME") or configured or EXPERIMENT
-
-
-def check_server(uri: str, timeout: float = 5.0) -> None:
-    """An http(s) tracking server must answer now: MLflow's own client retries for minutes before it says so."""
-    import urllib.error
-    import urllib.request
-
-    from registry import ConfigError
-
-    if not uri.startswith(("http://", "https://")):
-        return
-    try:
-        urllib.request.urlopen(f"{uri.rstrip('/')}/health", timeout=timeout).close()
-    except urllib.error.HTTPError:  # it answered (a proxy or an older server without /health): reachable
-        return
-    except (urllib.error.URLError, OSError) as err:
-        reason = getattr(err, "reason", err)
-        raise ConfigError(f"the MLflow tracking server {uri} does not answer ({reason}); start it (`mlflow server "
-                          "...`) or fix --tracking-uri / MLFLOW_TRACKING_URI") from None
 
 
 def init_store(uri: str, experiment: str | None = None) -> str:

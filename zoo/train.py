@@ -28,8 +28,10 @@ from zoo import cache_dir, checkpoint
 from zoo.config import TrainConfig, build_lam, load_config, loss_config, resolved, run_name, train_config
 from zoo.cores import CoreShare
 from zoo.data.feature_data import FeatureData
+from zoo.store.tags import Tag
+from zoo.store.uri import store_id
 from zoo.system_metrics import SystemSampler
-from zoo.tracking import NullTracker, Tag, Tracker, run_reference, store_id
+from zoo.tracking import NullTracker, Tracker, run_reference
 
 log = logging.getLogger("zoo.train")
 VAL_KEYS = ("rec_loss", "grid_loss", "action_loss")

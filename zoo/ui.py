@@ -17,10 +17,12 @@ import time
 import urllib.parse
 import urllib.request
 
-from zoo.keys import metric_key
+from zoo.store.keys import metric_key
+from zoo.store.tags import Role, Tag, tag_filter
+from zoo.store.uri import artifact_root, resolve_uri
 from zoo.sweep.names import trial_params
 from zoo.sweep.stored import child_runs, logged_spec, sweep_parents
-from zoo.tracking import Tag, artifact_root, init_store, resolve_uri, tag_filter
+from zoo.tracking import init_store
 
 VIEW_TAG = "mlflow.sharedViewState."
 TAGGED = {"data": "dataset", **{k: k for k in ("preset", "idm", "fdm", "processor", "scale")}}  # grid key -> tag
@@ -40,8 +42,8 @@ def view_state(sweep: str, names: list[str], metrics: list[str], searched: list[
     columns += [f"params.`{k}`" for k in searched] + ["tags.`seed`"]
     columns += [f"metrics.`{metric_key(m)}`" for m in dict.fromkeys([*metrics, "val/rec_loss"])]
     # the trials only: the parent and the pretrain run (which carries fdm=at too) stay out of the groups
-    state = {"searchFilter": tag_filter({Tag.SWEEP: sweep, Tag.ROLE: "trial"}), "orderByKey": "attributes.start_time",
-             "orderByAsc": True, "selectedColumns": columns}
+    state = {"searchFilter": tag_filter({Tag.SWEEP: sweep, Tag.ROLE: Role.TRIAL}),
+             "orderByKey": "attributes.start_time", "orderByAsc": True, "selectedColumns": columns}
     if grouped:
         state["groupBy"] = {"aggregateFunction": "average", "groupByKeys": [
             {"mode": "tag", "groupByData": TAGGED.get(k, f"{Tag.GRID}.{k}")} for k in keys]}

@@ -27,7 +27,7 @@ import dataclasses
 import numpy as np
 import pandas as pd
 
-from zoo.keys import metric_name
+from zoo.store.keys import metric_name
 
 THRESHOLD = 0.1
 NOISE = 2.0  # the reference's seed std allowed for: a seed must clear the reference's noise, not only its mean

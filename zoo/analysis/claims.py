@@ -35,7 +35,7 @@ from zoo.analysis.power import (
     probability_of_improvement,
     seeds_needed,
 )
-from zoo.keys import metric_key, metric_name
+from zoo.store.keys import metric_key, metric_name
 from zoo.sweep.names import trial_params
 
 ALPHA, MIN_SEEDS = 0.05, 3

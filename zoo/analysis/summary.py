@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 
 from registry import ConfigError
-from zoo.keys import metric_key
+from zoo.store.keys import metric_key
 
 
 def summarise(runs: pd.DataFrame, metrics: list[str]) -> pd.DataFrame:

@@ -20,7 +20,7 @@ import torch
 import yaml
 
 from zoo.bench.report import commit, machine, markdown_table
-from zoo.tracking import Tag, tag_filter
+from zoo.store.tags import Role, Tag, tag_filter
 
 GRID = {"fdm": ["add", "at"], "seed": [0, 1]}
 
@@ -49,7 +49,7 @@ def sweep_times(steps: int, slots: int, root: Path, log=print) -> tuple[float, l
         raise RuntimeError(f"bench sweep {name} failed (exit {code})")
     client = mlflow.MlflowClient(uri)
     runs = client.search_runs([client.get_experiment_by_name("lam-zoo").experiment_id],
-                              tag_filter({Tag.ROLE: "trial", Tag.SWEEP: name}))
+                              tag_filter({Tag.ROLE: Role.TRIAL, Tag.SWEEP: name}))
     trials = [(r.info.end_time - r.info.start_time) / 1000 for r in runs]
     first, last = min(r.info.start_time for r in runs) / 1000, max(r.info.end_time for r in runs) / 1000
     outside = (first - start) + (start + wall - last)

@@ -29,9 +29,9 @@ import torch
 
 from registry import METRICS, ConfigError, typed_config
 from zoo.analysis.facts import MetricFacts
-from zoo.keys import metric_key
 from zoo.metrics.common import model_device
 from zoo.metrics.family import EvalInputs, FamilyResult, infer_latents
+from zoo.store.keys import metric_key
 
 __all__ = ["FACTS", "EvalInputs", "FamilyResult", "chance_of", "evaluate", "family_config", "higher_is_better", "infer_latents",
            "is_deterministic", "is_reference", "load_families", "metric_key", "produces", "references"]

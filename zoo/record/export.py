@@ -15,9 +15,10 @@ import pandas as pd
 from registry import ConfigError
 from zoo import state_root
 from zoo.record.folder import MANIFEST, Export, RunRecord, dumps, history_csv, is_export, manifest, run_json
+from zoo.store.tags import Role, Tag, tag_filter
 from zoo.sweep.parts import CODE_FILE, COMMIT, code_fingerprint
 from zoo.sweep.stored import SweepRuns, open_sweep, origin_id
-from zoo.tracking import CHECKPOINT_ARTIFACT, Tag, tag_filter
+from zoo.tracking import CHECKPOINT_ARTIFACT
 
 RECORD = "results"  # the project's record, in the repository: one export per sweep RESULTS.md reports
 REMADE = ("tables", "report")  # artifacts `zoo table` and `zoo report` write again from the runs
@@ -118,7 +119,7 @@ def export_sweep(sweep: SweepRuns, out: Path | None, checkpoints: bool) -> tuple
 def main(target: str, out: str | None, checkpoints: bool, tracking_uri: str | None) -> int:
     sweep = open_sweep(target, tracking_uri)
     folder, export = export_sweep(sweep, Path(out) if out else None, checkpoints)
-    trials = sum(r.tags.get(Tag.ROLE) == "trial" for r in export.runs)
+    trials = sum(r.tags.get(Tag.ROLE) == Role.TRIAL for r in export.runs)
     print(f"exported sweep {export.sweep} (parent {export.parent}, {len(export.runs)} runs, {trials} trials"
           f"{', with checkpoints' if checkpoints else ''}) to {folder}: {size_mb(folder):.2f} MB")
     return 0

@@ -15,7 +15,9 @@ from mlflow.entities import Dataset, DatasetInput, InputTag, Metric, Param, RunT
 
 from registry import ConfigError
 from zoo.record.folder import Export, RunRecord, is_export, read_export
-from zoo.tracking import Tag, check_server, init_store, resolve_uri, shown_uri, tag_filter
+from zoo.store.tags import Tag, tag_filter
+from zoo.store.uri import check_server, resolve_uri, shown_uri
+from zoo.tracking import init_store
 
 BATCH = {"params": 100, "tags": 100, "metrics": 1000}  # MLflow's log_batch limits
 

@@ -25,8 +25,8 @@ from zoo.atomic import atomic_write
 from zoo.metrics import FACTS
 from zoo.metrics.common import figure_png, new_figure
 from zoo.render.table import FORMATS, claims_table, sweep_table, title
+from zoo.store.tags import Role, Tag, tag_filter
 from zoo.sweep.stored import SweepRuns, open_sweep
-from zoo.tracking import Tag, tag_filter
 
 CURVES = ("val/rec_loss", "val/grid_loss", "val/action_loss")
 
@@ -105,7 +105,7 @@ def _child_figures(client, sweep: SweepRuns, name: str) -> dict[str, bytes]:
     """One logged figure (figures/<name>) per configuration, from its first seed that has it; when no trial logged
     it, the sweep's pretrain stage's (its IDM is shared by every trial)."""
     pretrain = client.search_runs([sweep.parent.info.experiment_id],
-                                  tag_filter({Tag.PARENT: sweep.parent_id, Tag.ROLE: "pretrain"}))
+                                  tag_filter({Tag.PARENT: sweep.parent_id, Tag.ROLE: Role.PRETRAIN}))
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for stage in (zip(sweep.runs["config"], sweep.runs["run_id"]),

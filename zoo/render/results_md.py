@@ -26,10 +26,11 @@ from zoo.analysis.mismatch import REC, RULE, conclusion, mismatch
 from zoo.metrics import FACTS
 from zoo.record.sources import Sources, open_sources
 from zoo.render.table import format_claims, sweep_table
+from zoo.store.tags import Role, Tag
 from zoo.sweep.parts import Assembled, assemble, points
 from zoo.sweep.spec import read, spec_hash, sweep_names
 from zoo.sweep.stored import SweepRuns, open_sweep
-from zoo.tracking import SESSION_METRIC, Tag, init_store
+from zoo.tracking import SESSION_METRIC, init_store
 
 
 def paper_sweeps() -> list[str]:
@@ -278,7 +279,7 @@ def main(names: list[str] | None, out: str | None, tracking_uri: str | None, rep
           f"{sum(s.counts.get(NOT_TESTED, 0) for s in sections)} not tested")
     if store:  # a clone with the record alone has no store to log a copy to
         client = mlflow.MlflowClient(store)
-        run = client.create_run(init_store(store), run_name="results", tags={Tag.ROLE: "results"})
+        run = client.create_run(init_store(store), run_name="results", tags={Tag.ROLE: Role.RESULTS.value})
         client.log_text(run.info.run_id, text, "RESULTS.md")
         client.set_terminated(run.info.run_id, "FINISHED")
         print(f"logged to run {run.info.run_id} as RESULTS.md", file=sys.stderr)

@@ -16,8 +16,10 @@ from registry import ConfigError, typed_config
 from zoo.analysis.claims import FAILS, HOLDS, TEST, Verdict, judge_report, row_names
 from zoo.analysis.summary import best_rows, pareto_front, summarise
 from zoo.atomic import atomic_write
-from zoo.keys import metric_key
 from zoo.metrics import FACTS, higher_is_better, is_reference, references
+from zoo.store.keys import metric_key
+from zoo.store.tags import Role, Tag
+from zoo.store.uri import check_server, require_store, resolve_uri
 from zoo.sweep.names import trial_params
 from zoo.sweep.spec import Search
 from zoo.sweep.stored import SweepRuns, child_runs, open_sweep
@@ -211,7 +213,7 @@ def stored_runs(targets: list[str], tracking_uri: str | None) -> pd.DataFrame:
     import mlflow
     from mlflow.exceptions import MlflowException
 
-    from zoo.tracking import check_server, require_store, resolve_uri, run_reference
+    from zoo.tracking import run_reference
 
     uri = resolve_uri(tracking_uri)
     check_server(uri)
@@ -247,7 +249,7 @@ def _is_sweep(target: str, tracking_uri: str | None) -> bool:
     import mlflow
     from mlflow.exceptions import MlflowException
 
-    from zoo.tracking import RUN_ID, Tag, resolve_uri
+    from zoo.tracking import RUN_ID
 
     if not RUN_ID.match(target):
         return True
@@ -255,7 +257,7 @@ def _is_sweep(target: str, tracking_uri: str | None) -> bool:
         run = mlflow.MlflowClient(tracking_uri=resolve_uri(tracking_uri)).get_run(RUN_ID.match(target).group(2))
     except MlflowException:
         return True  # open_sweep says it is not in the store
-    return run.data.tags.get(Tag.ROLE) == "parent"
+    return run.data.tags.get(Tag.ROLE) == Role.PARENT
 
 
 def main(target: str | list[str], fmt: str | None, metrics: list[str] | None, out: str | None,

@@ -15,13 +15,13 @@ from ray.tune import Callback
 from zoo.config import load_config
 from zoo.diskfull import FULL_TEXT
 from zoo.faults import fault
-from zoo.keys import metric_key
 from zoo.metrics import higher_is_better
+from zoo.store.keys import metric_key
+from zoo.store.tags import Role, Tag, tag_filter
 from zoo.sweep.names import trial_params
 from zoo.sweep.spec import trial_count, trial_overrides
 from zoo.tracking import (
     CHECKPOINT_ARTIFACT,
-    Tag,
     create_run,
     log_dataset,
     log_plugins,
@@ -29,7 +29,6 @@ from zoo.tracking import (
     new_metrics,
     reopen_run,
     system_tags,
-    tag_filter,
 )
 from zoo.train import run_key
 
@@ -37,7 +36,7 @@ from zoo.train import run_key
 def create_parent(client, experiment_id: str, spec, spec_hash: str, command: str) -> str:
     """`command`: the `zoo sweep ...` line that reproduces this sweep (zoo results prints it)."""
     run = client.create_run(experiment_id, run_name=f"sweep {spec.name}",
-                            tags={**system_tags(), Tag.SWEEP: spec.name, Tag.ROLE: "parent",
+                            tags={**system_tags(), Tag.SWEEP: spec.name, Tag.ROLE: Role.PARENT.value,
                                   Tag.SPEC_HASH: spec_hash, Tag.COMMAND: command,
                                   "mlflow.note.content": spec.description or spec.name})
     client.log_text(run.info.run_id, json.dumps(dataclasses.asdict(spec), indent=1, default=str), "sweep.json")
@@ -91,7 +90,7 @@ class MlflowSweepCallback(Callback):
             point = {f"{Tag.GRID}.{k}": v for k, v in trial_params(name).items() if k != "seed" and "trial" in trial.config}
             run_id = create_run(self.client, self.experiment_id, cfg, name, {
                 Tag.PARENT: self.parent_id, Tag.SWEEP: self.spec.name, Tag.TRIAL_ID: trial.trial_id,
-                Tag.CONFIG_HASH: run_key(cfg), "seed": str(cfg.seed), Tag.ROLE: "trial", **point})
+                Tag.CONFIG_HASH: run_key(cfg), "seed": str(cfg.seed), Tag.ROLE: Role.TRIAL.value, **point})
             self.logged[run_id] = set()
         self.runs[trial.trial_id] = run_id
         return run_id

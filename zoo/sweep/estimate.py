@@ -26,6 +26,7 @@ from pathlib import Path
 
 from zoo import cache_dir
 from zoo.atomic import atomic_write
+from zoo.store.uri import resolve_uri
 
 PER_TRIAL_S = 5.0    # a trial's process-side cost outside training and evaluation (BENCHMARKS.md: ~1-5 s)
 PER_SWEEP_S = 20.0   # Ray start and stop, the store, the table (BENCHMARKS.md: 11-18 s, more on a fresh store)
@@ -247,7 +248,6 @@ def pretrain_cached(spec, tracking_uri: str | None) -> bool | None:
     from zoo.config import load_config
     from zoo.sweep.pretrain import cached_pretrain
     from zoo.sweep.spec import base_overrides
-    from zoo.tracking import resolve_uri
     from zoo.train import run_key
 
     uri = resolve_uri(tracking_uri)

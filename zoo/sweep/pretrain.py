@@ -9,9 +9,10 @@ from registry import ConfigError
 from zoo import cache_dir, project_root, state_root
 from zoo.config import load_config
 from zoo.faults import fault
+from zoo.store.tags import Role, Tag, tag_filter
+from zoo.store.uri import store_id
 from zoo.sweep.spec import SweepSpec, base_overrides
 from zoo.sweep.worker import gpu_tags, node_ip, worker_device
-from zoo.tracking import Tag, store_id, tag_filter
 
 
 def pretrain_stage(spec: SweepSpec, parent_id: str, uri: str, resources: dict, device: str, slots: int) -> list[str]:
@@ -64,7 +65,7 @@ def with_progress(ref, uri: str, parent_id: str, steps: int, every: float = 15.0
     experiments = [e.experiment_id for e in client.search_experiments()]
     first, shown = None, -1.0
     while not ray.wait([ref], timeout=every)[0]:
-        found = client.search_runs(experiments, tag_filter({Tag.PARENT: parent_id, Tag.ROLE: "pretrain"}),
+        found = client.search_runs(experiments, tag_filter({Tag.PARENT: parent_id, Tag.ROLE: Role.PRETRAIN}),
                                    max_results=1)
         history = client.get_metric_history(found[0].info.run_id, "train/loss") if found else []
         if not history:
@@ -140,14 +141,14 @@ class _ChildTracker:
         self.tracker, self.parent_id, self.sweep, self.key = tracker, parent_id, sweep, key
 
     def start(self, cfg, run_name, run_id=None):
-        tags = {Tag.PARENT: self.parent_id, Tag.SWEEP: self.sweep, Tag.ROLE: "pretrain",
+        tags = {Tag.PARENT: self.parent_id, Tag.SWEEP: self.sweep, Tag.ROLE: Role.PRETRAIN.value,
                 Tag.PRETRAIN_KEY: self.key}
         if run_id is not None and not self._ours(run_id):  # the node's cache holds a run of another sweep or store
             run_id = None
         if run_id is None:  # killed before it stored its id: the parent's one pretrain run, found by its tags
             found = self.tracker.client.search_runs(
                 [self.tracker.experiment_id],
-                tag_filter({Tag.PARENT: self.parent_id, Tag.ROLE: "pretrain"}), max_results=1)
+                tag_filter({Tag.PARENT: self.parent_id, Tag.ROLE: Role.PRETRAIN}), max_results=1)
             run_id = found[0].info.run_id if found else None
         run_id = self.tracker.start(cfg, "pretrain", run_id, tags=tags)  # tagged from its first moment
         for key, value in {Tag.NODE_IP: node_ip(), **gpu_tags()}.items():

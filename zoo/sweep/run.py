@@ -17,13 +17,15 @@ from zoo.atomic import atomic_write
 from zoo.config import build_lam
 from zoo.diskfull import NOTHING_TO_RESUME, full_disk
 from zoo.stopping import sigterm_as_ctrl_c
+from zoo.store.tags import Tag, tag_filter
+from zoo.store.uri import resolve_uri, store_id
 from zoo.sweep import cluster
 from zoo.sweep.pretrain import pretrain_stage
 from zoo.sweep.spec import SweepSpec, Trial, load_trials, search_seeds, seedless, spec_hash, trial_count, trials
 from zoo.sweep.tune_state import KeepStateWhole, mend
 from zoo.sweep.tuner import trial_name, trial_resources, tune_objects
 from zoo.sweep.worker import trial_fn
-from zoo.tracking import SESSION_METRIC, Tag, init_store, resolve_uri, store_id, tag_filter
+from zoo.tracking import SESSION_METRIC, init_store
 
 
 def dry_run(spec: SweepSpec, configs: list, concurrency: int, tracking_uri: str | None = None) -> int:

@@ -18,9 +18,10 @@ from mlflow.exceptions import MlflowException
 from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest
+from zoo.store.tags import Role, Tag, tag_filter
+from zoo.store.uri import check_server, require_store, resolve_uri
 from zoo.sweep.names import row_label
 from zoo.sweep.spec import sweep_names
-from zoo.tracking import Tag, check_server, require_store, resolve_uri, tag_filter
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # no tqdm bars per downloaded file
 RUN_ID = re.compile(r"^[0-9a-f]{32}$")
@@ -63,9 +64,10 @@ def child_runs(client, parent_id: str, row_keys: list[str] | None = None) -> pd.
                               max_results=5000)
     runs = sorted(runs, key=lambda r: r.info.start_time)
     rows = [{"run_id": r.info.run_id, "name": r.data.tags.get("mlflow.runName", r.info.run_id),
-             "role": r.data.tags.get(Tag.ROLE, "trial"), "status": r.info.status, **r.data.metrics} for r in runs]
+             "role": r.data.tags.get(Tag.ROLE, Role.TRIAL.value), "status": r.info.status, **r.data.metrics}
+            for r in runs]
     df = pd.DataFrame(rows, columns=["run_id", "name", "role", "status"] if not rows else None)
-    df = df[df["role"] == "trial"].reset_index(drop=True)
+    df = df[df["role"] == Role.TRIAL].reset_index(drop=True)
     df.insert(2, "config", [row_label(n, row_keys) for n in df["name"]])
     return df
 
@@ -78,7 +80,7 @@ def known_sweeps(client) -> list[str]:
 
 def sweep_parents(client, name: str | None) -> list:
     experiments = [e.experiment_id for e in client.search_experiments()]
-    query = tag_filter({Tag.ROLE: "parent", **({Tag.SWEEP: name} if name else {})})
+    query = tag_filter({Tag.ROLE: Role.PARENT, **({Tag.SWEEP: name} if name else {})})
     return client.search_runs(experiments, query, order_by=["attributes.start_time DESC"], max_results=1000)
 
 
@@ -111,7 +113,7 @@ def open_sweep(target: str, tracking_uri: str | None = None) -> SweepRuns:
             parent = client.get_run(target)
         except MlflowException:
             raise ConfigError(f"run {target} is not in {uri}; pass --tracking-uri for another store") from None
-        if parent.data.tags.get(Tag.ROLE) != "parent":
+        if parent.data.tags.get(Tag.ROLE) != Role.PARENT:
             raise ConfigError(f"run {target} is not a sweep's parent run (its tag zoo.role is "
                               f"'{parent.data.tags.get(Tag.ROLE, 'unset')}'); pass the parent's id or the sweep name")
     else:

@@ -11,8 +11,8 @@ from pathlib import Path
 from zoo import cache_dir, checkpoint
 from zoo.config import load_config
 from zoo.faults import fault
+from zoo.store.tags import Tag
 from zoo.sweep.spec import trial_overrides
-from zoo.tracking import Tag
 
 
 class TuneReporter:
