@@ -12,7 +12,7 @@ import yaml
 
 from zoo import checkpoint
 from zoo.checkpoint import CheckpointError
-from zoo.faults import POINTS, WORKER_POINTS
+from zoo.faults import DRIVER_POINTS, WORKER_POINTS
 from zoo.stopping import sigterm_as_ctrl_c
 
 
@@ -33,23 +33,23 @@ def _all_runs(uri):
 FEW = ["train.steps=6", "train.val_every=3", "train.ckpt_every=3"]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("point", [*POINTS, "metric_batch+cut_state"])
-def test_kill_at_a_fault_point_then_resume_loses_and_doubles_nothing(point, tmp_path):
-    """`+cut_state`: the kill (or a full disk) also cut Tune's state file in the sweep folder, as Tune copies it there
-    without a rename; --resume puts back its last whole copy (zoo/sweep/tune_state.py)."""
-    point, cut_state = point.removesuffix("+cut_state"), point.endswith("+cut_state")
+def _fault_sweep(tmp_path, max_failures: int = 1):
+    """A pretrain and 4 trials, two at a time, at the tiny scale: -> (the `zoo sweep` command, its env, the store)."""
     sweep = tmp_path / "t_fault.yaml"
     sweep.write_text(yaml.safe_dump({
         "name": "t_fault", "base": {"preset": "act_lam", "scale": "tiny", "overrides": ["eval.metrics=[util]", *FEW]},
         "pretrain": {"overrides": ["eval.metrics=[probe]", *FEW], "freeze": ["adapter", "idm"]},
-        "grid": {"fdm": ["add", "at"], "seed": [0, 1]}, "max_concurrent": 2}))
+        "grid": {"fdm": ["add", "at"], "seed": [0, 1]}, "max_concurrent": 2, "max_failures": max_failures}))
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     cmd = [sys.executable, "-m", "zoo.cli", "sweep", str(sweep), "--tracking-uri", uri]
-    env = {**os.environ, "ZOO_HOME": str(tmp_path)}
-    with open(tmp_path / "killed.log", "w") as log:
-        driver = subprocess.Popen(cmd, cwd=tmp_path, env={**env, "ZOO_FAULT": point}, start_new_session=True,
-                                  stdout=log, stderr=subprocess.STDOUT)
+    return cmd, {**os.environ, "ZOO_HOME": str(tmp_path)}, uri
+
+
+def _run_with_faults(cmd, env, tmp_path, points: list[str]) -> int:
+    """Run the sweep with `points` armed; -> its exit code, once each point has been reached."""
+    with open(tmp_path / "run.log", "w") as log:
+        driver = subprocess.Popen(cmd, cwd=tmp_path, env={**env, "ZOO_FAULT": ",".join(points)},
+                                  start_new_session=True, stdout=log, stderr=subprocess.STDOUT)
     try:
         code = driver.wait(timeout=300)
     finally:
@@ -57,23 +57,48 @@ def test_kill_at_a_fault_point_then_resume_loses_and_doubles_nothing(point, tmp_
             os.killpg(driver.pid, signal.SIGKILL)  # whatever the dead driver left running (Ray's processes)
         except ProcessLookupError:
             pass
-    log = (tmp_path / "killed.log").read_text()[-3000:]
-    assert (tmp_path / ".cache" / "faults" / point).exists(), f"{point} was not reached:\n{log}"
-    if point in WORKER_POINTS:  # a worker died: Ray retried the pretrain task, Tune the trial, and the sweep went on
-        assert code == 0, log
-    else:  # the driver died: --resume continues
-        assert code == -signal.SIGKILL, log
-        if cut_state:
-            state = max((tmp_path / ".cache" / "ray").glob("t_fault-*/experiment_state-*.json"))
-            state.write_bytes(state.read_bytes()[: state.stat().st_size // 2])
-        resumed = subprocess.run(cmd + ["--resume"], cwd=tmp_path, env=env, capture_output=True, text=True,
-                                 timeout=300, check=False)
-        assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-3000:]
+    log = (tmp_path / "run.log").read_text()[-3000:]
+    for point in points:
+        assert (tmp_path / ".cache" / "faults" / point).exists(), f"{point} was not reached:\n{log}"
+    return code
+
+
+def _whole(uri) -> None:
+    """The sweep's runs are all there, finished, each step logged once."""
     client, runs = _all_runs(uri)
     roles = sorted(r.data.tags.get("zoo.role") for r in runs)
     assert roles == ["parent", "pretrain", "trial", "trial", "trial", "trial"], roles
     for run in runs:
         _history_ok(client, run)
+
+
+@pytest.mark.slow
+def test_killed_workers_at_every_worker_fault_point_are_retried_and_the_sweep_finishes(tmp_path):
+    """One sweep loses a worker at each worker point (the pretrain task and trials): Ray retries the task, Tune the
+    trial from its last checkpoint, and every run ends whole. max_failures 2: one process can die at two points."""
+    cmd, env, uri = _fault_sweep(tmp_path, max_failures=2)
+    assert _run_with_faults(cmd, env, tmp_path, list(WORKER_POINTS)) == 0, (tmp_path / "run.log").read_text()[-3000:]
+    _whole(uri)
+
+
+@pytest.mark.slow
+def test_a_driver_killed_at_each_driver_fault_point_then_resumed_loses_and_doubles_nothing(tmp_path):
+    """The driver is killed at one point, resumed, killed at the next in the resumed session, and so on; before the
+    last `--resume` the kill also cuts Tune's state file in the sweep folder (Tune copies it there without a rename,
+    as a full disk can too), and --resume puts back its last whole copy (zoo/sweep/tune_state.py)."""
+    cmd, env, uri = _fault_sweep(tmp_path)
+    for i, point in enumerate(DRIVER_POINTS):
+        if i == 0:
+            code = _run_with_faults(cmd, env, tmp_path, [point])
+        else:
+            code = _run_with_faults(cmd + ["--resume"], env, tmp_path, [point])
+        assert code == -signal.SIGKILL, (point, (tmp_path / "run.log").read_text()[-3000:])
+    state = max((tmp_path / ".cache" / "ray").glob("t_fault-*/experiment_state-*.json"))
+    state.write_bytes(state.read_bytes()[: state.stat().st_size // 2])
+    resumed = subprocess.run(cmd + ["--resume"], cwd=tmp_path, env=env, capture_output=True, text=True,
+                             timeout=300, check=False)
+    assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-3000:]
+    _whole(uri)
 
 
 @pytest.mark.slow

@@ -1,5 +1,6 @@
 """Named fault points for the kill-and-resume tests: with ZOO_FAULT=<point> the first process that reaches it is
 killed hard (SIGKILL, as a crash, an OOM kill or a preempted node would); without it, `fault` does nothing.
+ZOO_FAULT=<point>,<point>,... arms several at once (one sweep that loses a worker at each).
 
 A point fires once per state root (a marker under .cache/faults), so a retried task or trial gets past it, as a
 restarted one would after a real crash.
@@ -29,10 +30,10 @@ ENOSPC = "enospc"
 
 def fault(point: str, path=None) -> None:
     """`path`: the file being written, named by an injected ENOSPC as a real one names it."""
-    wanted = os.environ.get("ZOO_FAULT", "")
-    if wanted == f"{point}:{ENOSPC}":
+    wanted = os.environ.get("ZOO_FAULT", "").split(",")
+    if f"{point}:{ENOSPC}" in wanted:
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC) + " (ZOO_FAULT)", None if path is None else str(path))
-    if wanted != point:
+    if point not in wanted:
         return
     from zoo import cache_dir
 
