@@ -19,10 +19,9 @@ from probe_dims import find_run
 
 from registry import ConfigError
 from zoo.data.errors import DataError
-from zoo.evaluate import load_trained
+from zoo.evaluate import load_trained, probe_on_data
 from zoo.store.uri import resolve_uri
 from zoo.tracking import MlflowTracker
-from zoo.train import probe_on_data
 
 
 def main() -> None:

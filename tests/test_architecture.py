@@ -150,3 +150,34 @@ def test_no_role_string_outside_the_store_package():
              if not _in_store(name)
              for line, value in role_strings(path.read_text())]
     assert not found, "role strings (use zoo.store.tags.Role): " + ", ".join(found)
+
+
+TOOL_PARSERS = ("zoo.cli", "zoo.data.cli", "zoo.bench")  # the parser, and the `zoo data` / `zoo bench` tools'
+
+
+def test_commands_live_in_the_commands_package():
+    """Every subcommand's `main` is in zoo/commands (besides the parsers); only the parser imports a command."""
+    modules = _modules()
+    for name, path in modules.items():
+        tree = ast.parse(path.read_text())
+        if not name.startswith("zoo.commands") and name not in TOOL_PARSERS:
+            mains = [n.lineno for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "main"]
+            assert not mains, f"{path.relative_to(ROOT.parent)}:{mains[0]}: a command's main; move it to zoo/commands"
+        if name != "zoo.cli" and not name.startswith("zoo.commands"):
+            uses = {m for m in _imports(name, path, modules) if m.startswith("zoo.commands")}
+            assert not uses, f"{name} imports {sorted(uses)}: a library module never calls a command"
+
+
+STORE_WRITES = {"log_text", "log_artifact", "log_artifacts", "log_metric", "log_batch", "log_param", "create_run",
+                "set_tag", "set_terminated", "create_experiment"}
+
+
+def test_the_renderers_format_and_neither_print_nor_write_the_store():
+    for name, path in _modules().items():
+        if not name.startswith("zoo.render"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call):
+                called = node.func.attr if isinstance(node.func, ast.Attribute) else getattr(node.func, "id", "")
+                assert called not in STORE_WRITES | {"print"}, \
+                    f"{path.relative_to(ROOT.parent)}:{node.lineno}: {called}(...) (the command does that)"

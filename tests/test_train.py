@@ -6,8 +6,9 @@ import pytest
 import torch
 
 from zoo import checkpoint
+from zoo.evaluate import probe_on_data
 from zoo.tracking import MlflowTracker
-from zoo.train import TrainingDiverged, probe_on_data, train
+from zoo.train import TrainingDiverged, train
 
 FAST_EVAL = "eval.metrics=[probe,util,rollout,spectrum]"
 
@@ -132,7 +133,7 @@ def test_parts_initialised_from_a_checkpoint_and_frozen(tiny, tmp_path):
 
 
 def test_zoo_eval_logs_into_the_trained_run(tiny, tmp_path):
-    from zoo.evaluate import main as eval_main
+    from zoo.commands.eval import main as eval_main
 
     cfg = tiny("train.steps=2", f"train.run_dir={tmp_path / 'run'}", "eval.metrics=[]")
     result = train(cfg, MlflowTracker(_store(tmp_path)), progress=False)
@@ -144,7 +145,7 @@ def test_zoo_eval_logs_into_the_trained_run(tiny, tmp_path):
 
 def test_zoo_eval_unknown_target_is_one_line(tmp_path):
     from registry import ConfigError
-    from zoo.evaluate import main as eval_main
+    from zoo.commands.eval import main as eval_main
 
     with pytest.raises(ConfigError, match="neither a checkpoint path nor a run"):
         eval_main("deadbeef", None, _store(tmp_path))

@@ -100,7 +100,7 @@ def test_zoo_ui_shows_the_sweep_in_chromium(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
 def test_zoo_ui_stopped_by_a_signal_stops_its_server(tmp_path, sig):
-    from zoo.ui import free_port
+    from zoo.commands.ui import free_port
 
     port = free_port()
     ui = subprocess.Popen([sys.executable, "-m", "zoo.cli", "ui", "--port", str(port), "--tracking-uri",

@@ -176,14 +176,14 @@ def main(argv: list[str] | None = None) -> int:
     hush_logs()  # a full disk's tracebacks go to the details log, not the terminal
     try:
         if args.command == "list":
-            from zoo.listing import main as list_main
+            from zoo.commands.list import main as list_main
 
             return list_main(args.slot, args.scale, args.json, args.pattern)
         if args.command in ("train", "sweep"):
             _no_repeated_keys(args.command, args.overrides)
             sigterm_as_ctrl_c()
         if args.command == "train":
-            from zoo.train import main as train_main
+            from zoo.commands.train import main as train_main
 
             if args.multirun:
                 raise ConfigError("zoo train -m: zoo runs many configs with `zoo sweep FILE`, where Ray Tune schedules "
@@ -192,11 +192,11 @@ def main(argv: list[str] | None = None) -> int:
 
             return train_main(args.overrides, resume=args.resume, tracking_uri=args.tracking_uri, print_cfg=args.cfg)
         if args.command == "eval":
-            from zoo.evaluate import main as eval_main
+            from zoo.commands.eval import main as eval_main
 
             return eval_main(args.target, args.metrics, args.tracking_uri)
         if args.command == "plan":
-            from zoo.planning.run import main as plan_main
+            from zoo.commands.plan import main as plan_main
 
             return plan_main(args.target, args.task, args.episodes, args.tracking_uri)
         if args.command == "sweep":
@@ -206,35 +206,35 @@ def main(argv: list[str] | None = None) -> int:
                        tracking_uri=args.tracking_uri, max_concurrent=args.max_concurrent, is_dry_run=args.dry_run,
                        storage_path=args.storage_path)
         if args.command == "table":
-            from zoo.render.table import main as table_main
+            from zoo.commands.table import main as table_main
 
             return table_main(args.sweep, args.format, args.metrics, args.out, args.tracking_uri)
         if args.command == "report":
-            from zoo.render.report import main as report_main
+            from zoo.commands.report import main as report_main
 
             return report_main(args.sweep, args.out, args.tracking_uri)
         if args.command == "results":
-            from zoo.render.results_md import main as results_main
+            from zoo.commands.results import main as results_main
 
             return results_main(args.sweeps, args.out, args.tracking_uri, args.replace_finished)
         if args.command == "export":
-            from zoo.record.export import main as export_main
+            from zoo.commands.export import main as export_main
 
             return export_main(args.sweep, args.out, args.checkpoints, args.tracking_uri)
         if args.command == "import":
-            from zoo.record.load import main as import_main
+            from zoo.commands.import_ import main as import_main
 
             return import_main(args.folder, args.tracking_uri)
         if args.command == "demo":
-            from zoo.demo import main as demo_main
+            from zoo.commands.demo import main as demo_main
 
             return demo_main(args.tracking_uri)
         if args.command == "new":
-            from zoo.scaffold import main as new_main
+            from zoo.commands.new import main as new_main
 
             return new_main(args.slot, args.name)
         if args.command == "ui":
-            from zoo.ui import main as ui_main
+            from zoo.commands.ui import main as ui_main
 
             return ui_main(args.port, args.tracking_uri)
     except (ConfigError, CheckpointError, DataError) as err:  # one of them may say a disk is full: so will the line

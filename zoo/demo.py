@@ -6,8 +6,6 @@ so the demo says whether what it shows learned, and exits 1 when it did not.
 """
 from __future__ import annotations
 
-import time
-
 import pandas as pd
 
 from zoo.analysis.chance import Chance, progress
@@ -26,24 +24,3 @@ def learned_lines(runs) -> tuple[bool, list[str]]:
     lines = [f"  {name}: probe R² {r2:.2f} against {ref:.2f} for a random IDM ({'learned' if p >= 0 else 'at chance'})"
              for name, r2, ref, p in zip(runs["name"], runs["probe/r2"], runs["probe/r2_random_idm"], share)]
     return bool((share >= 0).all()), lines
-
-
-def main(tracking_uri: str | None = None) -> int:
-    from zoo.sweep.run import run
-    from zoo.sweep.stored import open_sweep
-
-    started = time.time()
-    code = run(SWEEP, [], tracking_uri=tracking_uri)
-    if code != 0:
-        return code
-    sweep = open_sweep(SWEEP, tracking_uri)
-    ok, lines = learned_lines(sweep.runs)
-    print(f"[demo] {time.time() - started:.0f} s. Does the latent carry the action? (a linear probe on held-out "
-          "episodes, against the same model with its IDM re-initialised)")
-    print("\n".join(lines))
-    print("[demo] open it: `zoo ui` (the MLflow UI, a view of this sweep), `zoo table demo`, `zoo report demo`; "
-          f"the store: {sweep.uri}")
-    if not ok:
-        print("[demo] a trial stayed at chance: this demo is expected to learn, please report it", flush=True)
-        return 1
-    return 0

@@ -1,15 +1,23 @@
-"""`zoo eval RUN_ID_OR_CHECKPOINT [--metrics ...]`: the paper's metrics on a trained model, logged to its run."""
+"""Evaluation of a trained model: the metric families of `eval.metrics` on held-out windows, logged as they finish,
+the probe on another dataset, and a trained model loaded from a run or checkpoint (`zoo eval`, `zoo plan`)."""
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from pathlib import Path
 
-from omegaconf import OmegaConf
+import torch
+from omegaconf import DictConfig, OmegaConf
 
+from components.lam import LAM
 from registry import ConfigError
 from zoo import checkpoint
-from zoo.config import build_lam
-from zoo.tracking import MlflowTracker, fetch_checkpoint, run_reference
+from zoo.config import build_lam, load_config
+from zoo.data.feature_data import FeatureData
+from zoo.devices import pick_device
+from zoo.tracking import MlflowTracker, Tracker, fetch_checkpoint, run_reference
+
+log = logging.getLogger("zoo.evaluate")
 
 
 def locate(target: str, tracker: MlflowTracker) -> tuple[Path, str | None]:
@@ -28,8 +36,6 @@ def locate(target: str, tracker: MlflowTracker) -> tuple[Path, str | None]:
 def load_trained(target: str, tracker: MlflowTracker, verb: str):
     """A trained LAM on its device, logging into its own run (or a new `<verb> <checkpoint>` run when it has none).
     Returns (lam, cfg, checkpoint state, checkpoint path, run id or None, device)."""
-    from zoo.train import pick_device
-
     path, run_id = locate(target, tracker)
     state = checkpoint.read_state(path)
     cfg = OmegaConf.create(state["config"])
@@ -47,22 +53,73 @@ def load_trained(target: str, tracker: MlflowTracker, verb: str):
     return lam, cfg, state, path, run_id, device
 
 
-def main(target: str, metrics: list[str] | None, tracking_uri: str | None) -> int:
-    from zoo.data.feature_data import FeatureData
-    from zoo.metrics import family_config
-    from zoo.train import final_metrics
+def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device,
+                  tracker: Tracker) -> dict[str, float]:
+    """The metric families `eval.metrics` names (docs/design.md section 4) on held-out windows, each logged at the last
+    step as soon as it is done (planning takes minutes; what came before it is kept if it fails)."""
+    if not cfg.eval.metrics:
+        return {}
+    from zoo.metrics import evaluate
 
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    for name in metrics or ():
-        family_config(name)  # an unknown family: did-you-mean, before the model loads
-    tracker = MlflowTracker(tracking_uri)
-    lam, cfg, _, path, run_id, device = load_trained(target, tracker, "eval")
-    if metrics:
-        cfg.eval.metrics = list(metrics)
-    values = final_metrics(lam, FeatureData(cfg.data, cfg.dims.frames, cfg.seed, lam.encoder), cfg, device, tracker)
-    if not run_id:
-        tracker.finish("FINISHED")
-    print(f"evaluated {path} -> run {tracker.run_id}")
-    for key in sorted(values):
-        print(f"  {key:<28} {values[key]:.5g}")
-    return 0
+    step = int(cfg.train.steps)
+    test, n = data.splits.test, cfg.eval.windows
+    test_idx, train_idx = data.spread("test", n), data.spread("train", n)
+
+    def log_family(name, result):
+        for note in result.notes:
+            log.info("eval: %s", note)
+        tracker.metrics(result.values, step)
+        for fig, png in result.figures.items():
+            tracker.figure(fig, png)
+
+    values, _, notes = evaluate(
+        lam,
+        feats_train=data.batch("train", train_idx),
+        feats_test=data.batch("test", test_idx),
+        actions_test=None if test.actions is None else torch.as_tensor(test.actions[test_idx]),
+        labels_test=None if test.action_labels is None else torch.as_tensor(test.action_labels[test_idx]),
+        episodes_test=test.episode[test_idx],
+        metrics=list(cfg.eval.metrics),
+        device=device,
+        configs=eval_configs(cfg),
+        run_config=cfg,
+        on_family=log_family,
+    )
+    if notes:
+        tracker.text("eval_notes.txt", "\n".join(notes))
+    if cfg.eval.get("probe_data") and "probe" in cfg.eval.metrics:
+        values.update(probe_elsewhere(lam, cfg, str(cfg.eval.probe_data), device, tracker))
+    return values
+
+
+def eval_configs(cfg: DictConfig) -> dict:
+    """Each metric family's config node, `eval.<family>` (absent: the family's defaults)."""
+    return {name: cfg.eval.get(name) for name in cfg.eval.metrics}
+
+
+def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, tracker: Tracker) -> dict[str, float]:
+    """The linear probe on another dataset's held-out windows, never seen in training (paper App. B.1), logged as
+    probe/<name>/...."""
+    values = {k.replace("probe/", f"probe/{name}/"): v for k, v in probe_on_data(lam, cfg, name, device).items()}
+    tracker.metrics(values, int(cfg.train.steps))
+    return values
+
+
+def probe_on_data(lam: LAM, cfg: DictConfig, name: str, device: torch.device,
+                  data_overrides: Sequence[str] = ()) -> dict[str, float]:
+    """The probe family's values (probe/r2, its random IDM's, raw Δf's) on dataset `name` at the run's scale;
+    `data_overrides` e.g. ["data.action=delta"]."""
+    from zoo.metrics import evaluate
+
+    other = load_config([f"data={name}", f"scale={cfg.scale}", *data_overrides]).data
+    other.image_size = cfg.data.image_size  # the frozen encoder fixes the resolution
+    data = FeatureData(other, cfg.dims.frames, cfg.seed, lam.encoder)
+    test = data.splits.test
+    if test.actions is None:
+        raise ConfigError(f"eval.probe_data={name}: that dataset has no actions to probe")
+    test_idx = data.spread("test", cfg.eval.windows)
+    values, _, _ = evaluate(lam, data.batch("train", data.spread("train", cfg.eval.windows)),
+                            data.batch("test", test_idx), torch.as_tensor(test.actions[test_idx]), None,
+                            metrics=["probe"], device=device, episodes_test=test.episode[test_idx],
+                            configs={"probe": cfg.eval.get("probe")})
+    return values

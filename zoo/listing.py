@@ -1,7 +1,6 @@
 """`zoo list`: registered components and the presets' trainable parameter counts."""
 from __future__ import annotations
 
-import json
 from fnmatch import fnmatch
 
 import torch
@@ -109,12 +108,3 @@ def _count(params) -> str:
     if params is False:
         return ""
     return f"{params / 1e6:>7.3f}M  " if params is not None else f"{'?':>8}  "
-
-
-def main(slot: str | None, scale: str, as_json: bool, pattern: str = "*") -> int:
-    from zoo import plugins
-
-    plugins.load()  # a user's own components are listed with zoo's
-    data = listing(slot, scale, pattern)
-    print(json.dumps(data, indent=2) if as_json else render(data, scale))
-    return 0

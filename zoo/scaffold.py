@@ -9,7 +9,6 @@ import keyword
 from pathlib import Path
 
 from registry import SLOTS, ConfigError, closest
-from zoo import project_root
 
 IDM = '''"""{name}: my IDM. The first docstring line of the class is what `zoo list idm` shows."""
 import dataclasses
@@ -107,14 +106,3 @@ def write(slot: str, name: str, root: Path) -> list[Path]:
     module.write_text(TEMPLATES[slot].format(name=name, cls=cls))
     yaml.write_text(YAML.format(slot=slot, name=name, cls=cls))
     return [module, yaml]
-
-
-def main(slot: str, name: str) -> int:
-    root = project_root()
-    for path in write(slot, name, root):
-        print(f"wrote {path}")
-    print(f"next (from {root}):\n"
-          f"  ZOO_PLUGINS={name} zoo list {slot}\n"
-          f"  ZOO_PLUGINS={name} zoo train {slot}={name} scale=tiny\n"
-          f"  ZOO_PLUGINS={name} zoo sweep YOUR_SWEEP   # with grid: {{{slot}: [{name}, ...]}}")
-    return 0

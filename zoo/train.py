@@ -9,10 +9,7 @@ import json
 import logging
 import math
 import os
-import random
-import shlex
 import sys
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,9 +22,11 @@ from components.lam import LAM
 from components.losses import LossConfig, lam_loss
 from registry import ConfigError
 from zoo import cache_dir, checkpoint
-from zoo.config import TrainConfig, build_lam, load_config, loss_config, resolved, run_name, train_config
+from zoo.config import TrainConfig, build_lam, loss_config, run_name, train_config
 from zoo.cores import CoreShare
 from zoo.data.feature_data import FeatureData
+from zoo.devices import pick_device, seed_everything
+from zoo.evaluate import final_metrics
 from zoo.store.tags import Tag
 from zoo.store.uri import store_id
 from zoo.system_metrics import SystemSampler
@@ -76,20 +75,6 @@ def _terminal(stream) -> bool:
     """Whether a stream is a terminal; Tune's per-trial log files wrap stdout/stderr in objects without isatty."""
     isatty = getattr(stream, "isatty", None)
     return bool(isatty and isatty())
-
-
-def pick_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
-        raise ConfigError("device=cuda but no CUDA device is visible: use device=auto or device=cpu")
-    return torch.device(name)
-
-
-def seed_everything(seed: int) -> None:
-    random.seed(seed)
-    np.random.seed(seed % 2**32)
-    torch.manual_seed(seed)
 
 
 def _prepare(cfg: DictConfig, t: TrainConfig, device: torch.device) -> tuple[LAM, torch.optim.Optimizer]:
@@ -268,98 +253,3 @@ def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
         raise
     tracker.finish("FINISHED")
     return RunResult(run_id, run_dir, step, metrics, note)
-
-
-def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.device,
-                  tracker: Tracker) -> dict[str, float]:
-    """The metric families `eval.metrics` names (docs/design.md section 4) on held-out windows, each logged at the last
-    step as soon as it is done (planning takes minutes; what came before it is kept if it fails)."""
-    if not cfg.eval.metrics:
-        return {}
-    from zoo.metrics import evaluate
-
-    step = int(cfg.train.steps)
-    test, n = data.splits.test, cfg.eval.windows
-    test_idx, train_idx = data.spread("test", n), data.spread("train", n)
-
-    def log_family(name, result):
-        for note in result.notes:
-            log.info("eval: %s", note)
-        tracker.metrics(result.values, step)
-        for fig, png in result.figures.items():
-            tracker.figure(fig, png)
-
-    values, _, notes = evaluate(
-        lam,
-        feats_train=data.batch("train", train_idx),
-        feats_test=data.batch("test", test_idx),
-        actions_test=None if test.actions is None else torch.as_tensor(test.actions[test_idx]),
-        labels_test=None if test.action_labels is None else torch.as_tensor(test.action_labels[test_idx]),
-        episodes_test=test.episode[test_idx],
-        metrics=list(cfg.eval.metrics),
-        device=device,
-        configs=eval_configs(cfg),
-        run_config=cfg,
-        on_family=log_family,
-    )
-    if notes:
-        tracker.text("eval_notes.txt", "\n".join(notes))
-    if cfg.eval.get("probe_data") and "probe" in cfg.eval.metrics:
-        values.update(probe_elsewhere(lam, cfg, str(cfg.eval.probe_data), device, tracker))
-    return values
-
-
-def eval_configs(cfg: DictConfig) -> dict:
-    """Each metric family's config node, `eval.<family>` (absent: the family's defaults)."""
-    return {name: cfg.eval.get(name) for name in cfg.eval.metrics}
-
-
-def probe_elsewhere(lam: LAM, cfg: DictConfig, name: str, device: torch.device, tracker: Tracker) -> dict[str, float]:
-    """The linear probe on another dataset's held-out windows, never seen in training (paper App. B.1), logged as
-    probe/<name>/...."""
-    values = {k.replace("probe/", f"probe/{name}/"): v for k, v in probe_on_data(lam, cfg, name, device).items()}
-    tracker.metrics(values, int(cfg.train.steps))
-    return values
-
-
-def probe_on_data(lam: LAM, cfg: DictConfig, name: str, device: torch.device,
-                  data_overrides: Sequence[str] = ()) -> dict[str, float]:
-    """The probe family's values (probe/r2, its random IDM's, raw Δf's) on dataset `name` at the run's scale;
-    `data_overrides` e.g. ["data.action=delta"]."""
-    from zoo.metrics import evaluate
-
-    other = load_config([f"data={name}", f"scale={cfg.scale}", *data_overrides]).data
-    other.image_size = cfg.data.image_size  # the frozen encoder fixes the resolution
-    data = FeatureData(other, cfg.dims.frames, cfg.seed, lam.encoder)
-    test = data.splits.test
-    if test.actions is None:
-        raise ConfigError(f"eval.probe_data={name}: that dataset has no actions to probe")
-    test_idx = data.spread("test", cfg.eval.windows)
-    values, _, _ = evaluate(lam, data.batch("train", data.spread("train", cfg.eval.windows)),
-                            data.batch("test", test_idx), torch.as_tensor(test.actions[test_idx]), None,
-                            metrics=["probe"], device=device, episodes_test=test.episode[test_idx],
-                            configs={"probe": cfg.eval.get("probe")})
-    return values
-
-
-def main(overrides: list[str], resume: bool = False, tracking_uri: str | None = None, print_cfg: str | None = None) -> int:
-    from zoo.tracking import MlflowTracker
-
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    cfg = load_config(overrides)
-    if print_cfg == "job":
-        print(OmegaConf.to_yaml(resolved(cfg)), end="")
-        return 0
-    command = {Tag.COMMAND: shlex.join(["zoo", "train", *overrides, *(["--resume"] if resume else [])]),
-               Tag.OVERRIDES: json.dumps(list(overrides))}
-    tracker = MlflowTracker(tracking_uri or cfg.tracking.uri, cfg.tracking.experiment, tags=command)
-    try:
-        result = train(cfg, tracker, resume=resume)
-    except TrainingDiverged as err:
-        print(f"zoo: error: {err}", file=sys.stderr)
-        return 1
-    print(f"run {result.run_id} finished at step {result.step}; checkpoints in {result.run_dir}")
-    for key in sorted(result.metrics):
-        print(f"  {key:<28} {result.metrics[key]:.5g}")
-    print(f"store: {tracker.uri}  (zoo ui, or mlflow ui --backend-store-uri {tracker.uri})")
-    return 0

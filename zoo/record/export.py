@@ -15,9 +15,9 @@ import pandas as pd
 from registry import ConfigError
 from zoo import state_root
 from zoo.record.folder import MANIFEST, Export, RunRecord, dumps, history_csv, is_export, manifest, run_json
-from zoo.store.tags import Role, Tag, tag_filter
+from zoo.store.tags import Tag, tag_filter
 from zoo.sweep.parts import CODE_FILE, COMMIT, code_fingerprint
-from zoo.sweep.stored import SweepRuns, open_sweep, origin_id
+from zoo.sweep.stored import SweepRuns, origin_id
 from zoo.tracking import CHECKPOINT_ARTIFACT
 
 RECORD = "results"  # the project's record, in the repository: one export per sweep RESULTS.md reports
@@ -114,12 +114,3 @@ def export_sweep(sweep: SweepRuns, out: Path | None, checkpoints: bool) -> tuple
     finally:
         shutil.rmtree(built, ignore_errors=True)
     return out, export
-
-
-def main(target: str, out: str | None, checkpoints: bool, tracking_uri: str | None) -> int:
-    sweep = open_sweep(target, tracking_uri)
-    folder, export = export_sweep(sweep, Path(out) if out else None, checkpoints)
-    trials = sum(r.tags.get(Tag.ROLE) == Role.TRIAL for r in export.runs)
-    print(f"exported sweep {export.sweep} (parent {export.parent}, {len(export.runs)} runs, {trials} trials"
-          f"{', with checkpoints' if checkpoints else ''}) to {folder}: {size_mb(folder):.2f} MB")
-    return 0

@@ -13,10 +13,9 @@ from pathlib import Path
 import mlflow
 from mlflow.entities import Dataset, DatasetInput, InputTag, Metric, Param, RunTag, ViewType
 
-from registry import ConfigError
-from zoo.record.folder import Export, RunRecord, is_export, read_export
+from zoo.record.folder import Export, RunRecord, is_export
 from zoo.store.tags import Tag, tag_filter
-from zoo.store.uri import check_server, resolve_uri, shown_uri
+from zoo.store.uri import shown_uri
 from zoo.tracking import init_store
 
 BATCH = {"params": 100, "tags": 100, "metrics": 1000}  # MLflow's log_batch limits
@@ -90,16 +89,3 @@ def import_export(export: Export, uri: str) -> str:
     had = len(export.runs) - len(missing)
     return (f"imported sweep {export.sweep} into {shown_uri(uri)}: {len(missing)} runs, parent {ids[export.parent]} "
             f"(exported as {export.parent}) from {export.folder}" + (f"; {had} were there already" if had else ""))
-
-
-def main(folder: str, tracking_uri: str | None) -> int:
-    exports = [read_export(f) for f in export_folders(Path(folder))]  # all checked before anything is written
-    names = [e.parent for e in exports]
-    if len(set(names)) < len(names):
-        raise ConfigError(f"{folder} holds two exports of one sweep run (parent {max(names, key=names.count)}); "
-                          "keep one")
-    uri = resolve_uri(tracking_uri)
-    check_server(uri)
-    for export in exports:
-        print(import_export(export, uri))
-    return 0

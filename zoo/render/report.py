@@ -10,7 +10,6 @@ from __future__ import annotations
 import base64
 import html
 import re
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -18,15 +17,11 @@ from pathlib import Path
 import pandas as pd
 from mlflow.exceptions import MlflowException
 
-from zoo import state_root
-from zoo.analysis.claims import judge_report
-from zoo.analysis.mismatch import REC, RULE, conclusion, mismatch
-from zoo.atomic import atomic_write
-from zoo.metrics import FACTS
+from zoo.analysis.mismatch import REC, RULE, conclusion
 from zoo.metrics.common import figure_png, new_figure
-from zoo.render.table import FORMATS, claims_table, sweep_table, title
+from zoo.render.table import claims_table, sweep_table, title
 from zoo.store.tags import Role, Tag, tag_filter
-from zoo.sweep.stored import SweepRuns, open_sweep
+from zoo.sweep.stored import SweepRuns
 
 CURVES = ("val/rec_loss", "val/grid_loss", "val/action_loss")
 
@@ -196,26 +191,3 @@ def build(sweep: SweepRuns, client, table: pd.DataFrame) -> str:
             f"{started}; {finished} of {len(runs)} trials finished.</p>")
     return (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>LAM Zoo: {html.escape(sweep.name)}'
             f"</title><style>{STYLE}</style></head><body>{head}{''.join(sections)}</body></html>")
-
-
-def main(target: str, out: str | None, tracking_uri: str | None) -> int:
-    import mlflow
-
-    sweep = open_sweep(target, tracking_uri)
-    client = mlflow.MlflowClient(sweep.uri)
-    table = mismatch(sweep.runs, FACTS, sweep.report.get("metrics") or [])
-    page = build(sweep, client, table)
-    path = Path(out) if out else state_root() / "reports" / f"{sweep.name}.html"
-    atomic_write(path, page)
-    client.log_text(sweep.parent_id, page, f"report/{sweep.name}{FORMATS['html']}")
-    print(f"report of sweep {sweep.name} ({len(sweep.runs)} trials): {path}")
-    print(conclusion(table))
-    for v in judge_report(sweep.report, sweep.runs, FACTS):
-        print(f"claim {v.claim.text}: {v.verdict} ({v.statistic() if v.pairs else v.reason})")
-    if len(table):
-        print(table[["metric", "n", "presets", "alignment", "low", "high", "verdict"]].to_string(
-            index=False, float_format="%+.3f"))
-    print(f"logged to parent run {sweep.parent_id} as report/{sweep.name}.html", file=sys.stderr)
-    return 0
-
-

@@ -13,24 +13,21 @@ from __future__ import annotations
 
 import dataclasses
 import shlex
-import sys
 import time
-from pathlib import Path
 
 import mlflow
 
 from registry import ConfigError
-from zoo import state_root
 from zoo.analysis.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, TEST, VERDICTS, judge_report
 from zoo.analysis.mismatch import REC, RULE, conclusion, mismatch
 from zoo.metrics import FACTS
-from zoo.record.sources import Sources, open_sources
+from zoo.record.sources import Sources
 from zoo.render.table import format_claims, sweep_table
-from zoo.store.tags import Role, Tag
+from zoo.store.tags import Tag
 from zoo.sweep.parts import Assembled, assemble, points
 from zoo.sweep.spec import read, spec_hash, sweep_names
 from zoo.sweep.stored import SweepRuns, open_sweep
-from zoo.tracking import SESSION_METRIC, init_store
+from zoo.tracking import SESSION_METRIC
 
 
 def paper_sweeps() -> list[str]:
@@ -259,28 +256,3 @@ def page(sections: list[Section], sources: Sources) -> str:
         "\n".join(rows),
     ]
     return "\n\n".join(head) + "\n\n" + "\n".join(s.text for s in sections)
-
-
-def main(names: list[str] | None, out: str | None, tracking_uri: str | None, replace_finished: bool = False) -> int:
-    for name in names or []:
-        read(name)  # an unknown sweep fails here, in one line
-    sources, store = open_sources(tracking_uri)
-    sections = [section(name, sources, replace_finished) for name in (names or paper_sweeps())]
-    text = page(sections, sources)
-    path = Path(out) if out else state_root() / "RESULTS.md"
-    from zoo.atomic import atomic_write  # here, not at the top: one hunk in a file others edit
-
-    atomic_write(path, text)  # a kill or a full disk leaves the old RESULTS.md, never half of one
-    ran = sum(s.ran for s in sections)
-    print(f"{path}: {ran} of {len(sections)} sweeps measured, "
-          f"{sum(s.counts.get(HOLDS, 0) for s in sections)} claims hold, "
-          f"{sum(s.counts.get(FAILS, 0) for s in sections)} do not, "
-          f"{sum(s.counts.get(INCONCLUSIVE, 0) for s in sections)} inconclusive, "
-          f"{sum(s.counts.get(NOT_TESTED, 0) for s in sections)} not tested")
-    if store:  # a clone with the record alone has no store to log a copy to
-        client = mlflow.MlflowClient(store)
-        run = client.create_run(init_store(store), run_name="results", tags={Tag.ROLE: Role.RESULTS.value})
-        client.log_text(run.info.run_id, text, "RESULTS.md")
-        client.set_terminated(run.info.run_id, "FINISHED")
-        print(f"logged to run {run.info.run_id} as RESULTS.md", file=sys.stderr)
-    return 0

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import html
 import io
-import sys
 
 import numpy as np
 import pandas as pd
@@ -15,14 +14,13 @@ import pandas as pd
 from registry import ConfigError, typed_config
 from zoo.analysis.claims import FAILS, HOLDS, TEST, Verdict, judge_report, row_names
 from zoo.analysis.summary import best_rows, pareto_front, summarise
-from zoo.atomic import atomic_write
 from zoo.metrics import FACTS, higher_is_better, is_reference, references
 from zoo.store.keys import metric_key
 from zoo.store.tags import Role, Tag
 from zoo.store.uri import check_server, require_store, resolve_uri
 from zoo.sweep.names import trial_params
 from zoo.sweep.spec import Search
-from zoo.sweep.stored import SweepRuns, child_runs, open_sweep
+from zoo.sweep.stored import SweepRuns, child_runs
 
 FORMATS = {"md": ".md", "latex": ".tex", "csv": ".csv", "html": ".html"}
 
@@ -193,8 +191,8 @@ def search_objectives(sweep: SweepRuns) -> list[tuple[str, str]]:
     return typed_config(Search, search, "sweep.search").objectives if search else []
 
 
-def print_table(client, parent_id: str, spec, fmt: str = "md") -> str:
-    """The table `zoo sweep` prints when it ends, also logged to the parent run."""
+def parent_table(client, parent_id: str, spec, fmt: str = "md") -> tuple[str, str]:
+    """The table `zoo sweep` prints when it ends (and logs to the parent run): -> (its title, its text)."""
     import dataclasses
 
     runs = child_runs(client, parent_id, spec.report.rows or None)
@@ -202,9 +200,7 @@ def print_table(client, parent_id: str, spec, fmt: str = "md") -> str:
     text = sweep_table(sweep, fmt)
     if fmt == "md" and (claims := claims_table(sweep)):
         text += f"\n\n{claims}"
-    print(f"\n{title(sweep)}\n{text}\n")
-    client.log_text(parent_id, text, f"tables/{spec.name}{FORMATS[fmt]}")
-    return text
+    return title(sweep), text
 
 
 def stored_runs(targets: list[str], tracking_uri: str | None) -> pd.DataFrame:
@@ -244,7 +240,7 @@ def runs_table(targets: list[str], fmt: str, metrics: list[str] | None, tracking
     return format_table(summarise(runs, with_references(wanted, runs)), fmt)
 
 
-def _is_sweep(target: str, tracking_uri: str | None) -> bool:
+def is_sweep(target: str, tracking_uri: str | None) -> bool:
     """A name, a file, or the id of a sweep's parent run (a run id of anything else is a run to compare)."""
     import mlflow
     from mlflow.exceptions import MlflowException
@@ -258,28 +254,3 @@ def _is_sweep(target: str, tracking_uri: str | None) -> bool:
     except MlflowException:
         return True  # open_sweep says it is not in the store
     return run.data.tags.get(Tag.ROLE) == Role.PARENT
-
-
-def main(target: str | list[str], fmt: str | None, metrics: list[str] | None, out: str | None,
-         tracking_uri: str | None) -> int:
-    import mlflow
-
-    fmt = fmt or next((f for f, ext in FORMATS.items() if out and out.endswith(ext)), "md")
-    targets = [target] if isinstance(target, str) else list(target)
-    if len(targets) > 1 or not _is_sweep(targets[0], tracking_uri):
-        text = runs_table(targets, fmt, metrics, tracking_uri)
-        print(text)
-        if out:
-            atomic_write(out, text + "\n")
-            print(f"written to {out}", file=sys.stderr)
-        return 0
-    sweep = open_sweep(targets[0], tracking_uri)
-    text = sweep_table(sweep, fmt, metrics)
-    if fmt == "md" and (claims := claims_table(sweep)):
-        text += f"\n\n{claims}"
-    print(text if fmt == "csv" else f"{title(sweep)}\n\n{text}")
-    mlflow.MlflowClient(sweep.uri).log_text(sweep.parent_id, text, f"tables/{sweep.name}{FORMATS[fmt]}")
-    if out:
-        atomic_write(out, text + "\n")
-        print(f"written to {out}", file=sys.stderr)
-    return 0

@@ -175,11 +175,13 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     finally:
         ray.shutdown()
     print(f"[sweep] {spec.name}: parent run {parent_id} in {uri}")
-    from zoo.render.table import print_table
+    from zoo.render.table import FORMATS, parent_table
     from zoo.ui import save_view
 
     try:
-        print_table(client, parent_id, spec)
+        heading, text = parent_table(client, parent_id, spec)
+        print(f"\n{heading}\n{text}\n")
+        client.log_text(parent_id, text, f"tables/{spec.name}{FORMATS['md']}")
         save_view(client, client.get_run(parent_id))
         print(f"[sweep] more: zoo table {spec.name} --format latex | zoo report {spec.name} | zoo ui")
     except Exception as err:  # noqa: BLE001 (the table is a convenience; the runs are what matters)

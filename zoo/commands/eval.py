@@ -1,0 +1,26 @@
+"""`zoo eval RUN_ID_OR_CHECKPOINT [--metrics ...]`: the paper's metrics on a trained model, logged to its run."""
+from __future__ import annotations
+
+import logging
+
+from zoo.data.feature_data import FeatureData
+from zoo.evaluate import final_metrics, load_trained
+from zoo.metrics import family_config
+from zoo.tracking import MlflowTracker
+
+
+def main(target: str, metrics: list[str] | None, tracking_uri: str | None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    for name in metrics or ():
+        family_config(name)  # an unknown family: did-you-mean, before the model loads
+    tracker = MlflowTracker(tracking_uri)
+    lam, cfg, _, path, run_id, device = load_trained(target, tracker, "eval")
+    if metrics:
+        cfg.eval.metrics = list(metrics)
+    values = final_metrics(lam, FeatureData(cfg.data, cfg.dims.frames, cfg.seed, lam.encoder), cfg, device, tracker)
+    if not run_id:
+        tracker.finish("FINISHED")
+    print(f"evaluated {path} -> run {tracker.run_id}")
+    for key in sorted(values):
+        print(f"  {key:<28} {values[key]:.5g}")
+    return 0

@@ -1,0 +1,23 @@
+"""`zoo plan RUN_ID_OR_CHECKPOINT`: the planning protocol (Tab. 5) on a trained model, logged to its run."""
+from __future__ import annotations
+
+import logging
+
+from zoo.evaluate import load_trained
+from zoo.planning.run import plan_config, planning_metrics
+from zoo.tracking import MlflowTracker
+
+
+def main(target: str, tasks: list[str] | None, episodes: int | None, tracking_uri: str | None) -> int:
+    """`zoo plan RUN_ID_OR_CHECKPOINT --task ... --episodes N`: plan with a trained run, log into that run."""
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    tracker = MlflowTracker(tracking_uri)
+    lam, cfg, state, path, run_id, device = load_trained(target, tracker, "plan")
+    values = planning_metrics(lam, cfg, device, plan_config(cfg, tasks=tasks, episodes=episodes))
+    tracker.metrics(values, int(state.get("step") or cfg.train.steps))
+    if not run_id:
+        tracker.finish("FINISHED")
+    print(f"planned with {path} -> run {tracker.run_id}")
+    for key in sorted(values):
+        print(f"  {key:<34} {values[key]:.5g}")
+    return 0
