@@ -33,7 +33,7 @@ def _step(name: str, scale: str, compile: bool = False, optimizer: dict | None =
     import torch
 
     from zoo.config import build_lam, load_config, loss_config
-    from zoo.metrics.efficiency import TrainStep
+    from zoo.metrics.efficiency import Clip, TrainStep
 
     loss, frozen, extra = STEPS[name]
     cfg = load_config(["preset=act_lam", f"scale={scale}", f"loss={loss}", *extra])
@@ -41,7 +41,7 @@ def _step(name: str, scale: str, compile: bool = False, optimizer: dict | None =
     lam = build_lam(cfg)
     lam.freeze(frozen)
     d = cfg.dims
-    step = TrainStep(lam, frames=(int(cfg.train.batch_size), d.frames, d.grid**2, d.feat), device="cpu",
+    step = TrainStep(lam, Clip(frames=(int(cfg.train.batch_size), d.frames, d.grid**2, d.feat)), device="cpu",
                      loss_cfg=loss_config(cfg), lr=float(cfg.train.lr), compile=compile)
     if optimizer is not None:
         step.opt = torch.optim.AdamW(step.params, lr=float(cfg.train.lr), **optimizer)

@@ -19,7 +19,7 @@ import torch
 from zoo.data.feature_data import FeatureData
 from zoo.evaluate import load_trained
 from zoo.metrics.family import infer_latents
-from zoo.metrics.probe import linear_probe
+from zoo.metrics.probe import Fit, linear_probe
 from zoo.store.uri import resolve_uri
 from zoo.tracking import MlflowTracker
 
@@ -49,7 +49,7 @@ def probe_dims(run_id: str, uri: str) -> dict[str, float]:
 
     out = {"all dims": r2(z, actions)}  # = the run's probe/r2
     out.update({f"dim {i}": r2(z, actions[:, [i]]) for i in range(actions.shape[1])})
-    out["quadratic"] = r2(np.concatenate([z, z ** 2], 1), actions, ridge=1e-3)
+    out["quadratic"] = r2(np.concatenate([z, z ** 2], 1), actions, fit=Fit(ridge=1e-3))
     if actions.shape[1] == 2:
         out["speed"] = r2(z, np.linalg.norm(actions, axis=1, keepdims=True))
         angle = np.arctan2(actions[:, 1], actions[:, 0])

@@ -181,3 +181,54 @@ def test_the_renderers_format_and_neither_print_nor_write_the_store():
                 called = node.func.attr if isinstance(node.func, ast.Attribute) else getattr(node.func, "id", "")
                 assert called not in STORE_WRITES | {"print"}, \
                     f"{path.relative_to(ROOT.parent)}:{node.lineno}: {called}(...) (the command does that)"
+
+
+ALLOWED_LONG = {("zoo.cli", "_parser")}  # argparse's declarations, one statement per option
+
+
+def test_no_function_over_60_lines_or_8_parameters():
+    """A longer function is several steps: name them; more parameters are a config: type it (a dataclass)."""
+    found = []
+    for name, path in sorted(_modules().items()):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) or (name, node.name) in ALLOWED_LONG:
+                continue
+            a = node.args
+            params = [*a.posonlyargs, *a.args, *a.kwonlyargs, *filter(None, (a.vararg, a.kwarg))]
+            params = [p for p in params if p.arg not in ("self", "cls")]
+            lines = node.end_lineno - node.lineno + 1
+            if lines > 60 or len(params) > 8:
+                found.append(f"{path.relative_to(ROOT.parent)}:{node.lineno} {node.name} ({lines} lines, "
+                             f"{len(params)} parameters)")
+    assert not found, "; ".join(found)
+
+
+LAYERS = [  # bottom to top: a module imports from its own layer or below, never above (function-local imports count)
+    ["zoo", "zoo.store", "zoo.atomic", "zoo.faults", "zoo.diskfull", "zoo.stopping", "zoo.cores", "zoo.system_metrics"],
+    ["zoo.analysis"],
+    ["zoo.plugins", "zoo.data", "zoo.checkpoint", "zoo.devices"],
+    ["zoo.metrics"],  # the families and their facts; the planning family is the protocol's, above the config
+    ["zoo.config"],
+    ["zoo.planning", "zoo.metrics.planning"],
+    ["zoo.tracking"],
+    ["zoo.evaluate", "zoo.train"],
+    ["zoo.sweep", "zoo.record", "zoo.render", "zoo.ui", "zoo.listing", "zoo.scaffold", "zoo.demo", "zoo.bench"],
+    ["zoo.commands"],
+    ["zoo.cli"],
+]
+
+
+def _layer(name: str) -> int | None:
+    """The layer of the longest prefix of `name` that LAYERS lists."""
+    found = [(len(p), i) for i, layer in enumerate(LAYERS) for p in layer
+             if name == p or p != "zoo" and name.startswith(p + ".")]  # the root package alone, not its modules
+    return max(found)[1] if found else None
+
+
+def test_every_module_has_a_layer_and_no_import_runs_up():
+    modules = _modules()
+    unplaced = [name for name in modules if _layer(name) is None]
+    assert not unplaced, f"modules in no layer of LAYERS (place them): {unplaced}"
+    upward = [f"{name} -> {m}" for name, path in sorted(modules.items()) for m in sorted(_imports(name, path, modules))
+              if m in modules and _layer(m) > _layer(name)]
+    assert not upward, "imports that run up the layers: " + ", ".join(upward)

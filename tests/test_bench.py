@@ -12,7 +12,7 @@ def test_tiny_efficiency_bench_has_every_row_and_column(tiny):
     from components.losses import LossConfig, lam_loss
     from zoo.config import build_lam
 
-    rows = efficiency.measure("tiny", rounds=2, warmup=0, log=lambda _: None)
+    rows = efficiency.measure("tiny", rounds=2, warmup=0)
     assert [r.preset for r in rows] == list(efficiency.ROWS)
     for r in rows:
         assert len(r.step_s) == 2 and r.frames == 16 and r.frames_per_s > 0 and r.peak_mb > 0 and r.gflops_lam > 0

@@ -10,10 +10,10 @@ import torch.nn.functional as F
 from torch import nn
 
 from registry import ConfigError
-from zoo.metrics import evaluate, load_families
+from zoo.metrics import EvalInputs, evaluate, load_families
 from zoo.metrics.attention import attention_heatmap
-from zoo.metrics.efficiency import efficiency, flop_counter
-from zoo.metrics.probe import linear_probe, scale_to_unit, split_by_group
+from zoo.metrics.efficiency import Clip, efficiency, flop_counter
+from zoo.metrics.probe import Fit, linear_probe, scale_to_unit, split_by_group
 from zoo.metrics.rollout import feature_errors, rollout_from_errors, rollout_mse
 from zoo.metrics.spectrum import normalised_log_spectrum, rankme, spectrum_figure
 from zoo.metrics.ssim import ssim, video_ssim
@@ -106,7 +106,7 @@ def test_linear_probe_recovers_a_linear_map():
     out = linear_probe(z, actions, groups=groups)
     assert set(out) == {"probe/mse", "probe/mse_std", "probe/r2", "probe/r2_std"}
     assert out["probe/mse"] < 1e-10 and out["probe/r2"] == pytest.approx(1.0)
-    sgd = linear_probe(z, actions, seeds=(0, 1), groups=groups, method="sgd", epochs=60)
+    sgd = linear_probe(z, actions, seeds=(0, 1), groups=groups, fit=Fit(method="sgd", epochs=60))
     assert sgd["probe/mse"] < 1e-3
 
 
@@ -159,7 +159,7 @@ def test_delta_f_inputs_hold_a_linear_motion_signal():
     feats[:, 1:] += torch.cumsum(velocity[..., None] * direction, dim=1)  # Δf_t = v_t * direction
     x = delta_f_inputs(feats, per_patch=3)
     assert x.shape == (n * (T - 1), P * 3)
-    out = linear_probe(x, velocity.reshape(-1, 1).numpy(), groups=np.repeat(np.arange(n), T - 1), ridge="cv")
+    out = linear_probe(x, velocity.reshape(-1, 1).numpy(), groups=np.repeat(np.arange(n), T - 1), fit=Fit(ridge="cv"))
     assert out["probe/r2"] > 0.99
 
 
@@ -276,7 +276,7 @@ def test_efficiency_on_a_tiny_lam(tiny):
                                                                   *lam.bottleneck.parameters()])
     assert frozen["eff/gflops_per_frame_lam"] < out["eff/gflops_per_frame_lam"]  # no weight grads for frozen parts
     d = lam.dims
-    features = efficiency(lam, frames=(1, d.frames, d.patches, d.feat), warmup=1, steps=1)  # encoder skipped
+    features = efficiency(lam, Clip(frames=(1, d.frames, d.patches, d.feat)), warmup=1, steps=1)  # encoder skipped
     assert features["eff/gflops_per_frame_encoder"] == 0
     assert features["eff/gflops_per_frame_lam"] == pytest.approx(frozen["eff/gflops_per_frame_lam"])
 
@@ -346,8 +346,9 @@ def test_evaluate_reports_every_key_and_figure(tiny):
     steps = lam.dims.frames - 1
     horizons = {"horizons": [1, steps, 15]}
     families = [f for f in load_families() if f != "planning"]  # planning needs a run config and environments
-    values, figures, notes = evaluate(lam, feats_train, feats, actions, labels, families, "cpu", chunk=5,
-                                      configs={"util": horizons, "rollout": horizons, "eff": {"warmup": 1, "steps": 1}})
+    inputs = EvalInputs(lam, feats, feats_train, actions, labels, chunk=5, device="cpu")
+    values, figures, notes = evaluate(inputs, families,
+                                      {"util": horizons, "rollout": horizons, "eff": {"warmup": 1, "steps": 1}})
     expected = {"probe/mse", "probe/mse_std", "probe/r2", "probe/r2_std", "probe/r2_random_idm", "probe/r2_delta_f",
                 "tf/mse", "tf/mse_std", "spectrum/rankme", "spectrum/rankme_random_idm",
                 "eff/params_trainable", "eff/params_frozen", "eff/gflops_per_frame", "eff/gflops_per_frame_encoder",
@@ -383,14 +384,14 @@ def test_evaluate_notes_what_it_cannot_report(tiny):
     torch.manual_seed(0)
     lam = build_lam(tiny("idm=deepconv", "fdm=add"))
     feats, _, _ = _data(lam, 6)
-    values, figures, notes = evaluate(lam, None, feats, None, None, ["probe", "util", "attention", "umap", "ssim"])
+    values, figures, notes = evaluate(EvalInputs(lam, feats), ["probe", "util", "attention", "umap", "ssim"])
     assert values == {} and figures == {}
     text = "\n".join(notes)
     for expected in ("probe/mse: not reported", "util/*: not reported", "attention.png: not drawn",
                      "umap.png: not drawn", "video/ssim: not reported"):
         assert expected in text
     with pytest.raises(ValueError, match="did you mean 'probe'"):
-        evaluate(lam, None, feats, None, None, ["prob"])
+        evaluate(EvalInputs(lam, feats), ["prob"])
 
 
 @pytest.mark.parametrize("family", load_families())
@@ -406,8 +407,8 @@ def test_each_family_runs_and_logs_only_the_keys_it_declares(family, tiny):
     lam = build_lam(cfg)
     feats_train, _, _ = _data(lam, 8, seed=1)
     feats, actions, labels = _data(lam)
-    values, figures, notes = evaluate(lam, feats_train, feats, actions, labels, [family], "cpu", chunk=5,
-                                      configs={family: cfg.eval.get(family)}, run_config=cfg)
+    inputs = EvalInputs(lam, feats, feats_train, actions, labels, chunk=5, run_config=cfg, device="cpu")
+    values, figures, notes = evaluate(inputs, [family], {family: cfg.eval.get(family)})
     entry = METRICS.get(family)
     assert entry.doc and (values or figures or notes)
     for key in values:
@@ -425,5 +426,6 @@ def test_families_run_without_autograd_graphs(tiny, monkeypatch):
     monkeypatch.setattr(lam, "rollout", lambda *a, **k: seen.append(torch.is_grad_enabled()) or rollout(*a, **k))
     feats_train, _, _ = _data(lam, 8, seed=1)
     feats, actions, labels = _data(lam)
-    evaluate(lam, feats_train, feats, actions, labels, ["util", "rollout", "probe", "spectrum"], "cpu", chunk=5)
+    evaluate(EvalInputs(lam, feats, feats_train, actions, labels, chunk=5, device="cpu"),
+             ["util", "rollout", "probe", "spectrum"])
     assert seen and not any(seen)

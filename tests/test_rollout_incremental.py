@@ -95,10 +95,10 @@ def test_families_report_what_they_did_before(tiny, fdm):
     lam = _model(tiny, f"fdm={fdm}").eval()
     feats_train, feats = _data(lam, 8, seed=1), _data(lam)
     horizons = list(range(1, lam.dims.frames))
-    before = families_before(EvalInputs(lam, torch.device("cpu"), feats, feats_train, chunk=5), horizons)
+    before = families_before(EvalInputs(lam, feats, feats_train, chunk=5, device="cpu"), horizons)
     for order in (["util", "rollout"], ["rollout", "util"]):
-        after, _, _ = evaluate(lam, feats_train, feats, metrics=order, chunk=5,
-                               configs={"util": {"horizons": horizons}, "rollout": {"horizons": horizons}})
+        after, _, _ = evaluate(EvalInputs(lam, feats, feats_train, chunk=5), order,
+                               {"util": {"horizons": horizons}, "rollout": {"horizons": horizons}})
         assert set(after) == set(before)
         for key, value in before.items():  # U is a percentage of a small difference: compared absolutely, / 100
             tol = {"abs": 1e-4} if key.startswith("util/U@") else {"rel": 1e-6, "abs": 1e-12}
@@ -112,13 +112,13 @@ def test_each_latent_is_rolled_out_once_per_window(tiny, monkeypatch):
     rows = []
     rollout = lam.rollout
     monkeypatch.setattr(lam, "rollout", lambda s0, z: rows.append(len(s0)) or rollout(s0, z))
-    evaluate(lam, feats_train, feats, metrics=["util", "rollout"], chunk=5)
+    evaluate(EvalInputs(lam, feats, feats_train, chunk=5), ["util", "rollout"])
     assert rows == [10, 10, 2]  # chunks of 5, 5 and 1 windows, inferred and mean latents in one batch each
     rows.clear()
-    evaluate(lam, feats_train, feats, metrics=["rollout", "util"], chunk=5)
+    evaluate(EvalInputs(lam, feats, feats_train, chunk=5), ["rollout", "util"])
     assert sum(rows) == 2 * len(feats)  # rollout first: the inferred z, then util adds only the mean z
     rows.clear()
-    evaluate(lam, feats_train, feats, metrics=["rollout"], chunk=5)
+    evaluate(EvalInputs(lam, feats, feats_train, chunk=5), ["rollout"])
     assert sum(rows) == len(feats)
 
 

@@ -6,7 +6,7 @@ import pytest
 
 from registry import ConfigError
 from zoo.cli import main as zoo
-from zoo.sweep.names import row_label
+from zoo.store.names import row_label
 from zoo.sweep.stored import open_sweep
 
 TRIALS = {

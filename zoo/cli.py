@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
 from registry import ConfigError
@@ -175,68 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
     hush_logs()  # a full disk's tracebacks go to the details log, not the terminal
     try:
-        if args.command == "list":
-            from zoo.commands.list import main as list_main
-
-            return list_main(args.slot, args.scale, args.json, args.pattern)
-        if args.command in ("train", "sweep"):
-            _no_repeated_keys(args.command, args.overrides)
-            sigterm_as_ctrl_c()
-        if args.command == "train":
-            from zoo.commands.train import main as train_main
-
-            if args.multirun:
-                raise ConfigError("zoo train -m: zoo runs many configs with `zoo sweep FILE`, where Ray Tune schedules "
-                                  "them and MLflow groups them; put the axes in the file's grid: (e.g. grid: {fdm: "
-                                  "[at, add], seed: [0, 1]})")
-
-            return train_main(args.overrides, resume=args.resume, tracking_uri=args.tracking_uri, print_cfg=args.cfg)
-        if args.command == "eval":
-            from zoo.commands.eval import main as eval_main
-
-            return eval_main(args.target, args.metrics, args.tracking_uri)
-        if args.command == "plan":
-            from zoo.commands.plan import main as plan_main
-
-            return plan_main(args.target, args.task, args.episodes, args.tracking_uri)
-        if args.command == "sweep":
-            from zoo.sweep.run import run
-
-            return run(args.file, args.overrides, resume=args.resume, address=args.address,
-                       tracking_uri=args.tracking_uri, max_concurrent=args.max_concurrent, is_dry_run=args.dry_run,
-                       storage_path=args.storage_path)
-        if args.command == "table":
-            from zoo.commands.table import main as table_main
-
-            return table_main(args.sweep, args.format, args.metrics, args.out, args.tracking_uri)
-        if args.command == "report":
-            from zoo.commands.report import main as report_main
-
-            return report_main(args.sweep, args.out, args.tracking_uri)
-        if args.command == "results":
-            from zoo.commands.results import main as results_main
-
-            return results_main(args.sweeps, args.out, args.tracking_uri, args.replace_finished)
-        if args.command == "export":
-            from zoo.commands.export import main as export_main
-
-            return export_main(args.sweep, args.out, args.checkpoints, args.tracking_uri)
-        if args.command == "import":
-            from zoo.commands.import_ import main as import_main
-
-            return import_main(args.folder, args.tracking_uri)
-        if args.command == "demo":
-            from zoo.commands.demo import main as demo_main
-
-            return demo_main(args.tracking_uri)
-        if args.command == "new":
-            from zoo.commands.new import main as new_main
-
-            return new_main(args.slot, args.name)
-        if args.command == "ui":
-            from zoo.commands.ui import main as ui_main
-
-            return ui_main(args.port, args.tracking_uri)
+        return _run(args)
     except (ConfigError, CheckpointError, DataError) as err:  # one of them may say a disk is full: so will the line
         print(f"zoo: error: {_disk_full_line(err, args) or err}", file=sys.stderr)
         return 2
@@ -250,7 +190,47 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"zoo: error: {line}", file=sys.stderr)
         return 2
-    return 0
+
+
+def _command(name: str):
+    """A subcommand's module, imported when it runs: each pulls in torch, MLflow or Ray."""
+    return importlib.import_module(f"zoo.commands.{name}")
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from zoo.sweep.run import run
+
+    return run(args.file, args.overrides, resume=args.resume, address=args.address, tracking_uri=args.tracking_uri,
+               max_concurrent=args.max_concurrent, is_dry_run=args.dry_run, storage_path=args.storage_path)
+
+
+COMMANDS = {  # subcommand -> what it runs, with the parsed arguments
+    "list": lambda a: _command("list").main(a.slot, a.scale, a.json, a.pattern),
+    "train": lambda a: _command("train").main(a.overrides, resume=a.resume, tracking_uri=a.tracking_uri,
+                                              print_cfg=a.cfg),
+    "eval": lambda a: _command("eval").main(a.target, a.metrics, a.tracking_uri),
+    "plan": lambda a: _command("plan").main(a.target, a.task, a.episodes, a.tracking_uri),
+    "sweep": _sweep,
+    "table": lambda a: _command("table").main(a.sweep, a.format, a.metrics, a.out, a.tracking_uri),
+    "report": lambda a: _command("report").main(a.sweep, a.out, a.tracking_uri),
+    "results": lambda a: _command("results").main(a.sweeps, a.out, a.tracking_uri, a.replace_finished),
+    "export": lambda a: _command("export").main(a.sweep, a.out, a.checkpoints, a.tracking_uri),
+    "import": lambda a: _command("import_").main(a.folder, a.tracking_uri),
+    "demo": lambda a: _command("demo").main(a.tracking_uri),
+    "new": lambda a: _command("new").main(a.slot, a.name),
+    "ui": lambda a: _command("ui").main(a.port, a.tracking_uri),
+}
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.command in ("train", "sweep"):
+        _no_repeated_keys(args.command, args.overrides)
+        sigterm_as_ctrl_c()
+    if args.command == "train" and args.multirun:
+        raise ConfigError("zoo train -m: zoo runs many configs with `zoo sweep FILE`, where Ray Tune schedules them "
+                          "and MLflow groups them; put the axes in the file's grid: (e.g. grid: {fdm: [at, add], "
+                          "seed: [0, 1]})")
+    return COMMANDS[args.command](args)
 
 
 def _tool(tool_main, argv: list[str]) -> int:

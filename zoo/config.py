@@ -15,6 +15,7 @@ from components.lam import LAM, PARTS
 from components.losses import LossConfig
 from registry import SLOTS, ConfigError, Dims, closest, typed_config
 from zoo import CONF_DIR
+from zoo.metrics import family_config  # the eval families are typed here, as the components are
 
 MODEL_SLOTS = ("encoder", "processor", "adapter", "idm", "bottleneck", "fdm", "decoder")
 
@@ -203,8 +204,6 @@ def validate(cfg: DictConfig) -> None:
     loss_config(cfg)
     for slot in MODEL_SLOTS:
         SLOTS[slot].config(component_node(cfg, slot), slot)
-    from zoo.metrics import family_config
-
     for name in cfg.eval.metrics:  # an unknown family gets did-you-mean; each family's config is typed
         family_config(str(name), cfg.eval.get(str(name)))
 

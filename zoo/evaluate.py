@@ -59,7 +59,7 @@ def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.de
     step as soon as it is done (planning takes minutes; what came before it is kept if it fails)."""
     if not cfg.eval.metrics:
         return {}
-    from zoo.metrics import evaluate
+    from zoo.metrics import EvalInputs, evaluate
 
     step = int(cfg.train.steps)
     test, n = data.splits.test, cfg.eval.windows
@@ -72,19 +72,17 @@ def final_metrics(lam: LAM, data: FeatureData, cfg: DictConfig, device: torch.de
         for fig, png in result.figures.items():
             tracker.figure(fig, png)
 
-    values, _, notes = evaluate(
+    inputs = EvalInputs(
         lam,
         feats_train=data.batch("train", train_idx),
         feats_test=data.batch("test", test_idx),
         actions_test=None if test.actions is None else torch.as_tensor(test.actions[test_idx]),
         labels_test=None if test.action_labels is None else torch.as_tensor(test.action_labels[test_idx]),
         episodes_test=test.episode[test_idx],
-        metrics=list(cfg.eval.metrics),
-        device=device,
-        configs=eval_configs(cfg),
         run_config=cfg,
-        on_family=log_family,
+        device=device,
     )
+    values, _, notes = evaluate(inputs, list(cfg.eval.metrics), eval_configs(cfg), on_family=log_family)
     if notes:
         tracker.text("eval_notes.txt", "\n".join(notes))
     if cfg.eval.get("probe_data") and "probe" in cfg.eval.metrics:
@@ -109,7 +107,7 @@ def probe_on_data(lam: LAM, cfg: DictConfig, name: str, device: torch.device,
                   data_overrides: Sequence[str] = ()) -> dict[str, float]:
     """The probe family's values (probe/r2, its random IDM's, raw Δf's) on dataset `name` at the run's scale;
     `data_overrides` e.g. ["data.action=delta"]."""
-    from zoo.metrics import evaluate
+    from zoo.metrics import EvalInputs, evaluate
 
     other = load_config([f"data={name}", f"scale={cfg.scale}", *data_overrides]).data
     other.image_size = cfg.data.image_size  # the frozen encoder fixes the resolution
@@ -118,8 +116,7 @@ def probe_on_data(lam: LAM, cfg: DictConfig, name: str, device: torch.device,
     if test.actions is None:
         raise ConfigError(f"eval.probe_data={name}: that dataset has no actions to probe")
     test_idx = data.spread("test", cfg.eval.windows)
-    values, _, _ = evaluate(lam, data.batch("train", data.spread("train", cfg.eval.windows)),
-                            data.batch("test", test_idx), torch.as_tensor(test.actions[test_idx]), None,
-                            metrics=["probe"], device=device, episodes_test=test.episode[test_idx],
-                            configs={"probe": cfg.eval.get("probe")})
+    inputs = EvalInputs(lam, data.batch("test", test_idx), data.batch("train", data.spread("train", cfg.eval.windows)),
+                        torch.as_tensor(test.actions[test_idx]), episodes_test=test.episode[test_idx], device=device)
+    values, _, _ = evaluate(inputs, ["probe"], {"probe": cfg.eval.get("probe")})
     return values

@@ -164,92 +164,111 @@ class _Session:
 
 
 def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
-    cfg, t, loss_cfg, tracker, device, run_dir = s.cfg, s.t, s.loss, s.tracker, s.device, s.run_dir
-    lam, opt, data, share = s.lam, s.opt, s.data, s.share
-    last = checkpoint.resolve(resume) if isinstance(resume, Path) else checkpoint.latest(run_dir) if resume else None
-    # The run these checkpoints belong to: the checkpoint's record, else the run dir's (killed before the first one).
-    previous = (last and checkpoint.read_state(last).get("run_id")) or (
-        checkpoint.owner(run_dir)["run_id"] if resume is True else None)
-    note = None
-    run_id = tracker.start(cfg, run_name(cfg), previous)
-    if resume is True and previous and run_id != previous:
-        # The store is the record and a run dir only its cache: this one caches a run the store does not hold
-        # (the store was deleted or is another one, or the run is another sweep's), so it is not resumed.
-        note = (f"{run_dir} caches run {previous} of {checkpoint.owner(run_dir)['store'] or 'another store'}, "
-                f"not this store's run {run_id}: training afresh")
-        log.warning(note)
-        last = None
-    if last is None:
-        checkpoint.clear(run_dir)  # a fresh run: older checkpoints here (newer by step) must not shadow its own
-    if run_id:
-        checkpoint.set_owner(run_dir, run_id, getattr(tracker, "uri", None))  # now, so a kill resumes this run
-    tracker.tag(Tag.RUN_DIR, str(run_dir))
-    tracker.tag(Tag.DEVICE, str(device))  # what it trained on (a sweep's params hold what was asked)
-    store = data.splits.store
-    tracker.dataset(store.name, store.content_hash, str(store.path))
+    run_id, last, note = _open_run(s, resume)
     step = 0
     if last is not None:
-        step = checkpoint.load(last, lam, opt)["step"]
-        log.info("resuming %s from step %d", run_dir, step)
-    if last is not None and step >= t.steps:
-        tracker.checkpointed(last, step)  # finished before it was logged: its artifact still goes to the run
+        step = checkpoint.load(last, s.lam, s.opt)["step"]
+        log.info("resuming %s from step %d", s.run_dir, step)
+    if last is not None and step >= s.t.steps:
+        s.tracker.checkpointed(last, step)  # finished before it was logged: its artifact still goes to the run
 
-    system = SystemSampler(cfg.tracking.get("system_metrics", 0))
-    autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(t.bf16) and device.type == "cuda")
-    if t.compile:  # compiled graphs in the project's cache, so the next trial and run load them (BENCHMARKS.md)
+    system = SystemSampler(s.cfg.tracking.get("system_metrics", 0))
+    autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(s.t.bf16) and s.device.type == "cuda")
+    if s.t.compile:  # compiled graphs in the project's cache, so the next trial and run load them (BENCHMARKS.md)
         os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(cache_dir("inductor")))
-    forward = torch.compile(lam) if t.compile else lam  # shares lam's weights; checkpoints still save lam
-    bar = tqdm(total=t.steps, initial=step, disable=not progress, dynamic_ncols=True, file=sys.stderr, desc="train",
+    forward = torch.compile(s.lam) if s.t.compile else s.lam  # shares lam's weights; checkpoints still save lam
+    bar = tqdm(total=s.t.steps, initial=step, disable=not progress, dynamic_ncols=True, file=sys.stderr, desc="train",
                mininterval=0.5 if _terminal(sys.stderr) else 30)  # a log file gets a line every 30 s
-    lam.train()
+    s.lam.train()
     try:
-        while step < t.steps:
-            # Batches and dropout are a function of (seed, step), so a resumed run repeats an uninterrupted one.
-            rng = np.random.default_rng([cfg.seed, step])
-            if share is not None and step % 25 == 0:
-                torch.set_num_threads(share.threads())  # trainers started or ended beside this one
-            torch.manual_seed(cfg.seed * 1_000_003 + step)
-            idx = np.sort(rng.choice(data.size("train"), size=min(t.batch_size, data.size("train")), replace=False))
-            with autocast:
-                out = forward(data.batch("train", idx).to(device), consistency=loss_cfg.lambda_a > 0,
-                              symmetry=loss_cfg.lambda_s > 0, reconstruct=loss_cfg.lambda_r > 0,
-                              rollout=loss_cfg.lambda_rollout > 0)
-                loss, terms = lam_loss(out, loss_cfg)
-            loss_value = float(loss.detach())
-            if not math.isfinite(loss_value):
-                kept = checkpoint.latest(run_dir)
-                raise TrainingDiverged(f"loss is {loss_value} at step {step}: lower train.lr or check the data; "
-                                       f"last good checkpoint: {kept or 'none yet'}")
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            grad_norm = torch.nn.utils.clip_grad_norm_(lam.parameters(), t.grad_clip)
-            for group in opt.param_groups:  # a function of the step, so a resumed run keeps the schedule
-                group["lr"] = learning_rate(t, step)
-            opt.step()
+        while step < s.t.steps:
+            loss_value, terms, grad_norm = _step(s, forward, autocast, step)
             step += 1
             bar.update(1)
             bar.set_postfix(loss=f"{loss_value:.4f}", rec=f"{float(terms['rec_loss'].detach()):.4f}", refresh=False)
-            if step % 10 == 0 or step == t.steps:
-                tracker.metrics({"train/loss": loss_value, "train/grad_norm": float(grad_norm),
-                                 "train/lr": opt.param_groups[0]["lr"],
-                                 **{f"train/{k}": float(v.detach()) for k, v in terms.items()},
-                                 **system.sample()}, step)
-            if step % t.val_every == 0 or step == t.steps:
-                tracker.metrics(validate(lam, data, t, loss_cfg, device), step)
-            if step % t.ckpt_every == 0 or step == t.steps:
-                saved = checkpoint.save(run_dir, lam, opt, step, {"run_id": run_id, "config": OmegaConf.to_container(cfg)})
-                tracker.checkpointed(saved, step)
+            _after_step(s, step, run_id, (loss_value, terms, grad_norm), system)
         bar.close()
-        metrics = final_metrics(lam, data, cfg, device, tracker)
+        metrics = final_metrics(s.lam, s.data, s.cfg, s.device, s.tracker)
     except TrainingDiverged as err:
         bar.close()
-        tracker.finish("FAILED", str(err))
+        s.tracker.finish("FAILED", str(err))
         raise
     except BaseException as err:
         bar.close()
         interrupted = isinstance(err, KeyboardInterrupt)  # the run is marked, the checkpoints stay for --resume
-        tracker.finish("KILLED" if interrupted else "FAILED",
-                       f"interrupted at step {step}" if interrupted else f"{type(err).__name__}: {err}")
+        s.tracker.finish("KILLED" if interrupted else "FAILED",
+                         f"interrupted at step {step}" if interrupted else f"{type(err).__name__}: {err}")
         raise
-    tracker.finish("FINISHED")
-    return RunResult(run_id, run_dir, step, metrics, note)
+    s.tracker.finish("FINISHED")
+    return RunResult(run_id, s.run_dir, step, metrics, note)
+
+
+def _open_run(s: _Session, resume: bool | Path) -> tuple[str | None, Path | None, str | None]:
+    """The run this training logs to, new or resumed, and the checkpoint it resumes from: -> (run id, checkpoint or
+    None, a note when the run dir's checkpoints belonged to another run and it trains afresh)."""
+    last = checkpoint.resolve(resume) if isinstance(resume, Path) else checkpoint.latest(s.run_dir) if resume else None
+    # The run these checkpoints belong to: the checkpoint's record, else the run dir's (killed before the first one).
+    previous = (last and checkpoint.read_state(last).get("run_id")) or (
+        checkpoint.owner(s.run_dir)["run_id"] if resume is True else None)
+    note = None
+    run_id = s.tracker.start(s.cfg, run_name(s.cfg), previous)
+    if resume is True and previous and run_id != previous:
+        # The store is the record and a run dir only its cache: this one caches a run the store does not hold
+        # (the store was deleted or is another one, or the run is another sweep's), so it is not resumed.
+        note = (f"{s.run_dir} caches run {previous} of {checkpoint.owner(s.run_dir)['store'] or 'another store'}, "
+                f"not this store's run {run_id}: training afresh")
+        log.warning(note)
+        last = None
+    if last is None:
+        checkpoint.clear(s.run_dir)  # a fresh run: older checkpoints here (newer by step) must not shadow its own
+    if run_id:
+        checkpoint.set_owner(s.run_dir, run_id, getattr(s.tracker, "uri", None))  # now, so a kill resumes this run
+    s.tracker.tag(Tag.RUN_DIR, str(s.run_dir))
+    s.tracker.tag(Tag.DEVICE, str(s.device))  # what it trained on (a sweep's params hold what was asked)
+    store = s.data.splits.store
+    s.tracker.dataset(store.name, store.content_hash, str(store.path))
+    return run_id, last, note
+
+
+def _step(s: _Session, forward, autocast, step: int) -> tuple[float, dict, torch.Tensor]:
+    """One optimizer step at `step`: -> (the loss, its terms, the gradient norm before clipping)."""
+    # Batches and dropout are a function of (seed, step), so a resumed run repeats an uninterrupted one.
+    rng = np.random.default_rng([s.cfg.seed, step])
+    if s.share is not None and step % 25 == 0:
+        torch.set_num_threads(s.share.threads())  # trainers started or ended beside this one
+    torch.manual_seed(s.cfg.seed * 1_000_003 + step)
+    size = s.data.size("train")
+    idx = np.sort(rng.choice(size, size=min(s.t.batch_size, size), replace=False))
+    with autocast:
+        out = forward(s.data.batch("train", idx).to(s.device), consistency=s.loss.lambda_a > 0,
+                      symmetry=s.loss.lambda_s > 0, reconstruct=s.loss.lambda_r > 0,
+                      rollout=s.loss.lambda_rollout > 0)
+        loss, terms = lam_loss(out, s.loss)
+    loss_value = float(loss.detach())
+    if not math.isfinite(loss_value):
+        kept = checkpoint.latest(s.run_dir)
+        raise TrainingDiverged(f"loss is {loss_value} at step {step}: lower train.lr or check the data; "
+                               f"last good checkpoint: {kept or 'none yet'}")
+    s.opt.zero_grad(set_to_none=True)
+    loss.backward()
+    grad_norm = torch.nn.utils.clip_grad_norm_(s.lam.parameters(), s.t.grad_clip)
+    for group in s.opt.param_groups:  # a function of the step, so a resumed run keeps the schedule
+        group["lr"] = learning_rate(s.t, step)
+    s.opt.step()
+    return loss_value, terms, grad_norm
+
+
+def _after_step(s: _Session, step: int, run_id: str | None, stepped: tuple, system: SystemSampler) -> None:
+    """What comes after `step` steps (`stepped`: what `_step` returned): the training metrics every 10th,
+    validation and a checkpoint at theirs."""
+    last = step == s.t.steps
+    if step % 10 == 0 or last:
+        loss_value, terms, grad_norm = stepped
+        s.tracker.metrics({"train/loss": loss_value, "train/grad_norm": float(grad_norm),
+                           "train/lr": s.opt.param_groups[0]["lr"],
+                           **{f"train/{k}": float(v.detach()) for k, v in terms.items()}, **system.sample()}, step)
+    if step % s.t.val_every == 0 or last:
+        s.tracker.metrics(validate(s.lam, s.data, s.t, s.loss, s.device), step)
+    if step % s.t.ckpt_every == 0 or last:
+        saved = checkpoint.save(s.run_dir, s.lam, s.opt, step, {"run_id": run_id, "config": OmegaConf.to_container(s.cfg)})
+        s.tracker.checkpointed(saved, step)

@@ -12,8 +12,8 @@ import urllib.parse
 import urllib.request
 
 from zoo.store.keys import metric_key
+from zoo.store.names import trial_params
 from zoo.store.tags import Role, Tag, tag_filter
-from zoo.sweep.names import trial_params
 from zoo.sweep.stored import child_runs, logged_spec, sweep_parents
 
 VIEW_TAG = "mlflow.sharedViewState."

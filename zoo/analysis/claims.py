@@ -36,7 +36,7 @@ from zoo.analysis.power import (
     seeds_needed,
 )
 from zoo.store.keys import metric_key, metric_name
-from zoo.sweep.names import trial_params
+from zoo.store.names import trial_params
 
 ALPHA, MIN_SEEDS = 0.05, 3
 HOLDS, FAILS, INCONCLUSIVE, NOT_TESTED = "holds", "does not hold", "inconclusive", "not tested"

@@ -17,7 +17,7 @@ import torch
 
 from registry import ConfigError, require
 from zoo.bench.report import commit, machine, markdown_table
-from zoo.metrics.efficiency import TrainStep, flop_counter
+from zoo.metrics.efficiency import Clip, TrainStep, flop_counter
 
 # Paper Tab. 15 (RTX A6000, FP32, batch 1, 16 frames at 256x256): params (M), GFLOPs per frame, peak memory (GiB),
 # frames/s. DiLA (123.0M, 169.4, 13.0, 28.6) has a content pathway this project does not build.
@@ -67,7 +67,7 @@ def dinov2_base_gflops(image_size: int = 224) -> float:
 
 
 def measure(scale: str = "paper", device: str = "cpu", presets=ROWS, rounds: int = 3, warmup: int = 1,
-            frames: int = 16, bf16: bool = False, compile: bool = False, log=print) -> list[Row]:
+            frames: int = 16, bf16: bool = False, compile: bool = False) -> list[Row]:
     from zoo.config import build_lam, load_config
 
     if device == "cuda" and not torch.cuda.is_available():
@@ -90,8 +90,8 @@ def measure(scale: str = "paper", device: str = "cpu", presets=ROWS, rounds: int
         n = step.n_frames
         rows.append(Row(preset, step.trainable, lam / n / 1e9, enc / n / 1e9, peak / 2**20, frames=n))
         steps.append(step)
-        log(f"[bench] {preset}: {step.trainable / 1e6:.2f}M params, {lam / n / 1e9:.1f} GFLOPs/frame, "
-            f"{peak / 2**20:.0f} MiB peak ({time.perf_counter() - t0:.0f}s)")
+        print(f"[bench] {preset}: {step.trainable / 1e6:.2f}M params, {lam / n / 1e9:.1f} GFLOPs/frame, "
+              f"{peak / 2**20:.0f} MiB peak ({time.perf_counter() - t0:.0f}s)")
     for r in range(warmup + rounds):
         # rotate the order each round so no model always runs right after the same neighbour
         for i in range(len(steps)):
@@ -100,7 +100,7 @@ def measure(scale: str = "paper", device: str = "cpu", presets=ROWS, rounds: int
             if r >= warmup:
                 rows[k].step_s.append(seconds)
         if r >= warmup:
-            log(f"[bench] round {r - warmup + 1}/{rounds}: " + ", ".join(
+            print(f"[bench] round {r - warmup + 1}/{rounds}: " + ", ".join(
                 f"{row.preset} {row.step_s[-1]:.2f}s" for row in rows))
     return rows
 
@@ -173,7 +173,7 @@ def training_profile(scale: str = "cpu", preset: str = "act_lam", steps: int = 5
     cfg = load_config([f"preset={preset}", f"scale={scale}"])
     d = cfg.dims
     torch.manual_seed(0)
-    step = TrainStep(build_lam(cfg), frames=(int(cfg.train.batch_size), d.frames, d.grid**2, d.feat), device="cpu")
+    step = TrainStep(build_lam(cfg), Clip(frames=(int(cfg.train.batch_size), d.frames, d.grid**2, d.feat)), device="cpu")
     step()  # AdamW's state
     seconds = statistics.median(step.timed() for _ in range(steps))
     with profile(activities=[ProfilerActivity.CPU]) as prof:

@@ -158,7 +158,7 @@ def measure(scale: str = "cpu", fdms=None, windows: int = 200, rounds: int = 3, 
     def run(k: int, path: str, n: int | None = None) -> tuple[float, float, dict[str, float]]:
         """(seconds, of which in rollouts, values) of one path on model k's first n windows (all: None)."""
         lam, test, train = models[k]
-        inputs = EvalInputs(lam, torch.device("cpu"), test[:n], train[:n], chunk=chunk)  # fresh: nothing cached
+        inputs = EvalInputs(lam, test[:n], train[:n], chunk=chunk, device="cpu")  # fresh: nothing cached
         rollout = _Timed(reference_rollout if path == "before" else lam.rollout)
         if path == "after":
             lam.rollout = rollout  # an instance attribute over the method, removed below

@@ -15,7 +15,7 @@ import time
 import torch
 
 from zoo.bench.report import commit, machine, markdown_table
-from zoo.metrics.efficiency import TrainStep, flop_counter
+from zoo.metrics.efficiency import Clip, TrainStep, flop_counter
 
 STEPS = {"pretrain": ("act_lam", "paper", []), "fdm trial": ("act_lam", "state", ["adapter", "idm", "decoder"])}
 
@@ -41,7 +41,7 @@ def train_step(name: str, scale: str) -> TrainStep:
     lam = build_lam(cfg)
     lam.freeze(frozen)
     d = cfg.dims
-    return TrainStep(lam, frames=(int(cfg.train.batch_size), d.frames, d.grid**2, d.feat), device="cpu",
+    return TrainStep(lam, Clip(frames=(int(cfg.train.batch_size), d.frames, d.grid**2, d.feat)), device="cpu",
                      loss_cfg=loss_config(cfg), lr=float(cfg.train.lr))
 
 

@@ -172,17 +172,38 @@ def render(cfg: WorldConfig, agent: np.ndarray, block: np.ndarray, t: np.ndarray
     `nuisance` is one episode's params, or a list of them with `episode_of` (F,) picking each frame's episode.
     Vectorised over frames and pixels; objects have a one-pixel soft edge so sub-pixel motion shows.
     """
-    F, S = len(agent), cfg.image_size
+    F = len(agent)
     t = np.asarray(t)
     if isinstance(nuisance, dict):
         nuisance, episode_of = [nuisance], np.zeros(F, np.int64)
     gather = lambda key: np.stack([n[key] for n in nuisance])[episode_of]
-    px = np.float32(1.0 / S)
     shift = np.zeros((F, 2), np.float32)  # camera offset in arena units
     if cfg.jitter:
         table = np.stack([n["jitter"] for n in nuisance])  # (E,_TABLE,2)
         shift = (table[episode_of, t % _TABLE] * cfg.jitter).astype(np.float32)
+    img = _background(cfg, t, shift, gather)
+    if cfg.distractors:
+        pos, vel, size = gather("d_pos"), gather("d_vel"), gather("d_size")
+        color, is_sq = gather("d_color"), gather("d_square")
+        for k in range(cfg.distractors):
+            c = _bounce(pos[:, k], vel[:, k], t[:, None], size[:, k, None]).astype(np.float32)
+            _sprite(img, shift, c, size[:, k].astype(np.float32), 0.07, is_sq[:, k], color[:, k])
+    ones = np.ones(F, np.float32)
+    _sprite(img, shift, block.astype(np.float32), ones * cfg.block_half, cfg.block_half, True, BLOCK)
+    _sprite(img, shift, agent.astype(np.float32), ones * cfg.agent_radius, cfg.agent_radius, False, AGENT)
+    if cfg.flicker:
+        gain = 1.0 + cfg.flicker * np.stack([n["flicker"] for n in nuisance])[episode_of, t % _TABLE]
+        img *= gain[:, None, None, None]
+    img *= 255.0  # in place: at 64x64 these full-frame passes are most of the rendering time
+    img += 0.5
+    np.clip(img, 0, 255, out=img)
+    return np.ascontiguousarray(img.astype(np.uint8).transpose(0, 3, 1, 2))
 
+
+def _background(cfg: WorldConfig, t: np.ndarray, shift: np.ndarray, gather) -> np.ndarray:
+    """(F,S,S,3) float frames of the arena before any sprite: its colour (drifting) and texture (moving with the
+    camera)."""
+    F, S = len(shift), cfg.image_size
     img = np.empty((F, S, S, 3), np.float32)
     base = np.broadcast_to(BACKGROUND, (F, 3)).copy()
     if cfg.color_drift:
@@ -200,47 +221,35 @@ def render(cfg: WorldConfig, agent: np.ndarray, block: np.ndarray, t: np.ndarray
             fy = freq[:, k].imag.astype(np.float32)[:, None, None]
             tex += np.cos(2 * np.pi * (fx * X + fy * Y) + phase[:, k, None, None].astype(np.float32))
         img += (0.3 * cfg.texture / 3.0) * tex[..., None] * (1.0 + color[:, None, None, :])
+    return img
 
+
+def _sprite(img: np.ndarray, shift: np.ndarray, c: np.ndarray, size: np.ndarray, extent: float, is_square,
+            color) -> None:
+    """Composite one sprite per frame into `img` (F,S,S,3) (centres c (F,2), sizes (F,)) inside a small window
+    around it; `is_square` True, False, or per frame (F,)."""
+    F, S = img.shape[:2]
+    px = np.float32(1.0 / S)
+    w = min(S, int(np.ceil(2 * extent * S)) + 3)
+    corner = np.floor((c + shift) * S - 0.5 - (w - 1) / 2 + 0.5).astype(np.int64)
+    corner = np.clip(corner, 0, S - w)
+    cols = corner[:, 0, None] + np.arange(w)  # (F,w)
+    rows = corner[:, 1, None] + np.arange(w)
+    dx = (cols + 0.5) * px - shift[:, 0, None] - c[:, 0, None]  # arena offsets from the centre
+    dy = (rows + 0.5) * px - shift[:, 1, None] - c[:, 1, None]
+    dx, dy, size = dx[:, None, :].astype(np.float32), dy[:, :, None].astype(np.float32), size[:, None, None]
+    alpha_sq = None
+    if is_square is not False:
+        alpha_sq = (np.clip((size - np.abs(dx)) / px + 0.5, 0, 1) * np.clip((size - np.abs(dy)) / px + 0.5, 0, 1))
+    alpha = alpha_sq
+    if is_square is not True:
+        alpha_disc = np.clip((size - np.sqrt(dx * dx + dy * dy)) / px + 0.5, 0, 1)
+        alpha = alpha_disc if alpha_sq is None else np.where(is_square[:, None, None], alpha_sq, alpha_disc)
     frame_i = np.arange(F)[:, None, None]
-
-    def sprite(c: np.ndarray, size: np.ndarray, extent: float, is_square, color) -> None:
-        """Composite one sprite per frame (centres c (F,2), sizes (F,)) inside a small window around it."""
-        w = min(S, int(np.ceil(2 * extent * S)) + 3)
-        corner = np.floor((c + shift) * S - 0.5 - (w - 1) / 2 + 0.5).astype(np.int64)
-        corner = np.clip(corner, 0, S - w)
-        cols = corner[:, 0, None] + np.arange(w)  # (F,w)
-        rows = corner[:, 1, None] + np.arange(w)
-        dx = (cols + 0.5) * px - shift[:, 0, None] - c[:, 0, None]  # arena offsets from the centre
-        dy = (rows + 0.5) * px - shift[:, 1, None] - c[:, 1, None]
-        dx, dy, size = dx[:, None, :].astype(np.float32), dy[:, :, None].astype(np.float32), size[:, None, None]
-        alpha_sq = None
-        if is_square is not False:
-            alpha_sq = (np.clip((size - np.abs(dx)) / px + 0.5, 0, 1) * np.clip((size - np.abs(dy)) / px + 0.5, 0, 1))
-        alpha = alpha_sq
-        if is_square is not True:
-            alpha_disc = np.clip((size - np.sqrt(dx * dx + dy * dy)) / px + 0.5, 0, 1)
-            alpha = alpha_disc if alpha_sq is None else np.where(is_square[:, None, None], alpha_sq, alpha_disc)
-        ri, ci = rows[:, :, None], cols[:, None, :]
-        patch = img[frame_i, ri, ci]  # (F,w,w,3)
-        patch += alpha[..., None] * (np.broadcast_to(color, (F, 3))[:, None, None, :] - patch)
-        img[frame_i, ri, ci] = patch
-
-    if cfg.distractors:
-        pos, vel, size = gather("d_pos"), gather("d_vel"), gather("d_size")
-        color, is_sq = gather("d_color"), gather("d_square")
-        for k in range(cfg.distractors):
-            c = _bounce(pos[:, k], vel[:, k], t[:, None], size[:, k, None]).astype(np.float32)
-            sprite(c, size[:, k].astype(np.float32), 0.07, is_sq[:, k], color[:, k])
-    ones = np.ones(F, np.float32)
-    sprite(block.astype(np.float32), ones * cfg.block_half, cfg.block_half, True, BLOCK)
-    sprite(agent.astype(np.float32), ones * cfg.agent_radius, cfg.agent_radius, False, AGENT)
-    if cfg.flicker:
-        gain = 1.0 + cfg.flicker * np.stack([n["flicker"] for n in nuisance])[episode_of, t % _TABLE]
-        img *= gain[:, None, None, None]
-    img *= 255.0  # in place: at 64x64 these full-frame passes are most of the rendering time
-    img += 0.5
-    np.clip(img, 0, 255, out=img)
-    return np.ascontiguousarray(img.astype(np.uint8).transpose(0, 3, 1, 2))
+    ri, ci = rows[:, :, None], cols[:, None, :]
+    patch = img[frame_i, ri, ci]  # (F,w,w,3)
+    patch += alpha[..., None] * (np.broadcast_to(color, (F, 3))[:, None, None, :] - patch)
+    img[frame_i, ri, ci] = patch
 
 
 # ------------------------------------------------------------------------------------------------ exploratory policy

@@ -29,7 +29,6 @@ import torch
 
 from registry import METRICS, ConfigError, typed_config
 from zoo.analysis.facts import MetricFacts
-from zoo.metrics.common import model_device
 from zoo.metrics.family import EvalInputs, FamilyResult, infer_latents
 from zoo.store.keys import metric_key
 
@@ -108,41 +107,41 @@ def is_deterministic(key: str) -> bool:
     return any(fnmatch.fnmatch(key, pattern) for name in METRICS.names() for pattern in METRICS.get(name).deterministic)
 
 
-def evaluate(lam, feats_train, feats_test, actions_test=None, labels_test=None,
-             metrics: Sequence[str] = ("probe", "util", "rollout", "spectrum", "eff", "attention", "umap", "ssim"),
-             device=None, *, configs: Mapping[str, Any] | None = None, episodes_test=None, frames_test=None,
-             label_names=None, chunk: int = 32, name: str = "lam", run_config=None,
+ALL_FAMILIES = ("probe", "util", "rollout", "spectrum", "eff", "attention", "umap", "ssim")
+
+
+def evaluate(inputs: EvalInputs, metrics: Sequence[str] = ALL_FAMILIES, configs: Mapping[str, Any] | None = None,
              on_family: Callable[[str, FamilyResult], None] | None = None,
              ) -> tuple[dict[str, float], dict[str, bytes], list[str]]:
-    """Run the chosen metric families on held-out windows: (metrics, figures, notes).
+    """Run the chosen metric families on a model's held-out windows: (metrics, figures, notes).
 
-    lam            a components.lam.LAM (or anything with its API); moved to `device` (default: where it already
-                   is), evaluated in eval mode under no_grad, its train/eval mode restored afterwards.
+    inputs     the model and its windows (EvalInputs; each field's meaning below). The model is moved to
+               `inputs.device`, evaluated in eval mode under no_grad, its train/eval mode restored afterwards.
+    metrics    registered family names (`zoo list metrics`), run in this order.
+    configs    {family: its config node} (default: each family's defaults), e.g. {"util": {"horizons": [1, 4]}}.
+    on_family  called with (name, result) after each family, e.g. to log what is done before the next starts.
+
+    EvalInputs' fields:
     feats_train    (N,T,P,D) float features of training windows: their mean latent is the constant action c of
                    the utilization baseline (only needed for "util").
     feats_test     (N,T,P,D) float features of held-out windows; keep N moderate (the paper uses 1000); they are
-                   processed in chunks of `chunk` windows on `device`.
+                   processed in chunks of `chunk` windows on the device.
     actions_test   (N,T-1,A) true actions scaled to [-1, 1], or None (then no probe, with a note).
     labels_test    (N,T-1) int true discrete actions for the UMAP colours, or None (then no UMAP, with a note).
     episodes_test  (N,) the episode of each test window: the probe's 80/20 split keeps episodes whole (default:
                    each window its own episode, right only for windows that share no frames).
-    metrics        registered family names (`zoo list metrics`), run in this order.
-    configs        {family: its config node} (default: each family's defaults), e.g. {"util": {"horizons": [1, 4]}}.
     frames_test    optional (N,T,3,H,W) uint8 frames of the test windows: the SSIM targets for a pixel decoder,
                    the background of the attention figure, and the clip size for "eff".
     run_config     the run's whole config, for families that need its data (planning).
-    on_family      called with (name, result) after each family, e.g. to log what is done before the next starts.
 
     Notes: one line per metric not reported, saying why (no true actions, horizons longer than the windows, no
     attention maps in this IDM, umap-learn missing, no pixel decoder), plus how the CPU peak memory was measured.
     """
     families = [family_config(m, (configs or {}).get(m)) for m in dict.fromkeys(metrics)]  # all checked up front
-    device = torch.device(device) if device is not None else model_device(lam)
-    lam.to(device)
+    lam = inputs.lam
+    lam.to(inputs.device)
     was_training = lam.training
     lam.eval()
-    inputs = EvalInputs(lam, device, feats_test, feats_train, actions_test, labels_test, episodes_test, frames_test,
-                        label_names, chunk, name, run_config)
     values: dict[str, float] = {}
     figures: dict[str, bytes] = {}
     notes: list[str] = []

@@ -32,6 +32,7 @@ import copy
 import dataclasses
 import math
 import time
+from typing import Any
 
 import torch
 from torch.utils.flop_counter import FlopCounterMode
@@ -61,13 +62,15 @@ def _sdpa_backward_flop(grad_out_shape, query_shape, key_shape, value_shape, *ar
     return 2 * b * sq * sk * (3 * dq + 2 * dv)
 
 
-def _conv_backward_flop(grad_out_shape, x_shape, w_shape, _bias, _stride, _padding, _dilation, transposed,
-                        _output_padding, _groups, output_mask, out_shape=None, **kwargs) -> int:
-    """Each requested gradient (input, weight) costs exactly one forward convolution's multiply-adds.
+def _conv_backward_flop(grad_out_shape, x_shape, w_shape, *args, out_shape=None, **kwargs) -> int:
+    """Each requested gradient (input, weight) costs exactly one forward convolution's multiply-adds. `args`:
+    aten.convolution_backward's bias sizes, stride, padding, dilation, transposed, output padding, groups and
+    output mask, in its order.
 
     Forward: 2 * (output elements) * (C_in/groups * kernel) for a conv; for a transposed conv the roles of input
     and output swap, 2 * (input elements) * (C_out/groups * kernel). Both are 2 * numel * prod(w_shape[1:]).
     """
+    transposed, output_mask = args[4], args[7]
     forward = 2 * math.prod(x_shape if transposed else grad_out_shape) * math.prod(w_shape[1:])
     return forward * (int(bool(output_mask[0])) + int(bool(output_mask[1])))
 
@@ -117,8 +120,21 @@ def _cpu_step_peak_bytes(fn) -> float:
         return float("nan")
 
 
-def _clip_inputs(lam, frames, device, clip_len, image_size, batch_size):
+@dataclasses.dataclass(frozen=True)
+class Clip:
+    """What a measured step trains on. frames: None (random uint8 clips of `batch_size` x `clip_len` (default the
+    model's dims.frames) frames at the encoder's `image_size`), a uint8 tensor (B,T,3,H,W), a frames shape
+    (B,T,3,H,W), or a feature shape (B,T,P,D) to skip the encoder."""
+
+    frames: Any = None
+    clip_len: int | None = None
+    image_size: int | None = None
+    batch_size: int = 1
+
+
+def _clip_inputs(lam, clip: Clip, device):
     """uint8 frames (B,T,3,H,W) to encode, or float features (B,T,P,D) when a 4-dim feature shape is given."""
+    frames, clip_len, image_size, batch_size = clip.frames, clip.clip_len, clip.image_size, clip.batch_size
     gen = torch.Generator().manual_seed(0)
     if torch.is_tensor(frames):
         if frames.dim() != 5:
@@ -145,8 +161,8 @@ class TrainStep:
     autocast: bf16 autocast on CUDA (paper numbers are FP32; off by default). compile: torch.compile the LAM copy.
     """
 
-    def __init__(self, lam, frames=None, device=None, *, clip_len: int | None = None, image_size: int | None = None,
-                 batch_size: int = 1, loss_cfg=None, lr: float = 1e-4, autocast: bool = False, compile: bool = False):
+    def __init__(self, lam, clip: Clip = Clip(), device=None, *, loss_cfg=None, lr: float = 1e-4, autocast: bool = False,
+                 compile: bool = False):
         from components.losses import LossConfig
 
         self.device = torch.device(device) if device is not None else model_device(lam)
@@ -160,7 +176,7 @@ class TrainStep:
         self.model.encoder.eval()  # frozen: the training loop keeps it in eval mode
         self.forward = torch.compile(self.model) if compile else self.model
         self.autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=autocast and self.cuda)
-        self.x, self.is_frames = _clip_inputs(self.model, frames, self.device, clip_len, image_size, batch_size)
+        self.x, self.is_frames = _clip_inputs(self.model, clip, self.device)
         self.n_frames = self.x.shape[0] * self.x.shape[1]
         self.params = [p for p in self.model.parameters() if p.requires_grad]
         for p in self.params:
@@ -224,17 +240,12 @@ class TrainStep:
         return static + _cpu_step_peak_bytes(self)
 
 
-def efficiency(lam, frames=None, device=None, *, clip_len: int | None = None, image_size: int | None = None,
-               batch_size: int = 1, warmup: int = 2, steps: int = 5, loss_cfg=None, lr: float = 1e-4,
-               corrected_flops: bool = True) -> dict[str, float]:
-    """The `eff/*` keys (see the module docstring for exactly what each counts).
-
-    frames: None (random uint8 clips of `batch_size` x `clip_len` (default lam.dims.frames) frames at the encoder's
-    `image_size`), a uint8 tensor (B,T,3,H,W), a frames shape (B,T,3,H,W), or a feature shape (B,T,P,D) to skip the
-    encoder (then `eff/gflops_per_frame_encoder` is 0 and frames count as T per clip). device: default the LAM's.
+def efficiency(lam, clip: Clip = Clip(), device=None, *, warmup: int = 2, steps: int = 5, loss_cfg=None,
+               lr: float = 1e-4, corrected_flops: bool = True) -> dict[str, float]:
+    """The `eff/*` keys (see the module docstring for exactly what each counts) of a training step on `clip` (with a
+    feature shape, `eff/gflops_per_frame_encoder` is 0 and frames count as T per clip). device: default the LAM's.
     """
-    step = TrainStep(lam, frames, device, clip_len=clip_len, image_size=image_size, batch_size=batch_size,
-                     loss_cfg=loss_cfg, lr=lr)
+    step = TrainStep(lam, clip, device, loss_cfg=loss_cfg, lr=lr)
     enc_flops, lam_flops = step.flops(corrected_flops)
     if step.cuda:
         step.sync()
@@ -277,7 +288,8 @@ def efficiency_family(inputs: EvalInputs, cfg: EffConfig) -> FamilyResult:
     if inputs.frames_test is not None:  # the clip size of the test frames
         frames = (cfg.batch_size, lam.dims.frames, *inputs.frames_test.shape[2:])
     try:
-        values = efficiency(lam, frames, inputs.device, batch_size=cfg.batch_size, warmup=cfg.warmup, steps=cfg.steps)
+        values = efficiency(lam, Clip(frames, batch_size=cfg.batch_size), inputs.device, warmup=cfg.warmup,
+                            steps=cfg.steps)
     except ValueError as err:
         return FamilyResult(notes=[f"eff/*: not reported: {err}"])
     notes = []

@@ -44,7 +44,6 @@ class EvalInputs:
     """A model in eval mode and its held-out windows (see `zoo.metrics.evaluate` for each field)."""
 
     lam: Any
-    device: torch.device
     feats_test: torch.Tensor  # (N,T,P,D)
     feats_train: torch.Tensor | None = None
     actions_test: torch.Tensor | None = None  # (N,T-1,A) in [-1, 1]
@@ -55,9 +54,13 @@ class EvalInputs:
     chunk: int = 32
     name: str = "lam"
     run_config: Any = None  # the whole run config, for families that need the run's data (planning); else None
+    device: torch.device | str | None = None  # default: where the model already is
     _latents: torch.Tensor | None = None
     _mean_latent: torch.Tensor | None = None
     _rollouts: dict[str, RolloutErrors] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        self.device = torch.device(self.device) if self.device is not None else model_device(self.lam)
 
     @property
     def steps(self) -> int:

@@ -95,25 +95,35 @@ def fit_sgd(x: np.ndarray, y: np.ndarray, seed: int, epochs: int = 5000, lr: flo
     return torch.cat([w.detach(), b.detach()[None]], 0).double().numpy()
 
 
-def probe_scores(z: np.ndarray, actions: np.ndarray, train: np.ndarray, test: np.ndarray,
-                 method: str = "closed_form", seed: int = 0, ridge: float | str = 1e-6, epochs: int = 5000,
-                 lr: float = 0.01, batch_size: int = 32, groups: np.ndarray | None = None) -> tuple[float, float]:
+@dataclasses.dataclass(frozen=True)
+class Fit:
+    """How a probe is fitted: closed-form ridge (`ridge`: its weight, or "cv" to pick it by grouped
+    cross-validation), or SGD (`epochs`, `lr`, `batch_size`)."""
+
+    method: str = "closed_form"
+    ridge: float | str = 1e-6
+    epochs: int = 5000
+    lr: float = 0.01
+    batch_size: int = 32
+
+
+def probe_scores(z: np.ndarray, actions: np.ndarray, train: np.ndarray, test: np.ndarray, fit: Fit = Fit(),
+                 seed: int = 0, groups: np.ndarray | None = None) -> tuple[float, float]:
     """(test MSE, test R²) of one probe fitted on the `train` mask (z standardised with train statistics).
 
     With `ridge="cv"` (wide inputs) the inputs are scaled by one overall std instead of per dimension: a Δf
     dimension that barely moves in the training episodes would otherwise be blown up on the test ones."""
     mean = z[train].mean(0)
-    std = z[train].std(0) if ridge != "cv" else np.full(z.shape[1], z[train].std())
+    std = z[train].std(0) if fit.ridge != "cv" else np.full(z.shape[1], z[train].std())
     std = np.where(std > 1e-8, std, 1.0)  # a constant latent dimension carries nothing; leave it at zero
     x = (z - mean) / std
-    if method == "closed_form":
-        if ridge == "cv":
-            ridge = pick_ridge(x[train], actions[train], groups[train], seed)
+    if fit.method == "closed_form":
+        ridge = pick_ridge(x[train], actions[train], groups[train], seed) if fit.ridge == "cv" else fit.ridge
         weights = fit_closed_form(x[train], actions[train], float(ridge))
-    elif method == "sgd":
-        weights = fit_sgd(x[train], actions[train], seed, epochs, lr, batch_size)
+    elif fit.method == "sgd":
+        weights = fit_sgd(x[train], actions[train], seed, fit.epochs, fit.lr, fit.batch_size)
     else:
-        raise ValueError(f"probe method '{method}' is unknown: use closed_form or sgd")
+        raise ValueError(f"probe method '{fit.method}' is unknown: use closed_form or sgd")
     target = actions[test]
     mse = float(((_predict(x[test], weights) - target) ** 2).mean())
     var = float(target.var(0).mean())
@@ -121,8 +131,7 @@ def probe_scores(z: np.ndarray, actions: np.ndarray, train: np.ndarray, test: np
 
 
 def linear_probe(z, actions, seeds: Sequence[int] = (0, 1, 2, 3), test_frac: float = 0.2, groups=None,
-                 method: str = "closed_form", ridge: float | str = 1e-6, epochs: int = 5000, lr: float = 0.01,
-                 batch_size: int = 32) -> dict[str, float]:
+                 fit: Fit = Fit()) -> dict[str, float]:
     """Linear probe z (N,dz) -> actions (N,A) in [-1, 1]: probe/mse, probe/mse_std, probe/r2, probe/r2_std.
 
     `groups` (N,) gives each sample's episode (or window); the 80/20 split is drawn over groups (default: every
@@ -140,7 +149,7 @@ def linear_probe(z, actions, seeds: Sequence[int] = (0, 1, 2, 3), test_frac: flo
     scores = []
     for seed in seeds:
         train, test = split_by_group(groups, test_frac, seed)
-        scores.append(probe_scores(z, actions, train, test, method, seed, ridge, epochs, lr, batch_size, groups))
+        scores.append(probe_scores(z, actions, train, test, fit, seed, groups))
     mse, r2 = np.array(scores).T
     return {"probe/mse": float(mse.mean()), "probe/mse_std": float(mse.std()),
             "probe/r2": float(r2.mean()), "probe/r2_std": float(r2.std())}
@@ -223,14 +232,14 @@ def probe_family(inputs: EvalInputs, cfg: ProbeConfig) -> FamilyResult:
                      "(zoo.metrics.probe.scale_to_unit) for the paper's protocol")
     episodes = np.arange(n) if inputs.episodes_test is None else np.asarray(inputs.episodes_test).reshape(-1)
     groups = np.repeat(episodes, steps)
-    probe = lambda x, **kw: linear_probe(x, actions, cfg.seeds, groups=groups, method=cfg.method, epochs=cfg.epochs,
-                                         **kw)
+    fit = Fit(method=cfg.method, epochs=cfg.epochs)
     try:
-        values = probe(z.flatten(0, 1))
+        values = linear_probe(z.flatten(0, 1), actions, cfg.seeds, groups=groups, fit=fit)
         z_random = infer_latents(inputs.lam.with_fresh_idm(), inputs.feats_test, inputs.chunk)
-        values["probe/r2_random_idm"] = probe(z_random.flatten(0, 1))["probe/r2"]
+        values["probe/r2_random_idm"] = linear_probe(z_random.flatten(0, 1), actions, cfg.seeds, groups=groups,
+                                                     fit=fit)["probe/r2"]
         values["probe/r2_delta_f"] = linear_probe(delta_f_inputs(inputs.feats_test), actions, cfg.seeds,
-                                                  groups=groups, ridge="cv")["probe/r2"]
+                                                  groups=groups, fit=Fit(ridge="cv"))["probe/r2"]
     except ValueError as err:
         return FamilyResult(notes=notes + [f"probe/mse: not reported: {err}"])
     return FamilyResult(values, notes=notes)

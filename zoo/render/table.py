@@ -16,9 +16,9 @@ from zoo.analysis.claims import FAILS, HOLDS, TEST, Verdict, judge_report, row_n
 from zoo.analysis.summary import best_rows, pareto_front, summarise
 from zoo.metrics import FACTS, higher_is_better, is_reference, references
 from zoo.store.keys import metric_key
+from zoo.store.names import trial_params
 from zoo.store.tags import Role, Tag
 from zoo.store.uri import check_server, require_store, resolve_uri
-from zoo.sweep.names import trial_params
 from zoo.sweep.spec import Search
 from zoo.sweep.stored import SweepRuns, child_runs
 

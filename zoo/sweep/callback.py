@@ -17,8 +17,8 @@ from zoo.diskfull import FULL_TEXT
 from zoo.faults import fault
 from zoo.metrics import higher_is_better
 from zoo.store.keys import metric_key
+from zoo.store.names import trial_params
 from zoo.store.tags import Role, Tag, tag_filter
-from zoo.sweep.names import trial_params
 from zoo.sweep.spec import trial_count, trial_overrides
 from zoo.tracking import (
     CHECKPOINT_ARTIFACT,

@@ -73,8 +73,8 @@ def calibrate(cfg, frozen: list[str], steps: int = 3) -> dict:
 
     from components.losses import lam_loss
     from zoo.config import build_lam, loss_config
-    from zoo.metrics import evaluate
-    from zoo.metrics.efficiency import TrainStep
+    from zoo.metrics import EvalInputs, evaluate
+    from zoo.metrics.efficiency import Clip, TrainStep
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # as a trial at resources.cpu 1
@@ -84,7 +84,7 @@ def calibrate(cfg, frozen: list[str], steps: int = 3) -> dict:
         lam.freeze(frozen)
         d, b = cfg.dims, int(cfg.train.batch_size)
         shape = (b, d.frames, d.grid**2, d.feat)
-        step = TrainStep(lam, frames=shape, device="cpu", loss_cfg=loss_config(cfg), lr=float(cfg.train.lr),
+        step = TrainStep(lam, Clip(frames=shape), device="cpu", loss_cfg=loss_config(cfg), lr=float(cfg.train.lr),
                          compile=bool(cfg.train.get("compile")))
         step()  # first-call allocations (and, compiled, the compile: not a per-step cost)
         slow = [_slowdown()]
@@ -103,10 +103,10 @@ def calibrate(cfg, frozen: list[str], steps: int = 3) -> dict:
             actions = torch.rand(n, d.frames - 1, 2, generator=g) * 2 - 1
             start = time.perf_counter()
             if metrics:
-                evaluate(model, feats_train=feats, feats_test=feats, actions_test=actions,
-                         labels_test=torch.randint(0, 4, (n, d.frames - 1), generator=g),
-                         episodes_test=np.arange(n) // 4, metrics=metrics, device="cpu",
-                         configs={m: cfg.eval.get(m) for m in metrics})
+                evaluate(EvalInputs(model, feats, feats, actions,
+                                    labels_test=torch.randint(0, 4, (n, d.frames - 1), generator=g),
+                                    episodes_test=np.arange(n) // 4, device="cpu"),
+                         metrics, {m: cfg.eval.get(m) for m in metrics})
             eval_s[n] = time.perf_counter() - start
         slow.append(_slowdown())
         f = sum(slow) / len(slow)

@@ -4,6 +4,7 @@ zoo/sweep/callback.py), so SQLite never races."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import shlex
@@ -91,6 +92,7 @@ def _storage(path: str) -> str:
 def run(file: str, overrides: list[str] = (), resume: bool = False, address: str | None = None,
         tracking_uri: str | None = None, max_concurrent: int | None = None, is_dry_run: bool = False,
         storage_path: str | None = None) -> int:
+    """`zoo sweep`: its store and parent run, Ray, the pretrain stage and the trials, then the table."""
     spec, configs = load_trials(file, list(overrides))
     if max_concurrent is not None and max_concurrent < 1:
         raise ConfigError(f"--max-concurrent {max_concurrent}: must be >= 1 (default: the sweep's max_concurrent, "
@@ -98,21 +100,9 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     concurrency = max_concurrent or spec.max_concurrent
     if is_dry_run:
         return dry_run(spec, configs, concurrency, tracking_uri)
-    import mlflow
     import ray
-    from ray import tune
 
-    from zoo.sweep.callback import MlflowSweepCallback
-
-    ray_dir = cache_dir("ray")
-    previous = _previous_session(ray_dir, spec.name, tracking_uri) if resume else None
-    uri = previous["uri"] if resume else resolve_uri(tracking_uri)
-    storage = _storage(storage_path or (previous.get("storage") if resume else None) or str(ray_dir))
-    experiment_id = init_store(uri)  # once, before any trial, so no two processes migrate a fresh store
-    client = mlflow.MlflowClient(tracking_uri=uri)
-    if resume:
-        _check_parent(client, previous["parent_run_id"], spec.name, uri)
-
+    s = _open_store(spec, resume, tracking_uri, storage_path)
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # our own progress line replaces Tune's tables
     os.environ.setdefault("TUNE_DISABLE_STRICT_METRIC_CHECKING", "1")  # search metrics arrive with the final result
@@ -120,72 +110,13 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
     sigterm_as_ctrl_c()  # replaces ray.init's handler, which would exit with trials left RUNNING
     try:
         resources, device = trial_resources(spec, concurrency)
-        if resume:
-            exp_dir, parent_id = previous["exp_dir"], previous["parent_run_id"]
-        else:
-            exp_dir = f"{storage.rstrip('/')}/{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-            command = shlex.join(["zoo", "sweep", file, *overrides])
-            parent_id = _new_parent(client, experiment_id, spec, command, ray_dir,
-                                    {"exp_dir": exp_dir, "uri": uri, "storage": storage})
-        client.update_run(parent_id, status="RUNNING")
-        _log_estimate(client, parent_id, spec, configs, concurrency, uri)
-        session_started = time.time()
-        if resume and client.get_run(parent_id).data.tags.get(Tag.ERROR):
-            client.delete_tag(parent_id, Tag.ERROR)  # the interruption it recorded is over
-        results = None
-        try:  # Ctrl-C or SIGTERM in the pretrain stage or the trials: one path records the sweep KILLED
-            extra = pretrain_stage(spec, parent_id, uri, resources, device, concurrency) if spec.pretrain else []
-            trainable = tune.with_resources(trial_fn, resources)
-            name = exp_dir.rstrip("/").rsplit("/", 1)[-1]
-            if resume and tune.Tuner.can_restore(exp_dir):
-                _trim_torn_logs(exp_dir)
-                if "://" not in exp_dir:
-                    mend(Path(exp_dir))
-                # The run config, our callback included, is restored from Tune's own pickle of it.
-                tuner = tune.Tuner.restore(exp_dir, trainable, resume_unfinished=True, resume_errored=True)
-            else:
-                space, tune_config = tune_objects(spec, concurrency, extra, resources["cpu"], device)
-                tuner = tune.Tuner(trainable, param_space=space, tune_config=tune_config,
-                                   run_config=tune.RunConfig(
-                                       name=name, storage_path=storage, verbose=0,
-                                       log_to_file=True,  # each trial's stdout/stderr: a failed one's go to its run
-                                       callbacks=[MlflowSweepCallback(uri, experiment_id, parent_id, spec,
-                                                                      trial_name), KeepStateWhole()],
-                                       # the final checkpoint is the run's artifact; one before it covers a retry
-                                       checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
-                                       # a retried trial (a preempted node) resumes from its checkpoint, same run
-                                       failure_config=tune.FailureConfig(max_failures=spec.max_failures)))
-            with _one_line_trial_errors():
-                results = tuner.fit()  # Ctrl-C: Tune saves its state and returns with trials unfinished
-        except KeyboardInterrupt:  # in the pretrain stage, or a second Ctrl-C
-            pass
-        except Exception as err:
-            _stopped_by_full_disk(err, client, parent_id, spec)
-            raise
-        finally:
-            _log_session(client, parent_id, session_started)
-        ended = None if results is None else results.num_terminated + results.num_errors
-        if results is None or ended < trial_count(spec):
-            _record_interruption(client, parent_id, spec, ended)
-            raise KeyboardInterrupt
-        failed = [(r.config and trial_name(r.config), r.error, Path(r.path) / "error.txt") for r in results if r.error]
-        for _, err, _ in failed:  # a trial that failed on a full disk fails the sweep with the disk's one line
-            _stopped_by_full_disk(err, client, parent_id, spec, reraise=True)
-        client.set_terminated(parent_id, status="FAILED" if failed else "FINISHED")
+        _open_parent(s, shlex.join(["zoo", "sweep", file, *overrides]))
+        _log_estimate(s.client, s.parent_id, spec, configs, concurrency, s.uri)
+        results = _trials(s, resources, device, concurrency)
+        failed = _close_parent(s, results)
     finally:
         ray.shutdown()
-    print(f"[sweep] {spec.name}: parent run {parent_id} in {uri}")
-    from zoo.render.table import FORMATS, parent_table
-    from zoo.ui import save_view
-
-    try:
-        heading, text = parent_table(client, parent_id, spec)
-        print(f"\n{heading}\n{text}\n")
-        client.log_text(parent_id, text, f"tables/{spec.name}{FORMATS['md']}")
-        save_view(client, client.get_run(parent_id))
-        print(f"[sweep] more: zoo table {spec.name} --format latex | zoo report {spec.name} | zoo ui")
-    except Exception as err:  # noqa: BLE001 (the table is a convenience; the runs are what matters)
-        print(f"[sweep] no table ({type(err).__name__}: {err}); the runs are in MLflow", file=sys.stderr)
+    _print_table(s)
     if failed:
         print(f"[sweep] {len(failed)} trial(s) failed:", file=sys.stderr)
         for name, err, where in failed:
@@ -193,6 +124,125 @@ def run(file: str, overrides: list[str] = (), resume: bool = False, address: str
             print(f"  {name}: {line}" + (f" (traceback: {where})" if where.exists() else ""), file=sys.stderr)
         return 1
     return 0
+
+
+@dataclasses.dataclass
+class _Sweep:
+    """One `zoo sweep` session: the sweep, its store and (once opened) its parent run and Tune folder."""
+
+    spec: SweepSpec
+    resume: bool
+    ray_dir: Path
+    previous: dict | None  # --resume: the last session's record
+    uri: str
+    storage: str
+    experiment_id: str
+    client: object  # mlflow.MlflowClient
+    exp_dir: str = ""
+    parent_id: str = ""
+
+
+def _open_store(spec: SweepSpec, resume: bool, tracking_uri: str | None, storage_path: str | None) -> _Sweep:
+    """The store (created once, before any trial, so no two processes migrate a fresh one) and Tune's storage; on
+    --resume those of the last session, whose parent run must still be there."""
+    import mlflow
+
+    ray_dir = cache_dir("ray")
+    previous = _previous_session(ray_dir, spec.name, tracking_uri) if resume else None
+    uri = previous["uri"] if resume else resolve_uri(tracking_uri)
+    storage = _storage(storage_path or (previous.get("storage") if resume else None) or str(ray_dir))
+    experiment_id = init_store(uri)
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    if resume:
+        _check_parent(client, previous["parent_run_id"], spec.name, uri)
+    return _Sweep(spec, resume, ray_dir, previous, uri, storage, experiment_id, client)
+
+
+def _open_parent(s: _Sweep, command: str) -> None:
+    """A new parent run and Tune folder, or the resumed ones, marked RUNNING."""
+    if s.resume:
+        s.exp_dir, s.parent_id = s.previous["exp_dir"], s.previous["parent_run_id"]
+    else:
+        s.exp_dir = f"{s.storage.rstrip('/')}/{s.spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+        s.parent_id = _new_parent(s.client, s.experiment_id, s.spec, command, s.ray_dir,
+                                  {"exp_dir": s.exp_dir, "uri": s.uri, "storage": s.storage})
+    s.client.update_run(s.parent_id, status="RUNNING")
+    if s.resume and s.client.get_run(s.parent_id).data.tags.get(Tag.ERROR):
+        s.client.delete_tag(s.parent_id, Tag.ERROR)  # the interruption it recorded is over
+
+
+def _trials(s: _Sweep, resources: dict, device: str, concurrency: int):
+    """The pretrain stage, then Tune's trials: -> Tune's results, or None when Ctrl-C or SIGTERM stopped the
+    pretrain stage (one path then records the sweep KILLED). The session's minutes are logged either way."""
+    from ray import tune
+
+    started, results = time.time(), None
+    try:
+        extra = pretrain_stage(s.spec, s.parent_id, s.uri, resources, device, concurrency) if s.spec.pretrain else []
+        tuner = _tuner(s, tune.with_resources(trial_fn, resources), extra, resources, device, concurrency)
+        with _one_line_trial_errors():
+            results = tuner.fit()  # Ctrl-C: Tune saves its state and returns with trials unfinished
+    except KeyboardInterrupt:  # in the pretrain stage, or a second Ctrl-C
+        pass
+    except Exception as err:
+        _stopped_by_full_disk(err, s.client, s.parent_id, s.spec)
+        raise
+    finally:
+        _log_session(s.client, s.parent_id, started)
+    return results
+
+
+def _tuner(s: _Sweep, trainable, extra: list[str], resources: dict, device: str, concurrency: int):
+    """Tune's Tuner: restored from its own state on --resume (its run config, our callback included, comes from
+    Tune's pickle of it), else new."""
+    from ray import tune
+
+    from zoo.sweep.callback import MlflowSweepCallback
+
+    if s.resume and tune.Tuner.can_restore(s.exp_dir):
+        _trim_torn_logs(s.exp_dir)
+        if "://" not in s.exp_dir:
+            mend(Path(s.exp_dir))
+        return tune.Tuner.restore(s.exp_dir, trainable, resume_unfinished=True, resume_errored=True)
+    space, tune_config = tune_objects(s.spec, concurrency, extra, resources["cpu"], device)
+    return tune.Tuner(trainable, param_space=space, tune_config=tune_config, run_config=tune.RunConfig(
+        name=s.exp_dir.rstrip("/").rsplit("/", 1)[-1], storage_path=s.storage, verbose=0,
+        log_to_file=True,  # each trial's stdout/stderr: a failed one's go to its run
+        callbacks=[MlflowSweepCallback(s.uri, s.experiment_id, s.parent_id, s.spec, trial_name), KeepStateWhole()],
+        # the final checkpoint is the run's artifact; one before it covers a retry
+        checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
+        # a retried trial (a preempted node) resumes from its checkpoint, same run
+        failure_config=tune.FailureConfig(max_failures=s.spec.max_failures)))
+
+
+def _close_parent(s: _Sweep, results) -> list:
+    """The parent FINISHED or FAILED: -> the failed trials as (name, error, error file). A sweep with trials left
+    unfinished was interrupted: recorded KILLED, with the command that continues it (KeyboardInterrupt)."""
+    ended = None if results is None else results.num_terminated + results.num_errors
+    if results is None or ended < trial_count(s.spec):
+        _record_interruption(s.client, s.parent_id, s.spec, ended)
+        raise KeyboardInterrupt
+    failed = [(r.config and trial_name(r.config), r.error, Path(r.path) / "error.txt") for r in results if r.error]
+    for _, err, _ in failed:  # a trial that failed on a full disk fails the sweep with the disk's one line
+        _stopped_by_full_disk(err, s.client, s.parent_id, s.spec, reraise=True)
+    s.client.set_terminated(s.parent_id, status="FAILED" if failed else "FINISHED")
+    return failed
+
+
+def _print_table(s: _Sweep) -> None:
+    """The sweep's table, printed and logged to its parent run, and its saved view in the MLflow UI."""
+    from zoo.render.table import FORMATS, parent_table
+    from zoo.ui import save_view
+
+    print(f"[sweep] {s.spec.name}: parent run {s.parent_id} in {s.uri}")
+    try:
+        heading, text = parent_table(s.client, s.parent_id, s.spec)
+        print(f"\n{heading}\n{text}\n")
+        s.client.log_text(s.parent_id, text, f"tables/{s.spec.name}{FORMATS['md']}")
+        save_view(s.client, s.client.get_run(s.parent_id))
+        print(f"[sweep] more: zoo table {s.spec.name} --format latex | zoo report {s.spec.name} | zoo ui")
+    except Exception as err:  # noqa: BLE001 (the table is a convenience; the runs are what matters)
+        print(f"[sweep] no table ({type(err).__name__}: {err}); the runs are in MLflow", file=sys.stderr)
 
 
 def _sessions(ray_dir: Path, name: str) -> dict[Path, dict]:

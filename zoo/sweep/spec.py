@@ -18,7 +18,7 @@ from registry import ConfigError, closest, typed_config
 from zoo import SHIPPED_SWEEPS
 from zoo.analysis.claims import parse, resolve, row_names
 from zoo.config import build_lam, composed, finish, load_config
-from zoo.sweep.names import grid_name, row_label, value_text
+from zoo.store.names import grid_name, row_label, value_text
 
 
 @dataclasses.dataclass
@@ -35,6 +35,13 @@ class Pretrain:
 
     overrides: list[str] = dataclasses.field(default_factory=list)
     freeze: list[str] = dataclasses.field(default_factory=lambda: ["adapter", "idm"])
+
+    def __post_init__(self):
+        from components.lam import PARTS
+
+        for part in self.freeze:
+            if part not in PARTS:
+                raise ConfigError(f"sweep.pretrain.freeze: unknown part '{part}' (parts: {', '.join(PARTS)})")
 
 
 @dataclasses.dataclass
@@ -63,23 +70,45 @@ class Search:
 
     metric: Any = "probe/mse"  # one key, or a list of keys
     mode: Any = "min"  # min | max, or one per metric
-
-    @property
-    def objectives(self) -> list[tuple[str, str]]:
-        metrics = list(self.metric) if isinstance(self.metric, (list, tuple, ListConfig)) else [self.metric]
-        modes = list(self.mode) if isinstance(self.mode, (list, tuple, ListConfig)) else [self.mode] * len(metrics)
-        return list(zip(metrics, modes)) if len(metrics) == len(modes) else []
     num_samples: int = 8
     space: dict[str, Param] = dataclasses.field(default_factory=dict)
     scheduler: Scheduler | None = None
     sampler: str = "tpe"  # Optuna's: tpe | random | cmaes | gp | qmc
     seed: int = 0  # the sampler's
 
+    @property
+    def objectives(self) -> list[tuple[str, str]]:
+        metrics = list(self.metric) if isinstance(self.metric, (list, tuple, ListConfig)) else [self.metric]
+        modes = list(self.mode) if isinstance(self.mode, (list, tuple, ListConfig)) else [self.mode] * len(metrics)
+        return list(zip(metrics, modes)) if len(metrics) == len(modes) else []
+
+    def __post_init__(self):
+        if not self.space:
+            raise ConfigError("sweep.search.space is empty: name at least one key to search")
+        if self.num_samples < 1:
+            raise ConfigError(f"sweep.search.num_samples={self.num_samples}: must be >= 1")
+        if self.sampler not in SAMPLERS:
+            raise ConfigError(f"sweep.search.sampler='{self.sampler}': {closest(self.sampler, SAMPLERS)}")
+        for key, p in self.space.items():
+            _check_param(key, p)
+            if key.startswith("loss.lambda") and p.type != "choice" and p.low < 0:
+                raise ConfigError(f"sweep.search.space.{key}.low={p.low} is negative: loss weights must be >= 0")
+        if not self.objectives:
+            raise ConfigError(f"sweep.search: metric {self.metric} and mode {self.mode} differ in length: give one "
+                              "mode per metric")
+        for _, mode in self.objectives:
+            if mode not in ("min", "max"):
+                raise ConfigError(f"sweep.search.mode='{mode}': use min or max")
+
 
 @dataclasses.dataclass
 class Resources:
     cpu: float = 1.0
     gpu: Any = "auto"  # auto: a GPU fraction when the cluster has GPUs, else CPU; or an explicit fraction
+
+    def __post_init__(self):
+        if not (self.gpu == "auto" or isinstance(self.gpu, (int, float)) and self.gpu >= 0):
+            raise ConfigError(f"sweep.resources.gpu={self.gpu!r}: use auto or a fraction like 0.25")
 
 
 @dataclasses.dataclass
@@ -123,6 +152,33 @@ class SweepSpec:
     max_concurrent: int = 2
     max_failures: int = 1  # retries of a failed trial (from its last checkpoint) before it counts as failed
     report: Report = dataclasses.field(default_factory=Report)
+
+    def __post_init__(self):
+        if self.name in ("", "???"):
+            raise ConfigError("sweep.name is missing: give the sweep a name")
+        for key, values in self.grid.items():
+            if not values:
+                raise ConfigError(f"sweep.grid.{key} is empty: list at least one value or remove the axis")
+            seen = [json.dumps(v, sort_keys=True, default=str) for v in values]
+            repeated = next((values[i] for i, v in enumerate(seen) if v in seen[:i]), None)
+            if len(set(seen)) < len(seen):
+                raise ConfigError(f"sweep.grid.{key} lists {repeated!r} twice: identical trials would count as two "
+                                  "seeds or rows; list each value once")
+        if self.search is not None:
+            if set(self.grid) - {"seed"}:
+                raise ConfigError("sweep.grid and sweep.search combine only on a seed axis (grid: {seed: [0, 1, 2]}: "
+                                  "each sampled point runs once per seed); put other categorical axes in search.space "
+                                  "as {type: choice, values: [...]}")
+            if self.grid.get("seed") and "seed" in self.search.space:
+                raise ConfigError("sweep: seed is both a grid axis (each point once per seed) and in search.space; "
+                                  "keep one of them")
+            if len(self.search.objectives) > 1 and self.grid.get("seed"):
+                raise ConfigError("sweep.search with several metrics cannot repeat points over seeds (Tune's Repeater "
+                                  "averages one metric): drop grid.seed, or search one metric")
+        if self.max_concurrent < 1:
+            raise ConfigError("sweep.max_concurrent must be >= 1")
+        if self.max_failures < 0:
+            raise ConfigError(f"sweep.max_failures={self.max_failures}: 0 (a failure is final) or more retries")
 
 
 @dataclasses.dataclass
@@ -290,56 +346,8 @@ def repeat_seed(config: dict):
 
 
 def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
-    if spec.name in ("", "???"):
-        raise ConfigError("sweep.name is missing: give the sweep a name")
-    for key, values in spec.grid.items():
-        if not values:
-            raise ConfigError(f"sweep.grid.{key} is empty: list at least one value or remove the axis")
-        seen = [json.dumps(v, sort_keys=True, default=str) for v in values]
-        repeated = next((values[i] for i, v in enumerate(seen) if v in seen[:i]), None)
-        if len(set(seen)) < len(seen):
-            raise ConfigError(f"sweep.grid.{key} lists {repeated!r} twice: identical trials would count as two seeds or "
-                              "rows; list each value once")
-    if spec.search is not None:
-        if set(spec.grid) - {"seed"}:
-            raise ConfigError("sweep.grid and sweep.search combine only on a seed axis (grid: {seed: [0, 1, 2]}: each "
-                              "sampled point runs once per seed); put other categorical axes in search.space as "
-                              "{type: choice, values: [...]}")
-        if not spec.search.space:
-            raise ConfigError("sweep.search.space is empty: name at least one key to search")
-        if spec.search.num_samples < 1:
-            raise ConfigError(f"sweep.search.num_samples={spec.search.num_samples}: must be >= 1")
-        if spec.search.sampler not in SAMPLERS:
-            raise ConfigError(f"sweep.search.sampler='{spec.search.sampler}': {closest(spec.search.sampler, SAMPLERS)}")
-        for key, p in spec.search.space.items():
-            _check_param(key, p)
-            if key.startswith("loss.lambda") and p.type != "choice" and p.low < 0:
-                raise ConfigError(f"sweep.search.space.{key}.low={p.low} is negative: loss weights must be >= 0")
-        if search_seeds(spec) and "seed" in spec.search.space:
-            raise ConfigError("sweep: seed is both a grid axis (each point once per seed) and in search.space; keep "
-                              "one of them")
-        if len(spec.search.objectives) > 1 and search_seeds(spec):
-            raise ConfigError("sweep.search with several metrics cannot repeat points over seeds (Tune's Repeater "
-                              "averages one metric): drop grid.seed, or search one metric")
-        if not spec.search.objectives:
-            raise ConfigError(f"sweep.search: metric {spec.search.metric} and mode {spec.search.mode} differ in "
-                              "length: give one mode per metric")
-        for _, mode in spec.search.objectives:
-            if mode not in ("min", "max"):
-                raise ConfigError(f"sweep.search.mode='{mode}': use min or max")
-    if spec.max_concurrent < 1:
-        raise ConfigError("sweep.max_concurrent must be >= 1")
-    if spec.max_failures < 0:
-        raise ConfigError(f"sweep.max_failures={spec.max_failures}: 0 (a failure is final) or more retries")
-    gpu = spec.resources.gpu
-    if not (gpu == "auto" or isinstance(gpu, (int, float)) and gpu >= 0):
-        raise ConfigError(f"sweep.resources.gpu={gpu!r}: use auto or a fraction like 0.25")
-    if spec.pretrain is not None:
-        from components.lam import PARTS
-
-        for part in spec.pretrain.freeze:
-            if part not in PARTS:
-                raise ConfigError(f"sweep.pretrain.freeze: unknown part '{part}' (parts: {', '.join(PARTS)})")
+    """Every trial composed and its model built: -> the trials' configs (the spec's own fields were checked when it
+    was typed, by its dataclasses)."""
     # Every trial composes and builds (on the meta device: no memory): unknown components, keys, bad values and
     # inconsistent sizes fail here, before any trial starts.
     import torch

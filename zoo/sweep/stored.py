@@ -18,9 +18,9 @@ from mlflow.exceptions import MlflowException
 from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest
+from zoo.store.names import row_label
 from zoo.store.tags import Role, Tag, tag_filter
 from zoo.store.uri import check_server, require_store, resolve_uri
-from zoo.sweep.names import row_label
 from zoo.sweep.spec import sweep_names
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # no tqdm bars per downloaded file

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from registry import ConfigError
 from zoo import project_root, state_root
-from zoo.sweep.names import search_name
+from zoo.store.names import search_name
 from zoo.sweep.spec import SweepSpec, base_overrides, repeat_seed, search_seeds, trial_count, trial_steps, trials
 
 
