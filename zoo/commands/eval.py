@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import logging
 
+from zoo.commands import close_and_print
 from zoo.data.feature_data import FeatureData
 from zoo.evaluate import final_metrics, load_trained
 from zoo.metrics import family_config
@@ -18,9 +19,4 @@ def main(target: str, metrics: list[str] | None, tracking_uri: str | None) -> in
     if metrics:
         cfg.eval.metrics = list(metrics)
     values = final_metrics(lam, FeatureData(cfg.data, cfg.dims.frames, cfg.seed, lam.encoder), cfg, device, tracker)
-    if not run_id:
-        tracker.finish("FINISHED")
-    print(f"evaluated {path} -> run {tracker.run_id}")
-    for key in sorted(values):
-        print(f"  {key:<28} {values[key]:.5g}")
-    return 0
+    return close_and_print(tracker, run_id, f"evaluated {path}", values, 28)

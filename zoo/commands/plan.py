@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import logging
 
+from zoo.commands import close_and_print
 from zoo.evaluate import load_trained
 from zoo.planning.run import plan_config, planning_metrics
 from zoo.tracking import MlflowTracker
@@ -15,9 +16,4 @@ def main(target: str, tasks: list[str] | None, episodes: int | None, tracking_ur
     lam, cfg, state, path, run_id, device = load_trained(target, tracker, "plan")
     values = planning_metrics(lam, cfg, device, plan_config(cfg, tasks=tasks, episodes=episodes))
     tracker.metrics(values, int(state.get("step") or cfg.train.steps))
-    if not run_id:
-        tracker.finish("FINISHED")
-    print(f"planned with {path} -> run {tracker.run_id}")
-    for key in sorted(values):
-        print(f"  {key:<34} {values[key]:.5g}")
-    return 0
+    return close_and_print(tracker, run_id, f"planned with {path}", values, 34)
