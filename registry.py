@@ -18,6 +18,7 @@ import fnmatch
 import functools
 import importlib
 import re
+import typing
 from collections.abc import Callable
 from typing import Any
 
@@ -56,6 +57,16 @@ class Entry:
     higher: tuple[str, ...] = ()  # metric families: keys where higher is better (the rest: lower), as wildcards
     references: Callable | None = None  # metric families: key -> the reference keys a table shows beside it
     reference_keys: tuple[str, ...] = ()  # metric families: the keys that are references (never bold, never ranked)
+
+
+class Part(typing.NamedTuple):
+    """A slot's component, typed: its registry entry and its config (`entry, cfg = part` unpacks it)."""
+
+    entry: Entry
+    config: Any
+
+    def build(self, dims: Dims):
+        return self.entry.cls(self.config, dims)
 
 
 def require(module: str, extra: str, purpose: str):
@@ -147,18 +158,17 @@ class Registry:
     def __contains__(self, name: str) -> bool:
         return name in self._entries
 
-    def config(self, node: Any, path: str):
+    def config(self, node: Any, path: str) -> Part:
         """The typed config of the component a node names (`name` plus its own keys)."""
         node = OmegaConf.create(node) if not isinstance(node, DictConfig) else node.copy()
         if "name" not in node:
             raise ConfigError(f"{path}: missing 'name' (available {self.slot}s: {', '.join(self.names())})")
         entry = self.get(str(node.name))
         fields = {k: v for k, v in node.items() if k not in ("name", "scales")}
-        return entry, typed_config(entry.config, fields, path)
+        return Part(entry, typed_config(entry.config, fields, path))
 
     def build(self, node: Any, dims: Dims, path: str | None = None):
-        entry, cfg = self.config(node, path or self.slot)
-        return entry.cls(cfg, dims)
+        return self.config(node, path or self.slot).build(dims)
 
 
 # A component slot's unknown name says how a user adds one (zoo/plugins.py loads them)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from registry import SLOTS, Dims
+from registry import Dims, Part
 
 PARTS = ("processor", "adapter", "idm", "fdm", "decoder")  # the trainable parts, as counted by `zoo list`
 
@@ -30,19 +30,20 @@ class LAMOutput:
 
 
 class LAM(nn.Module):
-    """A latent action model assembled from registry components, one config node per slot."""
+    """A latent action model assembled from registry components, one typed part per slot."""
 
-    def __init__(self, nodes: Mapping[str, object], dims: Dims):
+    def __init__(self, parts: Mapping[str, Part], dims: Dims):
+        """`parts`: each slot's typed component (zoo.config.RunConfig.parts, or registry `SLOTS[slot].config`)."""
         super().__init__()
-        self.dims, self.nodes = dims, dict(nodes)
+        self.dims, self.parts = dims, dict(parts)
         self.frozen: set[str] = set()
-        self.encoder = SLOTS["encoder"].build(nodes["encoder"], dims, "encoder")
-        self.processor = SLOTS["processor"].build(nodes["processor"], dims, "processor")
-        self.adapter = SLOTS["adapter"].build(nodes["adapter"], dims, "adapter")
-        self.idm = SLOTS["idm"].build(nodes["idm"], dims, "idm")
-        self.bottleneck = SLOTS["bottleneck"].build(nodes["bottleneck"], dims, "bottleneck")
-        self.fdm = SLOTS["fdm"].build(nodes["fdm"], dims, "fdm")
-        self.decoder = SLOTS["decoder"].build(nodes["decoder"], dims, "decoder")
+        self.encoder = parts["encoder"].build(dims)
+        self.processor = parts["processor"].build(dims)
+        self.adapter = parts["adapter"].build(dims)
+        self.idm = parts["idm"].build(dims)
+        self.bottleneck = parts["bottleneck"].build(dims)
+        self.fdm = parts["fdm"].build(dims)
+        self.decoder = parts["decoder"].build(dims)
 
     @torch.no_grad()
     def encode(self, frames: torch.Tensor) -> torch.Tensor:
@@ -107,8 +108,8 @@ class LAM(nn.Module):
         device = next(self.parameters()).device
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            clone.idm = SLOTS["idm"].build(self.nodes["idm"], self.dims, "idm").to(device)
-            clone.bottleneck = SLOTS["bottleneck"].build(self.nodes["bottleneck"], self.dims, "bottleneck").to(device)
+            clone.idm = self.parts["idm"].build(self.dims).to(device)
+            clone.bottleneck = self.parts["bottleneck"].build(self.dims).to(device)
         clone.train(self.training)
         return clone
 

@@ -232,3 +232,22 @@ def test_every_module_has_a_layer_and_no_import_runs_up():
     upward = [f"{name} -> {m}" for name, path in sorted(modules.items()) for m in sorted(_imports(name, path, modules))
               if m in modules and _layer(m) > _layer(name)]
     assert not upward, "imports that run up the layers: " + ", ".join(upward)
+
+
+TYPED_BELOW = ("zoo.train", "zoo.evaluate", "zoo.data", "zoo.metrics", "zoo.planning")  # they take zoo.config.RunConfig
+DATA_DOOR = "zoo.data.sources"  # data_config: where a raw `data` node (`zoo data make`, a library user's) is typed
+
+
+def test_no_dictconfig_is_passed_below_load_config():
+    """train, evaluate, data, metrics and planning take the typed run config and its typed parts: none of them names
+    DictConfig, so none takes one (the data package types a raw node once, at its door)."""
+    named = []
+    for name, path in sorted(_modules().items()):
+        if name == DATA_DOOR or not any(name == p or name.startswith(p + ".") for p in TYPED_BELOW):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (isinstance(node, ast.Name) and node.id == "DictConfig") or (
+                    isinstance(node, ast.alias) and node.name == "DictConfig") or (
+                    isinstance(node, ast.Attribute) and node.attr == "DictConfig"):
+                named.append(f"{name}:{getattr(node, 'lineno', '?')}")
+    assert not named, f"DictConfig below load_config (take the typed RunConfig or its parts): {named}"

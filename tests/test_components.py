@@ -46,7 +46,6 @@ def component_node_name(slot, group):
 @pytest.mark.parametrize("idm,fdm", PAIRS, ids=[f"{i}-{f}" for i, f in PAIRS])
 def test_pair_trains_with_finite_gradients(tiny, idm, fdm):
     from components.losses import lam_loss
-    from zoo.config import loss_config
 
     d, lam = _model(tiny, f"idm={idm}", f"fdm={fdm}")
     frames = _frames(lam)
@@ -58,7 +57,7 @@ def test_pair_trains_with_finite_gradients(tiny, idm, fdm):
     assert out.z.shape == (2, T1, d.latent)
     assert out.ds_hat.shape == out.s_hat.shape == (2, T1, d.patches, d.state)
     assert out.f_hat.shape == (2, T1, d.patches, d.feat)
-    loss, _ = lam_loss(out, loss_config(tiny()))
+    loss, _ = lam_loss(out, tiny().loss)
     loss.backward()
     assert torch.isfinite(loss)
     for name, p in lam.named_parameters():

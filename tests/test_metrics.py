@@ -402,13 +402,13 @@ def test_each_family_runs_and_logs_only_the_keys_it_declares(family, tiny):
     from registry import METRICS
     from zoo.config import build_lam
 
-    cfg = tiny("eval.eff.warmup=0", "eval.eff.steps=1")
+    run = tiny("eval.eff.warmup=0", "eval.eff.steps=1")
     torch.manual_seed(0)
-    lam = build_lam(cfg)
+    lam = build_lam(run)
     feats_train, _, _ = _data(lam, 8, seed=1)
     feats, actions, labels = _data(lam)
-    inputs = EvalInputs(lam, feats, feats_train, actions, labels, chunk=5, run_config=cfg, device="cpu")
-    values, figures, notes = evaluate(inputs, [family], {family: cfg.eval.get(family)})
+    inputs = EvalInputs(lam, feats, feats_train, actions, labels, chunk=5, run_config=run, device="cpu")
+    values, figures, notes = evaluate(inputs, [family], run.eval.families)
     entry = METRICS.get(family)
     assert entry.doc and (values or figures or notes)
     for key in values:

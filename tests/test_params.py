@@ -59,7 +59,7 @@ def test_no_two_presets_compose_to_the_same_config():
 
     seen = {}
     for preset in preset_names():
-        config = OmegaConf.to_container(load_config([f"preset={preset}", "scale=paper"]))
+        config = OmegaConf.to_container(load_config([f"preset={preset}", "scale=paper"]).yaml)
         config.pop("preset")
         key = json.dumps(config, sort_keys=True)
         assert key not in seen, f"presets {seen.get(key)} and {preset} compose to the same config"

@@ -1,12 +1,14 @@
 """Visual planning (zoo/planning): MPPI, the Simulator baseline, adapter, finetuning, the world model, `zoo plan`."""
+import dataclasses
+
 import mlflow
 import numpy as np
 import pytest
 import torch
-from omegaconf import OmegaConf
 
 from registry import ConfigError
 from zoo.config import build_lam
+from zoo.data import DataConfig
 from zoo.planning.adapter import ActionAdapter, AdapterConfig, fit_adapter
 from zoo.planning.finetune import FinetuneConfig, finetune
 from zoo.planning.model import LatentWorldModel, pyramid_distance
@@ -14,7 +16,7 @@ from zoo.planning.mppi import MPPI, MPPIConfig
 from zoo.planning.run import PlanConfig, plan_config, play, random_episodes, simulator_episodes
 from zoo.planning.tasks import ShapesReach, make_task
 
-SHAPES = OmegaConf.create({"image_size": 32, "variant": "clean", "action_mode": "continuous", "knobs": {}})
+SHAPES = DataConfig(image_size=32, variant="clean", action_mode="continuous")
 
 
 def test_mppi_reaches_the_goal_of_a_linear_system_with_a_quadratic_cost():
@@ -141,7 +143,7 @@ def test_bad_planning_config_is_a_one_line_error(tiny):
     with pytest.raises(ConfigError, match="use cost=feature"):
         LatentWorldModel(lam, ActionAdapter(2, lam.dims.latent, 8), "pixel")
     with pytest.raises(ConfigError, match="continuous"):
-        make_task("shapes-push", OmegaConf.merge(SHAPES, {"action_mode": "discrete"}), 0)
+        make_task("shapes-push", dataclasses.replace(SHAPES, action_mode="discrete"), 0)
     assert isinstance(plan_config(cfg), PlanConfig) and plan_config(cfg).episodes == 2  # the tiny scale's
 
 
@@ -157,7 +159,7 @@ def test_simulator_and_random_action_references_are_cached(tiny, monkeypatch):
 
 def test_pusht_task_steps_scores_coverage_and_clones_the_simulator():
     pytest.importorskip("gym_pusht")
-    task = make_task("pusht", OmegaConf.create({"image_size": 32}), 1000)
+    task = make_task("pusht", DataConfig(image_size=32), 1000)
     frame = task.reset(0)
     assert frame.shape == (3, 32, 32) and task.goal_frame().shape == (3, 32, 32)
     before = task.result()

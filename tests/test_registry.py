@@ -55,10 +55,7 @@ def test_negative_loss_weight_rejected():
 
 
 def test_override_reaches_component_config(tiny):
-    from zoo.config import component_node
-
-    cfg = tiny("fdm.depth=3")
-    assert component_node(cfg, "fdm").depth == 3  # explicit key beats the scale's size
+    assert tiny("fdm.depth=3").parts["fdm"].config.depth == 3  # explicit key beats the scale's size
 
 
 def test_wildcard_listing():

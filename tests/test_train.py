@@ -1,4 +1,5 @@
 """`zoo train`: MLflow logging, resume equivalence, NaN handling."""
+import dataclasses
 import itertools
 
 import mlflow
@@ -82,7 +83,7 @@ def test_the_cosine_schedule_decays_from_lr_to_zero_over_the_run():
     lrs = [learning_rate(t, step) for step in range(101)]
     assert lrs[0] == 1e-3 and lrs[50] == pytest.approx(5e-4) and lrs[100] == pytest.approx(0, abs=1e-12)
     assert all(a > b for a, b in itertools.pairwise(lrs))
-    t.schedule = "constant"
+    t = dataclasses.replace(t, schedule="constant")
     assert {learning_rate(t, step) for step in range(101)} == {1e-3}
 
 

@@ -5,6 +5,8 @@ import copy
 import dataclasses
 import functools
 import math
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException, HydraException, MissingConfigException
@@ -13,8 +15,9 @@ from omegaconf.errors import ConfigAttributeError, ConfigKeyError, OmegaConfBase
 
 from components.lam import LAM, PARTS
 from components.losses import LossConfig
-from registry import SLOTS, ConfigError, Dims, closest, typed_config
+from registry import SLOTS, ConfigError, Dims, Part, closest, typed_config
 from zoo import CONF_DIR
+from zoo.data.sources import DataConfig, data_config
 from zoo.metrics import family_config  # the eval families are typed here, as the components are
 
 MODEL_SLOTS = ("encoder", "processor", "adapter", "idm", "bottleneck", "fdm", "decoder")
@@ -96,8 +99,9 @@ def _explain(err: Exception, overrides: list[str]) -> ConfigError:
     return ConfigError(f"overrides {' '.join(overrides)}: {text}")
 
 
-def load_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = "config") -> DictConfig:
-    """The resolved config for hydra-style overrides like ['preset=baseline', 'scale=tiny', 'idm=aq']."""
+def load_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = "config") -> RunConfig:
+    """The typed run config for hydra-style overrides like ['preset=baseline', 'scale=tiny', 'idm=aq']: the one
+    door through which a run's config enters; everything below it takes the typed parts."""
     return finish(composed(overrides, config_name))
 
 
@@ -130,17 +134,27 @@ def _yaml_signature() -> tuple:
     return tuple((str(p), st.st_size, st.st_mtime_ns) for p, st in stats)
 
 
-def finish(cfg: DictConfig) -> DictConfig:
-    """Resolve a composed config's interpolations and validate it, in place."""
+def finish(cfg: DictConfig) -> RunConfig:
+    """A composed (or stored) config, its interpolations resolved in place, typed: a wrong key, type or value fails
+    here, naming its key path, before any of it runs."""
     OmegaConf.resolve(cfg)
-    validate(cfg)
-    return cfg
+    return run_config(cfg)
+
+
+def stored_config(container: dict) -> RunConfig:
+    """A run's config as its checkpoint stored it, typed. Sections that gain keys as zoo grows (train, loss, eval,
+    tracking) take today's defaults at its scale for the keys it predates; its model, dims and data are its own."""
+    cfg = OmegaConf.create(container)
+    today = OmegaConf.to_container(composed([f"scale={cfg.get('scale', 'cpu')}"]), resolve=True)
+    for key in ("train", "loss", "eval", "tracking"):
+        cfg[key] = OmegaConf.merge(today[key], cfg.get(key) or {})
+    return finish(cfg)
 
 
 SCHEDULES = ("constant", "cosine")  # the learning rate over train.steps
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """The `train` node, typed: a wrong type or range fails at config time, naming the key. Its defaults are in
     zoo/conf/config.yaml (with what each key means) and the scales, nowhere else."""
@@ -184,7 +198,7 @@ class TrainConfig:
                 raise ValueError(f"train.{key}: unknown part '{unknown[0]}' (parts: {', '.join(PARTS)})")
 
 
-def train_config(cfg: DictConfig) -> TrainConfig:
+def _train_config(cfg: DictConfig) -> TrainConfig:
     try:
         return typed_config(TrainConfig, cfg.train, "train")
     except ConfigError:
@@ -193,30 +207,88 @@ def train_config(cfg: DictConfig) -> TrainConfig:
         raise ConfigError(str(err)) from None
 
 
-def validate(cfg: DictConfig) -> None:
-    """Fail at config time, naming the key path, for anything the components would reject later."""
-    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int):
-        raise ConfigError(f"seed={cfg.seed!r}: must be an integer, e.g. seed=3")
-    if cfg.device not in ("auto", "cpu", "cuda") and not str(cfg.device).startswith("cuda:"):
-        raise ConfigError(f"device={cfg.device!r}: use auto, cpu, cuda or cuda:N")
-    train_config(cfg)
-    dims(cfg)
-    loss_config(cfg)
-    for slot in MODEL_SLOTS:
-        SLOTS[slot].config(component_node(cfg, slot), slot)
-    for name in cfg.eval.metrics:  # an unknown family gets did-you-mean; each family's config is typed
-        family_config(str(name), cfg.eval.get(str(name)))
-
-
-def dims(cfg: DictConfig) -> Dims:
-    return typed_config(Dims, cfg.dims, "dims")
-
-
-def loss_config(cfg: DictConfig) -> LossConfig:
+def _loss_config(cfg: DictConfig) -> LossConfig:
     try:
         return typed_config(LossConfig, cfg.loss, "loss")
     except ValueError as err:
         raise ConfigError(str(err)) from None
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    """The `eval` node, typed: the metric families to run (in order), on how many held-out windows, each family's
+    typed config (every family the node configures or `metrics` names), and the dataset probed besides."""
+
+    metrics: tuple[str, ...]
+    windows: int
+    probe_data: str | None
+    families: Mapping[str, Any]
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackingConfig:
+    uri: str | None
+    experiment: str
+    system_metrics: float
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """One run's config, typed once (`load_config`, `finish`): what train, data, evaluate, metrics and planning read.
+    `yaml` is the resolved DictConfig it was typed from, kept only to log, key and store the config as written."""
+
+    seed: int
+    device: str
+    scale: str
+    preset: str
+    train: TrainConfig
+    loss: LossConfig
+    dims: Dims
+    data: DataConfig
+    parts: Mapping[str, Part]  # each model slot's component and its typed config at the run's scale
+    eval: EvalConfig
+    tracking: TrackingConfig
+    yaml: DictConfig
+
+    def with_metrics(self, metrics: Sequence[str]) -> RunConfig:
+        """The same run evaluated on other metric families (`zoo eval --metrics`); a family the run's `eval` node
+        does not configure takes its defaults."""
+        families = {m: self.eval.families[m] if m in self.eval.families else family_config(m)[1] for m in metrics}
+        evaluation = dataclasses.replace(self.eval, metrics=tuple(metrics), families={**self.eval.families, **families})
+        return dataclasses.replace(self, eval=evaluation)
+
+
+def _eval_config(cfg: DictConfig) -> EvalConfig:
+    node = cfg.eval
+    metrics = tuple(str(m) for m in node.metrics)
+    named = [k for k in node if k not in ("metrics", "windows", "probe_data")]
+    families = {}
+    for name in dict.fromkeys([*metrics, *named]):  # an unknown family gets did-you-mean; each one's config is typed
+        families[name] = family_config(name, node.get(name))[1]
+    return EvalConfig(metrics, int(node.windows), node.get("probe_data"), families)
+
+
+def run_config(cfg: DictConfig) -> RunConfig:
+    """A resolved config, typed: fails at config time, naming the key path, for anything the components would
+    reject later."""
+    from zoo import plugins
+
+    plugins.load()  # a stored config may name a plugin's component
+    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int):
+        raise ConfigError(f"seed={cfg.seed!r}: must be an integer, e.g. seed=3")
+    if cfg.device not in ("auto", "cpu", "cuda") and not str(cfg.device).startswith("cuda:"):
+        raise ConfigError(f"device={cfg.device!r}: use auto, cpu, cuda or cuda:N")
+    train = _train_config(cfg)
+    dims = typed_config(Dims, cfg.dims, "dims")
+    loss = _loss_config(cfg)
+    parts = {slot: SLOTS[slot].config(component_node(cfg, slot), slot) for slot in MODEL_SLOTS}
+    tracking = cfg.get("tracking") or {}
+    return RunConfig(
+        seed=int(cfg.seed), device=str(cfg.device), scale=str(cfg.scale), preset=str(cfg.get("preset", "custom")),
+        train=train, loss=loss, dims=dims, data=data_config(cfg.data), parts=parts, eval=_eval_config(cfg),
+        tracking=TrackingConfig(tracking.get("uri"), str(tracking.get("experiment", "lam-zoo")),
+                                float(tracking.get("system_metrics", 0) or 0)),
+        yaml=cfg)
 
 
 def component_node(cfg: DictConfig, slot: str) -> DictConfig:
@@ -226,18 +298,14 @@ def component_node(cfg: DictConfig, slot: str) -> DictConfig:
     return OmegaConf.merge(sized, node)
 
 
-def build_lam(cfg: DictConfig) -> LAM:
-    """The model a config describes. Every model zoo builds (train, eval, plan, list, report, re-evaluation) comes
-    through here, so a stored config naming a plugin's component finds it registered."""
-    from zoo import plugins
-
-    plugins.load()
-    return LAM({slot: component_node(cfg, slot) for slot in MODEL_SLOTS}, dims(cfg))
+def build_lam(run: RunConfig) -> LAM:
+    """The model a run config describes. Every model zoo builds (train, eval, plan, list, report, re-evaluation)
+    comes through here."""
+    return LAM(run.parts, run.dims)
 
 
 def preset_names() -> list[str]:
     return groups("preset")
-
 
 
 def resolved(cfg: DictConfig) -> DictConfig:
@@ -254,23 +322,22 @@ def resolved(cfg: DictConfig) -> DictConfig:
     return OmegaConf.create(out)
 
 
-def changed_slots(cfg: DictConfig) -> dict[str, str]:
+def changed_slots(run: RunConfig) -> dict[str, str]:
     """The slots whose component differs from the run's preset: {slot: component}, empty for the preset as it is."""
-    preset = str(cfg.get("preset", ""))
-    if preset not in groups("preset"):
+    if run.preset not in groups("preset"):
         return {}
-    base = _preset_components(preset, str(cfg.scale))
-    return {slot: str(cfg[slot].name) for slot in MODEL_SLOTS if slot in cfg and str(cfg[slot].name) != base[slot]}
+    base = _preset_components(run.preset, run.scale)
+    return {slot: part.entry.name for slot, part in run.parts.items() if part.entry.name != base[slot]}
 
 
 @functools.lru_cache(maxsize=64)
 def _preset_components(preset: str, scale: str) -> dict[str, str]:
     """Each slot's component in a preset as it ships (composed once per process: a sweep's driver tags every trial)."""
-    base = load_config([f"preset={preset}", f"scale={scale}"])
+    base = composed([f"preset={preset}", f"scale={scale}"])  # its names only: nothing to type
     return {slot: str(base[slot].name) for slot in MODEL_SLOTS}
 
 
-def run_name(cfg: DictConfig) -> str:
+def run_name(run: RunConfig) -> str:
     """`act_lam seed=0`, or what was built when slots were changed: `act_lam idm=mformer fdm=xattn seed=0`."""
-    changed = " ".join(f"{k}={v}" for k, v in changed_slots(cfg).items())
-    return " ".join(p for p in (str(cfg.get("preset", "custom")), changed, f"seed={cfg.seed}") if p)
+    changed = " ".join(f"{k}={v}" for k, v in changed_slots(run).items())
+    return " ".join(p for p in (run.preset, changed, f"seed={run.seed}") if p)

@@ -12,9 +12,9 @@ from zoo.config import build_lam, load_config, preset_names
 
 def preset_params(preset: str, scale: str) -> dict:
     """Trainable parameters of a preset, counted on the meta device (instant at the paper scale)."""
-    cfg = load_config([f"preset={preset}", f"scale={scale}"])
+    run = load_config([f"preset={preset}", f"scale={scale}"])
     with torch.device("meta"):
-        lam = build_lam(cfg)
+        lam = build_lam(run)
     parts = lam.part_params()
     return {"params": sum(parts.values()), "parts": parts}
 
@@ -22,12 +22,10 @@ def preset_params(preset: str, scale: str) -> dict:
 def component_params(slot: str, name: str, scale: str) -> int | None:
     """Trainable parameters of one component at a scale (its conf/ sizes, the scale's dims), on the meta device;
     None when it cannot be built alone (e.g. an encoder whose extra is not installed)."""
-    from zoo.config import component_node, dims
-
     try:
-        cfg = load_config([f"scale={scale}", f"{slot}={name}"])
+        run = load_config([f"scale={scale}", f"{slot}={name}"])
         with torch.device("meta"):
-            module = SLOTS[slot].build(component_node(cfg, slot), dims(cfg), slot)
+            module = run.parts[slot].build(run.dims)
     except (ConfigError, ImportError, RuntimeError, TypeError, ValueError):
         return None
     return sum(p.numel() for p in module.parameters() if p.requires_grad)

@@ -10,7 +10,7 @@ import subprocess
 import tempfile
 import time
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf
@@ -19,6 +19,9 @@ from zoo import PACKAGE_DIR
 from zoo.store.keys import metric_key
 from zoo.store.tags import Tag
 from zoo.store.uri import artifact_root, check_server, resolve_uri
+
+if TYPE_CHECKING:  # zoo.config imports torch and Hydra: the store's readers (zoo results, export) do without
+    from zoo.config import RunConfig
 
 EXPERIMENT = "lam-zoo"
 CHECKPOINT_ARTIFACT = "checkpoint"  # a finished run's final checkpoint (safetensors + state.json), in MLflow
@@ -135,22 +138,22 @@ def system_tags() -> dict[str, str]:
     return tags
 
 
-def run_tags(cfg: DictConfig) -> dict[str, str]:
+def run_tags(run: RunConfig) -> dict[str, str]:
     """What a run is: its preset (the one it started from, so `tags.preset = 'act_lam'` finds every run built on it),
     with `zoo.changed` naming the slots changed from it, every slot's component, and its seed."""
-    from zoo.config import MODEL_SLOTS, changed_slots
+    from zoo.config import changed_slots
 
-    preset = str(cfg.get("preset", "custom"))
-    changed = changed_slots(cfg)
+    preset = run.preset
+    changed = changed_slots(run)
     return {
         **system_tags(),
         "preset": preset,
         **({Tag.BASE_PRESET: preset, Tag.CHANGED: " ".join(f"{k}={v}" for k, v in changed.items())}
            if changed else {}),
-        **{slot: str(cfg[slot].name) for slot in MODEL_SLOTS if slot in cfg},
-        "scale": str(cfg.scale),
-        "seed": str(cfg.seed),
-        "dataset": str(cfg.data.get("name", cfg.data.get("source", "unknown"))),
+        **{slot: part.entry.name for slot, part in run.parts.items()},
+        "scale": run.scale,
+        "seed": str(run.seed),
+        "dataset": str(run.yaml.data.get("name", run.yaml.data.get("source", "unknown"))),  # as written
     }
 
 
@@ -187,7 +190,7 @@ def new_metrics(values: dict[str, float], step: int, logged: set[tuple[str, int]
     return fresh
 
 
-def create_run(client, experiment_id: str, cfg: DictConfig, run_name: str, tags: dict[str, str]) -> str:
+def create_run(client, experiment_id: str, run: RunConfig, run_name: str, tags: dict[str, str]) -> str:
     """A new run of this config: tagged from its first moment (the config's slots, then `tags`), its params
     (write-once) and its resolved config.yaml. Every run the zoo creates for a config is created here."""
     from mlflow.entities import Param
@@ -195,11 +198,11 @@ def create_run(client, experiment_id: str, cfg: DictConfig, run_name: str, tags:
     from zoo.config import resolved
 
     run_id = client.create_run(experiment_id, run_name=run_name,
-                               tags={"mlflow.runName": run_name, **run_tags(cfg), **tags}).info.run_id
-    params = [Param(k, v) for k, v in flatten(cfg).items()]
+                               tags={"mlflow.runName": run_name, **run_tags(run), **tags}).info.run_id
+    params = [Param(k, v) for k, v in flatten(run.yaml).items()]
     for i in range(0, len(params), 100):  # MLflow's batch limit
         client.log_batch(run_id, params=params[i:i + 100])
-    client.log_text(run_id, OmegaConf.to_yaml(resolved(cfg)), "config.yaml")
+    client.log_text(run_id, OmegaConf.to_yaml(resolved(run.yaml)), "config.yaml")
     log_plugins(client, run_id)
     return run_id
 
@@ -230,7 +233,7 @@ class Tracker(Protocol):
     """What `train` logs into: MlflowTracker (zoo train), a sweep trial's TuneReporter (zoo/sweep/worker.py), the
     pretrain stage's child tracker, or NullTracker."""
 
-    def start(self, cfg: DictConfig, run_name: str, run_id: str | None = None) -> str | None:
+    def start(self, run: RunConfig, run_name: str, run_id: str | None = None) -> str | None:
         """The run this training logs into: `run_id` reopened, or a new one."""
 
     def tag(self, key: str, value: str) -> None: ...
@@ -247,7 +250,7 @@ class NullTracker:
 
     uri = None
 
-    def start(self, cfg, run_name, run_id=None):
+    def start(self, run, run_name, run_id=None):
         return run_id
 
     def tag(self, key, value): pass
@@ -272,7 +275,7 @@ class MlflowTracker:
         self.logged: set[tuple[str, int]] = set()
         self.tags = dict(tags or {})  # on every run this tracker creates (zoo train: its command line)
 
-    def start(self, cfg: DictConfig, run_name: str, run_id: str | None = None, tags: dict | None = None) -> str:
+    def start(self, run: RunConfig, run_name: str, run_id: str | None = None, tags: dict | None = None) -> str:
         """A new run (with `tags` from its first moment), or the given one reopened (resume). Params are written
         once, on creation."""
         if run_id and not self.holds(run_id):
@@ -280,7 +283,7 @@ class MlflowTracker:
         if run_id:  # resumed: the steps between its last checkpoint and the interruption are already logged
             self.run_id, self.logged = run_id, reopen_run(self.client, run_id)
             return run_id
-        self.run_id = create_run(self.client, self.experiment_id, cfg, run_name, {**self.tags, **(tags or {})})
+        self.run_id = create_run(self.client, self.experiment_id, run, run_name, {**self.tags, **(tags or {})})
         return self.run_id
 
     def holds(self, run_id: str) -> bool:

@@ -15,14 +15,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from components.lam import LAM
 from components.losses import LossConfig, lam_loss
 from registry import ConfigError
 from zoo import cache_dir, checkpoint
-from zoo.config import TrainConfig, build_lam, loss_config, run_name, train_config
+from zoo.config import RunConfig, TrainConfig, build_lam, run_name
 from zoo.cores import CoreShare
 from zoo.data.feature_data import FeatureData
 from zoo.devices import pick_device, seed_everything
@@ -50,10 +50,10 @@ class RunResult:
     note: str | None = None  # one line when a cached run dir was not resumed (it belonged to another run)
 
 
-def run_key(cfg: DictConfig) -> str:
+def run_key(run: RunConfig) -> str:
     """Identifies a training run: the config without what may change across a resume (steps, threads, eval,
     tracking)."""
-    c = OmegaConf.to_container(cfg, resolve=True)
+    c = OmegaConf.to_container(run.yaml, resolve=True)
     # A decaying schedule's every step depends on the length, so only a constant one resumes into more steps; a
     # constant one is also what every run had before train.schedule existed, so their keys (and caches) stay valid.
     constant = ("steps", "schedule") if c["train"].get("schedule", "constant") == "constant" else ()
@@ -77,14 +77,15 @@ def _terminal(stream) -> bool:
     return bool(isatty and isatty())
 
 
-def _prepare(cfg: DictConfig, t: TrainConfig, device: torch.device) -> tuple[LAM, torch.optim.Optimizer]:
-    lam = build_lam(cfg)
+def _prepare(run: RunConfig, device: torch.device) -> tuple[LAM, torch.optim.Optimizer]:
+    t = run.train
+    lam = build_lam(run)
     if t.init_from:
         source = t.init_from
         if run_reference(source):  # runs:/<id>: that run's checkpoint, from this machine or the store
             from zoo.tracking import fetch_checkpoint
 
-            source = fetch_checkpoint(run_reference(source), cfg.tracking.uri)
+            source = fetch_checkpoint(run_reference(source), run.tracking.uri)
         checkpoint.init_parts(lam, source, t.init_parts)
     lam.freeze(t.freeze)  # its parts were checked by TrainConfig
     lam.to(device)
@@ -123,24 +124,23 @@ def validate(lam: LAM, data: FeatureData, t: TrainConfig, loss_cfg: LossConfig, 
     return values
 
 
-def train(cfg: DictConfig, tracker: Tracker | None = None, resume: bool | Path = False,
+def train(run: RunConfig, tracker: Tracker | None = None, resume: bool | Path = False,
           progress: bool = True) -> RunResult:
     """Train one model; `tracker` (zoo.tracking.MlflowTracker, a sweep's reporter; none: NullTracker) receives
     everything logged. `resume`: True continues from the run directory's last checkpoint, a path from that one."""
     tracker = tracker if tracker is not None else NullTracker()
-    t = train_config(cfg)
+    t = run.train
     share = None if t.threads else CoreShare()  # 0: this process's share of the cores, among the trainers running
     torch.set_num_threads(int(t.threads) or share.threads())
-    device = pick_device(cfg.device)
+    device = pick_device(run.device)
     store = getattr(tracker, "uri", None)  # one run dir per config and store: stores never share a cache
-    run_dir = Path(t.run_dir) if t.run_dir else cache_dir("runs", run_key(cfg) + (f"-{store_id(store)}" if store else ""))
-    seed_everything(cfg.seed)
-    lam, opt = _prepare(cfg, t, device)
-    data = FeatureData(cfg.data, cfg.dims.frames, cfg.seed, lam.encoder)
+    run_dir = Path(t.run_dir) if t.run_dir else cache_dir("runs", run_key(run) + (f"-{store_id(store)}" if store else ""))
+    seed_everything(run.seed)
+    lam, opt = _prepare(run, device)
+    data = FeatureData(run.data, run.dims.frames, run.seed, lam.encoder)
     held = checkpoint.lock(run_dir)  # one process per run dir, or their checkpoints overwrite each other
     try:
-        return _train(_Session(cfg, t, loss_config(cfg), tracker, device, run_dir, lam, opt, data, share), resume,
-                      progress)
+        return _train(_Session(run, tracker, device, run_dir, lam, opt, data, share), resume, progress)
     finally:
         held.release()
         if share is not None:
@@ -151,9 +151,7 @@ def train(cfg: DictConfig, tracker: Tracker | None = None, resume: bool | Path =
 class _Session:
     """What one training run is made of, built by `train`."""
 
-    cfg: DictConfig
-    t: TrainConfig
-    loss: LossConfig
+    run: RunConfig
     tracker: Tracker
     device: torch.device
     run_dir: Path
@@ -161,6 +159,14 @@ class _Session:
     opt: torch.optim.Optimizer
     data: FeatureData
     share: CoreShare | None
+
+    @property
+    def t(self) -> TrainConfig:
+        return self.run.train
+
+    @property
+    def loss(self) -> LossConfig:
+        return self.run.loss
 
 
 def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
@@ -172,7 +178,7 @@ def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
     if last is not None and step >= s.t.steps:
         s.tracker.checkpointed(last, step)  # finished before it was logged: its artifact still goes to the run
 
-    system = SystemSampler(s.cfg.tracking.get("system_metrics", 0))
+    system = SystemSampler(s.run.tracking.system_metrics)
     autocast = torch.autocast("cuda", dtype=torch.bfloat16, enabled=bool(s.t.bf16) and s.device.type == "cuda")
     if s.t.compile:  # compiled graphs in the project's cache, so the next trial and run load them (BENCHMARKS.md)
         os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(cache_dir("inductor")))
@@ -188,7 +194,7 @@ def _train(s: _Session, resume: bool | Path, progress: bool) -> RunResult:
             bar.set_postfix(loss=f"{loss_value:.4f}", rec=f"{float(terms['rec_loss'].detach()):.4f}", refresh=False)
             _after_step(s, step, run_id, (loss_value, terms, grad_norm), system)
         bar.close()
-        metrics = final_metrics(s.lam, s.data, s.cfg, s.device, s.tracker)
+        metrics = final_metrics(s.lam, s.data, s.run, s.device, s.tracker)
     except TrainingDiverged as err:
         bar.close()
         s.tracker.finish("FAILED", str(err))
@@ -211,7 +217,7 @@ def _open_run(s: _Session, resume: bool | Path) -> tuple[str | None, Path | None
     previous = (last and checkpoint.read_state(last).get("run_id")) or (
         checkpoint.owner(s.run_dir)["run_id"] if resume is True else None)
     note = None
-    run_id = s.tracker.start(s.cfg, run_name(s.cfg), previous)
+    run_id = s.tracker.start(s.run, run_name(s.run), previous)
     if resume is True and previous and run_id != previous:
         # The store is the record and a run dir only its cache: this one caches a run the store does not hold
         # (the store was deleted or is another one, or the run is another sweep's), so it is not resumed.
@@ -233,10 +239,10 @@ def _open_run(s: _Session, resume: bool | Path) -> tuple[str | None, Path | None
 def _step(s: _Session, forward, autocast, step: int) -> tuple[float, dict, torch.Tensor]:
     """One optimizer step at `step`: -> (the loss, its terms, the gradient norm before clipping)."""
     # Batches and dropout are a function of (seed, step), so a resumed run repeats an uninterrupted one.
-    rng = np.random.default_rng([s.cfg.seed, step])
+    rng = np.random.default_rng([s.run.seed, step])
     if s.share is not None and step % 25 == 0:
         torch.set_num_threads(s.share.threads())  # trainers started or ended beside this one
-    torch.manual_seed(s.cfg.seed * 1_000_003 + step)
+    torch.manual_seed(s.run.seed * 1_000_003 + step)
     size = s.data.size("train")
     idx = np.sort(rng.choice(size, size=min(s.t.batch_size, size), replace=False))
     with autocast:
@@ -270,5 +276,5 @@ def _after_step(s: _Session, step: int, run_id: str | None, stepped: tuple, syst
     if step % s.t.val_every == 0 or last:
         s.tracker.metrics(validate(s.lam, s.data, s.t, s.loss, s.device), step)
     if step % s.t.ckpt_every == 0 or last:
-        saved = checkpoint.save(s.run_dir, s.lam, s.opt, step, {"run_id": run_id, "config": OmegaConf.to_container(s.cfg)})
+        saved = checkpoint.save(s.run_dir, s.lam, s.opt, step, {"run_id": run_id, "config": OmegaConf.to_container(s.run.yaml)})
         s.tracker.checkpointed(saved, step)

@@ -77,9 +77,9 @@ def measure(scale: str = "paper", device: str = "cpu", presets=ROWS, rounds: int
         raise ConfigError(f"bench efficiency: unknown row(s) {', '.join(unknown)}; rows: {', '.join(ROWS)}")
     rows, steps = [], []
     for preset in presets:
-        cfg = load_config([f"preset={PRESET_OF.get(preset, preset)}", f"scale={scale}", f"dims.frames={frames}"])
+        run = load_config([f"preset={PRESET_OF.get(preset, preset)}", f"scale={scale}", f"dims.frames={frames}"])
         torch.manual_seed(0)
-        step = TrainStep(build_lam(cfg), device=device, autocast=bf16, compile=compile)
+        step = TrainStep(build_lam(run), device=device, autocast=bf16, compile=compile)
         t0 = time.perf_counter()
         enc, lam = step.flops()
         if step.cuda:
@@ -170,10 +170,10 @@ def training_profile(scale: str = "cpu", preset: str = "act_lam", steps: int = 5
 
     from zoo.config import build_lam, load_config
 
-    cfg = load_config([f"preset={preset}", f"scale={scale}"])
-    d = cfg.dims
+    run = load_config([f"preset={preset}", f"scale={scale}"])
+    d = run.dims
     torch.manual_seed(0)
-    step = TrainStep(build_lam(cfg), Clip(frames=(int(cfg.train.batch_size), d.frames, d.grid**2, d.feat)), device="cpu")
+    step = TrainStep(build_lam(run), Clip(frames=(int(run.train.batch_size), d.frames, d.grid**2, d.feat)), device="cpu")
     step()  # AdamW's state
     seconds = statistics.median(step.timed() for _ in range(steps))
     with profile(activities=[ProfilerActivity.CPU]) as prof:
@@ -182,7 +182,7 @@ def training_profile(scale: str = "cpu", preset: str = "act_lam", steps: int = 5
     events = sorted(prof.key_averages(), key=lambda e: e.self_cpu_time_total, reverse=True)
     total = sum(e.self_cpu_time_total for e in events) or 1
     ops = [(e.key, e.count // steps, e.self_cpu_time_total / total) for e in events[:top]]
-    return {"preset": preset, "scale": scale, "batch": int(cfg.train.batch_size), "frames": step.n_frames,
+    return {"preset": preset, "scale": scale, "batch": int(run.train.batch_size), "frames": step.n_frames,
             "frames_per_s": step.n_frames / seconds, "ops": ops}
 
 

@@ -127,9 +127,9 @@ class Row:
 def _model(scale: str, fdm: str):
     from zoo.config import build_lam, load_config
 
-    cfg = load_config(["preset=act_lam", f"scale={scale}", f"fdm={fdm}"])
+    run = load_config(["preset=act_lam", f"scale={scale}", f"fdm={fdm}"])
     torch.manual_seed(0)
-    lam = build_lam(cfg).eval()
+    lam = build_lam(run).eval()
     out = getattr(lam.fdm, "out", None)
     if out is not None:  # the zero-initialised head predicts ds_hat = 0, which would make the value check trivial
         torch.nn.init.normal_(out.weight, std=0.02)

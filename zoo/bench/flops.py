@@ -33,16 +33,16 @@ def matmul_flops(n: int = 1024, rounds: int = 5) -> float:
 
 
 def train_step(name: str, scale: str) -> TrainStep:
-    from zoo.config import build_lam, load_config, loss_config
+    from zoo.config import build_lam, load_config
 
     preset, loss, frozen = STEPS[name]
-    cfg = load_config([f"preset={preset}", f"scale={scale}", f"loss={loss}"])
+    run = load_config([f"preset={preset}", f"scale={scale}", f"loss={loss}"])
     torch.manual_seed(0)
-    lam = build_lam(cfg)
+    lam = build_lam(run)
     lam.freeze(frozen)
-    d = cfg.dims
-    return TrainStep(lam, Clip(frames=(int(cfg.train.batch_size), d.frames, d.grid**2, d.feat)), device="cpu",
-                     loss_cfg=loss_config(cfg), lr=float(cfg.train.lr))
+    d = run.dims
+    return TrainStep(lam, Clip(frames=(int(run.train.batch_size), d.frames, d.grid**2, d.feat)), device="cpu",
+                     loss_cfg=run.loss, lr=run.train.lr)
 
 
 def measure(scale: str = "cpu", rounds: int = 5, top: int = 6) -> dict:

@@ -66,11 +66,11 @@ def direct_times(steps: int, root: Path, log=print) -> list[float]:
     out = []
     for fdm in GRID["fdm"]:
         for seed in GRID["seed"]:
-            cfg = load_config(["preset=act_lam", "scale=tiny", "data=shapes", f"fdm={fdm}", f"seed={seed}",
+            run = load_config(["preset=act_lam", "scale=tiny", "data=shapes", f"fdm={fdm}", f"seed={seed}",
                                "train.threads=1", "device=cpu", *_overrides(steps),
                                f"train.run_dir='{root / f'direct-{fdm}-{seed}'}'"])
             start = time.perf_counter()
-            train(cfg, None, progress=False)
+            train(run, None, progress=False)
             out.append(time.perf_counter() - start)
     log(f"[bench] in-process: {', '.join(f'{t:.1f}' for t in out)}s")
     return out
@@ -84,11 +84,11 @@ def cache_epochs(repeats: int = 3, threads: int = 1, scale: str = "cpu") -> dict
     previous = torch.get_num_threads()
     torch.set_num_threads(threads)  # as in a trial
     try:
-        cfg = load_config([f"scale={scale}"])
-        lam = build_lam(cfg)
-        data = FeatureData(cfg.data, cfg.dims.frames, cfg.seed, lam.encoder)
+        run = load_config([f"scale={scale}"])
+        lam = build_lam(run)
+        data = FeatureData(run.data, run.dims.frames, run.seed, lam.encoder)
         windows = data.splits.train
-        batch = int(cfg.train.batch_size)
+        batch = int(run.train.batch_size)
         order = np.random.default_rng(0).permutation(len(windows))
         batches = [np.sort(order[lo:lo + batch]) for lo in range(0, len(order), batch)]
 

@@ -15,8 +15,8 @@ def main(target: str, metrics: list[str] | None, tracking_uri: str | None) -> in
     for name in metrics or ():
         family_config(name)  # an unknown family: did-you-mean, before the model loads
     tracker = MlflowTracker(tracking_uri)
-    lam, cfg, _, path, run_id, device = load_trained(target, tracker, "eval")
+    lam, run, _, path, run_id, device = load_trained(target, tracker, "eval")
     if metrics:
-        cfg.eval.metrics = list(metrics)
-    values = final_metrics(lam, FeatureData(cfg.data, cfg.dims.frames, cfg.seed, lam.encoder), cfg, device, tracker)
+        run = run.with_metrics(metrics)
+    values = final_metrics(lam, FeatureData(run.data, run.dims.frames, run.seed, lam.encoder), run, device, tracker)
     return close_and_print(tracker, run_id, f"evaluated {path}", values, 28)

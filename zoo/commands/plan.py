@@ -13,7 +13,7 @@ def main(target: str, tasks: list[str] | None, episodes: int | None, tracking_ur
     """`zoo plan RUN_ID_OR_CHECKPOINT --task ... --episodes N`: plan with a trained run, log into that run."""
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     tracker = MlflowTracker(tracking_uri)
-    lam, cfg, state, path, run_id, device = load_trained(target, tracker, "plan")
-    values = planning_metrics(lam, cfg, device, plan_config(cfg, tasks=tasks, episodes=episodes))
-    tracker.metrics(values, int(state.get("step") or cfg.train.steps))
+    lam, run, state, path, run_id, device = load_trained(target, tracker, "plan")
+    values = planning_metrics(lam, run, device, plan_config(run, tasks=tasks, episodes=episodes))
+    tracker.metrics(values, int(state.get("step") or run.train.steps))
     return close_and_print(tracker, run_id, f"planned with {path}", values, 34)

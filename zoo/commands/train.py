@@ -19,15 +19,15 @@ from zoo.train import TrainingDiverged, train
 
 def main(overrides: list[str], resume: bool = False, tracking_uri: str | None = None, print_cfg: str | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    cfg = load_config(overrides)
+    run = load_config(overrides)
     if print_cfg == "job":
-        print(OmegaConf.to_yaml(resolved(cfg)), end="")
+        print(OmegaConf.to_yaml(resolved(run.yaml)), end="")
         return 0
     command = {Tag.COMMAND: shlex.join(["zoo", "train", *overrides, *(["--resume"] if resume else [])]),
                Tag.OVERRIDES: json.dumps(list(overrides))}
-    tracker = MlflowTracker(tracking_uri or cfg.tracking.uri, cfg.tracking.experiment, tags=command)
+    tracker = MlflowTracker(tracking_uri or run.tracking.uri, run.tracking.experiment, tags=command)
     try:
-        result = train(cfg, tracker, resume=resume)
+        result = train(run, tracker, resume=resume)
     except TrainingDiverged as err:
         print(f"zoo: error: {err}", file=sys.stderr)
         return 1

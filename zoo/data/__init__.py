@@ -36,8 +36,8 @@ __all__ = [
 ]
 
 
-def load_splits(data_cfg, frames: int, seed: int, root: Path) -> Splits:
-    """The train/val/test windows a `data` config node describes.
+def load_splits(data_cfg: DataConfig | dict, frames: int, seed: int, root: Path) -> Splits:
+    """The train/val/test windows a data config (or a `data` node, typed here) describes.
 
     Generated sources (shapes, pusht) with data.path null are made on demand into
     <root>/.cache/data/<name>-<params hash> (once, under a file lock); readers' folders are ingested into the same

@@ -3,17 +3,16 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from omegaconf import DictConfig
 
 from zoo import cache_dir, state_root
-from zoo.data import features, load_splits
+from zoo.data import DataConfig, features, load_splits
 
 
 class FeatureData:
     """Windows of cached encoder features: a batch is one fancy-index into the memory-mapped cache."""
 
-    def __init__(self, data: DictConfig, frames: int, seed: int, encoder):
-        """`data`: the run's data node; `frames`: frames per window; `seed`: the run's (the splits' windows)."""
+    def __init__(self, data: DataConfig, frames: int, seed: int, encoder):
+        """`data`: the run's typed data config; `frames`: frames per window; `seed`: the run's (the splits' windows)."""
         self.splits = load_splits(data, frames=frames, seed=seed, root=state_root())
         self.feats = features(self.splits, encoder, cache_dir("features"))
         # torch wraps the same pages (copy-on-write, so writable, and never written): one gather per batch, and

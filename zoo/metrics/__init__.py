@@ -44,9 +44,12 @@ def load_families() -> list[str]:
 
 
 def family_config(name: str, node: Any = None):
-    """A family's typed config from its `eval.<name>` node (None: the defaults); unknown names get did-you-mean."""
+    """A family's typed config from its `eval.<name>` node (None: the defaults; a typed config: itself); unknown
+    names get did-you-mean."""
     load_families()
     entry = METRICS.get(name)
+    if isinstance(node, entry.config):  # typed already (zoo.config.EvalConfig.families)
+        return entry, node
     try:
         return entry, typed_config(entry.config, node, f"eval.{name}")
     except ConfigError:
@@ -118,7 +121,8 @@ def evaluate(inputs: EvalInputs, metrics: Sequence[str] = ALL_FAMILIES, configs:
     inputs     the model and its windows (EvalInputs; each field's meaning below). The model is moved to
                `inputs.device`, evaluated in eval mode under no_grad, its train/eval mode restored afterwards.
     metrics    registered family names (`zoo list metrics`), run in this order.
-    configs    {family: its config node} (default: each family's defaults), e.g. {"util": {"horizons": [1, 4]}}.
+    configs    {family: its config node or typed config} (default: each family's defaults), e.g.
+               {"util": {"horizons": [1, 4]}}.
     on_family  called with (name, result) after each family, e.g. to log what is done before the next starts.
 
     EvalInputs' fields:
@@ -132,7 +136,8 @@ def evaluate(inputs: EvalInputs, metrics: Sequence[str] = ALL_FAMILIES, configs:
                    each window its own episode, right only for windows that share no frames).
     frames_test    optional (N,T,3,H,W) uint8 frames of the test windows: the SSIM targets for a pixel decoder,
                    the background of the attention figure, and the clip size for "eff".
-    run_config     the run's whole config, for families that need its data (planning).
+    run_config     the run's typed config (zoo.config.RunConfig), for families that need its data, loss and
+                   seed (planning).
 
     Notes: one line per metric not reported, saying why (no true actions, horizons longer than the windows, no
     attention maps in this IDM, umap-learn missing, no pixel decoder), plus how the CPU peak memory was measured.

@@ -53,7 +53,7 @@ class EvalInputs:
     label_names: Any = None
     chunk: int = 32
     name: str = "lam"
-    run_config: Any = None  # the whole run config, for families that need the run's data (planning); else None
+    run_config: Any = None  # the run's typed config (zoo.config.RunConfig), for planning: its data, loss, seed
     device: torch.device | str | None = None  # default: where the model already is
     _latents: torch.Tensor | None = None
     _mean_latent: torch.Tensor | None = None

@@ -22,14 +22,14 @@ import time
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 
 from components.lam import LAM
 from registry import ConfigError, typed_config
 from zoo import cache_dir
 from zoo.analysis.chance import Chance
 from zoo.atomic import atomic_write
-from zoo.config import load_config, loss_config
+from zoo.config import RunConfig, load_config
 from zoo.data.feature_data import FeatureData
 from zoo.metrics.family import EvalInputs, FamilyResult
 from zoo.planning.adapter import ActionAdapter, AdapterConfig, fit_adapter
@@ -63,32 +63,29 @@ class PlanConfig:
             raise ValueError("eval.planning.episodes and eval.planning.steps must be >= 1")
 
 
-def plan_config(cfg: DictConfig, **overrides) -> PlanConfig:
-    node = cfg.eval.get("planning")
-    if node is None:  # a run trained before the planning keys existed: its scale's current defaults
-        node = load_config([f"scale={cfg.scale}"]).eval.planning
-    node = OmegaConf.to_container(node, resolve=True)
-    node = OmegaConf.merge(node, {k: v for k, v in overrides.items() if v is not None})
+def plan_config(run: RunConfig, **overrides) -> PlanConfig:
+    """The run's planning config, with `overrides` (None: keep) applied (`zoo plan --tasks --episodes`)."""
+    node = OmegaConf.merge(dataclasses.asdict(run.eval.families["planning"]),
+                           {k: v for k, v in overrides.items() if v is not None})
     try:
         return typed_config(PlanConfig, node, "eval.planning")
     except ValueError as err:
         raise ConfigError(str(err)) from None
 
 
-def _data(cfg: DictConfig, source: str, lam: LAM):
+def _data(run: RunConfig, source: str, lam: LAM):
     """Feature windows of the environment's dataset at the model's resolution (pusht: the delta action space)."""
-    if cfg.data.get("source") == source and (source != "pusht" or cfg.data.get("action") == "delta"):
-        return FeatureData(cfg.data, cfg.dims.frames, cfg.seed, lam.encoder)
-    other = load_config([f"data={source}", f"scale={cfg.scale}"]).data
-    other.image_size = cfg.data.image_size  # the frozen encoder fixes the resolution
-    if source == "pusht":
-        other.action = "delta"
-    return FeatureData(other, cfg.dims.frames, cfg.seed, lam.encoder)
+    if run.data.source == source and (source != "pusht" or run.data.action == "delta"):
+        return FeatureData(run.data, run.dims.frames, run.seed, lam.encoder)
+    other = load_config([f"data={source}", f"scale={run.scale}"]).data
+    other = dataclasses.replace(other, image_size=run.data.image_size,  # the frozen encoder fixes the resolution
+                                action="delta" if source == "pusht" else other.action)
+    return FeatureData(other, run.dims.frames, run.seed, lam.encoder)
 
 
-def adapt(lam: LAM, cfg: DictConfig, pc: PlanConfig, source: str, device) -> tuple[LatentWorldModel, dict]:
+def adapt(lam: LAM, run: RunConfig, pc: PlanConfig, source: str, device) -> tuple[LatentWorldModel, dict]:
     """Adapter fit + joint finetuning on the first `adapter.trajectories` training episodes of `source`."""
-    data = _data(cfg, source, lam)
+    data = _data(run, source, lam)
     train = data.splits.train
     if train.actions is None:
         raise ConfigError(f"planning on {source}: its training windows have no actions to fit the adapter to")
@@ -102,10 +99,10 @@ def adapt(lam: LAM, cfg: DictConfig, pc: PlanConfig, source: str, device) -> tup
     # windows overlap: one (action, latent) pair per distinct transition, as the paper's 100 trajectories give 3400
     _, first = np.unique(train.frame_index[idx, :-1].reshape(-1), return_index=True)
     pairs_a, pairs_z = actions.flatten(0, 1)[first], z.flatten(0, 1)[first]
-    torch.manual_seed(cfg.seed)
+    torch.manual_seed(run.seed)
     adapter = ActionAdapter(actions.shape[-1], z.shape[-1], pc.adapter.hidden).to(device)
-    mse = fit_adapter(adapter, pairs_a, pairs_z, pc.adapter, cfg.seed)
-    losses = finetune(model, adapter, feats, actions, pc.finetune, loss_config(cfg), cfg.seed)
+    mse = fit_adapter(adapter, pairs_a, pairs_z, pc.adapter, run.seed)
+    losses = finetune(model, adapter, feats, actions, pc.finetune, run.loss, run.seed)
     info = {f"planning/adapter_mse_{source}": mse, f"planning/finetune_rec_{source}": losses["rec_loss"],
             f"planning/finetune_grid_{source}": losses["grid_loss"]}
     log.info("planning %s: adapter on %d trajectories (%d transitions), mse %.4g; finetuned %d steps, rec %.4g",
@@ -179,18 +176,18 @@ def random_episodes(task, pc: PlanConfig, episodes: int) -> list[dict]:
     return _cached("random", task, pc, episodes, episode)
 
 
-def planning_metrics(lam: LAM, cfg: DictConfig, device, pc: PlanConfig) -> dict[str, float]:
-    """The whole protocol on a trained LAM whose run config is `cfg`: planning/*."""
+def planning_metrics(lam: LAM, run: RunConfig, device, pc: PlanConfig) -> dict[str, float]:
+    """The whole protocol on a trained LAM whose run config is `run`: planning/*."""
     values: dict[str, float] = {}
     successes, sim_successes, random_successes = [], [], []
     models: dict[str, LatentWorldModel] = {}
     for name in pc.tasks:
-        task = make_task(name, cfg.data, pc.episode_seed)
+        task = make_task(name, run.data, pc.episode_seed)
         if task.source not in models:
-            models[task.source], info = adapt(lam, cfg, pc, task.source, device)
+            models[task.source], info = adapt(lam, run, pc, task.source, device)
             values.update(info)
         start = time.time()
-        res = model_episodes(task, models[task.source], pc, pc.episodes, int(cfg.seed), device)
+        res = model_episodes(task, models[task.source], pc, pc.episodes, run.seed, device)
         sim = simulator_episodes(task, pc, pc.episodes)
         rand = random_episodes(task, pc, pc.episodes)
         success, sim_success, random_success = (100 * float(np.mean([r["success"] for r in episodes]))

@@ -20,6 +20,7 @@ import torch
 
 from registry import ConfigError, closest, require
 from zoo.data import world as W
+from zoo.data.sources import DataConfig
 
 REACH_RANGE, REACH_TOL = 0.4, 0.05
 PUSH_RANGE, PUSH_TOL = 0.2, 0.05
@@ -181,15 +182,14 @@ class PushT:
 TASKS = ("shapes-reach", "shapes-push", "pusht")
 
 
-def make_task(name: str, data_cfg, seed: int):
+def make_task(name: str, data: DataConfig, seed: int):
     """A task at the model's image size; shapes tasks use the training data's world settings (variant, knobs)."""
     if name == "pusht":
-        return PushT(int(data_cfg.image_size), seed)
+        return PushT(int(data.image_size), seed)
     if name not in TASKS:
         raise ConfigError(f"unknown planning task '{name}': {closest(name, TASKS)}")
-    if data_cfg.get("action_mode", "continuous") != "continuous":
+    if data.action_mode != "continuous":
         raise ConfigError("planning needs continuous actions: set data.action_mode=continuous")
-    knobs = {k: v for k, v in dict(data_cfg.get("knobs") or {}).items() if v is not None}
-    wcfg = W.WorldConfig.from_variant(data_cfg.get("variant", "clean"), image_size=int(data_cfg.image_size),
-                                      **knobs)
+    knobs = {k: v for k, v in dataclasses.asdict(data.knobs).items() if v is not None}
+    wcfg = W.WorldConfig.from_variant(data.variant, image_size=int(data.image_size), **knobs)
     return (ShapesReach if name == "shapes-reach" else ShapesPush)(wcfg, seed)

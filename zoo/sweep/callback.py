@@ -85,12 +85,12 @@ class MlflowSweepCallback(Callback):
             run_id = found[0].info.run_id
             self.logged[run_id] = reopen_run(self.client, run_id)
         else:
-            cfg = load_config(trial_overrides(trial.config))
+            run = load_config(trial_overrides(trial.config))
             name = self.name_of(trial.config)
             point = {f"{Tag.GRID}.{k}": v for k, v in trial_params(name).items() if k != "seed" and "trial" in trial.config}
-            run_id = create_run(self.client, self.experiment_id, cfg, name, {
+            run_id = create_run(self.client, self.experiment_id, run, name, {
                 Tag.PARENT: self.parent_id, Tag.SWEEP: self.spec.name, Tag.TRIAL_ID: trial.trial_id,
-                Tag.CONFIG_HASH: run_key(cfg), "seed": str(cfg.seed), Tag.ROLE: Role.TRIAL.value, **point})
+                Tag.CONFIG_HASH: run_key(run), "seed": str(run.seed), Tag.ROLE: Role.TRIAL.value, **point})
             self.logged[run_id] = set()
         self.runs[trial.trial_id] = run_id
         return run_id

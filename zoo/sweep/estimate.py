@@ -51,13 +51,12 @@ def machine_key() -> str:
     return re.sub(r"[^A-Za-z0-9]+", "-", f"{cpu}-{os.cpu_count()}cores").strip("-").lower()
 
 
-def kind_key(cfg, frozen: list[str]) -> str:
+def kind_key(run, frozen: list[str]) -> str:
+    """What a calibration measured: the model, the step's shape and terms, the evaluation (a RunConfig's)."""
     from omegaconf import OmegaConf
 
-    from zoo.config import loss_config
-
-    c = OmegaConf.to_container(cfg, resolve=True)
-    loss = loss_config(cfg)
+    c = OmegaConf.to_container(run.yaml, resolve=True)
+    loss = run.loss
     kind = {k: c.get(k) for k in ("idm", "fdm", "processor", "decoder", "bottleneck", "adapter", "dims", "encoder")}
     kind.update(frozen=sorted(frozen), batch=c["train"]["batch_size"], val_windows=c["train"]["val_windows"],
                 compile=c["train"].get("compile"), metrics=sorted(c["eval"]["metrics"] or []),
@@ -66,13 +65,13 @@ def kind_key(cfg, frozen: list[str]) -> str:
     return hashlib.sha256(json.dumps(kind, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
-def calibrate(cfg, frozen: list[str], steps: int = 3) -> dict:
+def calibrate(run, frozen: list[str], steps: int = 3) -> dict:
     """Seconds of one training step, one validation batch, and the evaluation's fixed and per-window cost."""
     import numpy as np
     import torch
 
     from components.losses import lam_loss
-    from zoo.config import build_lam, loss_config
+    from zoo.config import build_lam
     from zoo.metrics import EvalInputs, evaluate
     from zoo.metrics.efficiency import Clip, TrainStep
 
@@ -80,12 +79,12 @@ def calibrate(cfg, frozen: list[str], steps: int = 3) -> dict:
     torch.set_num_threads(1)  # as a trial at resources.cpu 1
     try:
         torch.manual_seed(0)
-        lam = build_lam(cfg)
+        lam = build_lam(run)
         lam.freeze(frozen)
-        d, b = cfg.dims, int(cfg.train.batch_size)
+        d, b = run.dims, run.train.batch_size
         shape = (b, d.frames, d.grid**2, d.feat)
-        step = TrainStep(lam, Clip(frames=shape), device="cpu", loss_cfg=loss_config(cfg), lr=float(cfg.train.lr),
-                         compile=bool(cfg.train.get("compile")))
+        step = TrainStep(lam, Clip(frames=shape), device="cpu", loss_cfg=run.loss, lr=run.train.lr,
+                         compile=run.train.compile)
         step()  # first-call allocations (and, compiled, the compile: not a per-step cost)
         slow = [_slowdown()]
         step_s = statistics.median(_seconds(step) for _ in range(steps))
@@ -93,9 +92,9 @@ def calibrate(cfg, frozen: list[str], steps: int = 3) -> dict:
         model, x = step.model, step.x
         model.eval()
         with torch.no_grad():
-            lam_loss(model(x), loss_config(cfg))
-            val_s = _seconds(lambda: lam_loss(model(x), loss_config(cfg)))
-        metrics = [m for m in (cfg.eval.metrics or []) if m not in UNCALIBRATED]
+            lam_loss(model(x), run.loss)
+            val_s = _seconds(lambda: lam_loss(model(x), run.loss))
+        metrics = [m for m in run.eval.metrics if m not in UNCALIBRATED]
         eval_s = {}
         for n in (16, 48):
             g = torch.Generator().manual_seed(n)
@@ -106,14 +105,14 @@ def calibrate(cfg, frozen: list[str], steps: int = 3) -> dict:
                 evaluate(EvalInputs(model, feats, feats, actions,
                                     labels_test=torch.randint(0, 4, (n, d.frames - 1), generator=g),
                                     episodes_test=np.arange(n) // 4, device="cpu"),
-                         metrics, {m: cfg.eval.get(m) for m in metrics})
+                         metrics, run.eval.families)
             eval_s[n] = time.perf_counter() - start
         slow.append(_slowdown())
         f = sum(slow) / len(slow)
         per_window = max(0.0, (eval_s[48] - eval_s[16]) / 32) / f
         return {"step_s": step_s / f, "val_batch_s": val_s / f,
                 "eval_fixed_s": max(0.0, eval_s[16] / f - 16 * per_window), "eval_window_s": per_window,
-                "slowdown": f, "skipped": [m for m in cfg.eval.metrics or [] if m in UNCALIBRATED]}
+                "slowdown": f, "skipped": [m for m in run.eval.metrics if m in UNCALIBRATED]}
     finally:
         torch.set_num_threads(threads)
 
@@ -143,27 +142,27 @@ class NotCalibrated(LookupError):
     """A model kind with no cached calibration, where the caller asked not to measure one."""
 
 
-def _key(cfg, frozen: list[str]) -> str:
-    return f"{cfg.scale}-{kind_key(cfg, frozen)}"
+def _key(run, frozen: list[str]) -> str:
+    return f"{run.scale}-{kind_key(run, frozen)}"
 
 
-def _cost(cfg, frozen: list[str], cache: dict, measured: list, measure: bool = True,
+def _cost(run, frozen: list[str], cache: dict, measured: list, measure: bool = True,
           progress=None) -> tuple[float, list[str]]:
-    """Seconds one run of `cfg` trains and evaluates, from the cached or (with `measure`) a fresh calibration."""
-    key = _key(cfg, frozen)
+    """Seconds one run of `run` trains and evaluates, from the cached or (with `measure`) a fresh calibration."""
+    key = _key(run, frozen)
     if key not in cache:
         if not measure:
             raise NotCalibrated(key)
         if progress:
             progress(len(measured) + 1)
-        cache[key] = calibrate(cfg, frozen)
+        cache[key] = calibrate(run, frozen)
         measured.append(key)
     c = cache[key]
-    t = cfg.train
-    validations = math.ceil(int(t.steps) / int(t.val_every))
-    val = validations * math.ceil(int(t.val_windows) / int(t.batch_size)) * c["val_batch_s"]
-    evaluation = c["eval_fixed_s"] + c["eval_window_s"] * int(cfg.eval.windows) if cfg.eval.metrics else 0.0
-    return int(t.steps) * c["step_s"] + val + evaluation, c["skipped"]
+    t = run.train
+    validations = math.ceil(t.steps / t.val_every)
+    val = validations * math.ceil(t.val_windows / t.batch_size) * c["val_batch_s"]
+    evaluation = c["eval_fixed_s"] + c["eval_window_s"] * run.eval.windows if run.eval.metrics else 0.0
+    return t.steps * c["step_s"] + val + evaluation, c["skipped"]
 
 
 def pack(durations: list[float], slots: int, cores: int) -> float:
@@ -192,25 +191,25 @@ def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None
         cache = {}
     measured: list[str] = []
     skipped: set[str] = set()
-    frozen = list(spec.pretrain.freeze) if spec.pretrain else list(configs[0].train.get("freeze") or [])
-    pcfg = load_config(base_overrides(spec) + list(spec.pretrain.overrides)) if spec.pretrain else None
-    runs = [(pcfg, list(pcfg.train.get("freeze") or []))] if pcfg is not None and not pretrain_cached else []
-    runs += [(cfg, frozen or list(cfg.train.get("freeze") or [])) for cfg in configs]
-    todo = len({_key(cfg, f) for cfg, f in runs} - set(cache))
+    frozen = list(spec.pretrain.freeze) if spec.pretrain else list(configs[0].train.freeze)
+    pretrain = load_config(base_overrides(spec) + list(spec.pretrain.overrides)) if spec.pretrain else None
+    runs = [(pretrain, list(pretrain.train.freeze))] if pretrain is not None and not pretrain_cached else []
+    runs += [(run, frozen or list(run.train.freeze)) for run in configs]
+    todo = len({_key(run, f) for run, f in runs} - set(cache))
     progress = None
     if measure and todo and announce:
         announce(f"  timing {todo} model kind(s) for the estimate, once on this machine (a few training steps and the "
                  f"evaluation each, ~10-60 s at the cpu scale; cached in .cache/estimate; ZOO_ESTIMATE=0 skips)")
         progress = lambda i: announce(f"    model kind {i}/{todo}")
     pretrain_s = 0.0
-    if pcfg is not None and not pretrain_cached:
-        pretrain_s, s = _cost(pcfg, runs[0][1], cache, measured, measure, progress)
+    if pretrain is not None and not pretrain_cached:
+        pretrain_s, s = _cost(pretrain, runs[0][1], cache, measured, measure, progress)
         # the pretrain task takes every slot's core: its steps run on that many threads, its evaluation mostly not
         pretrain_s /= max(1.0, min(concurrency, os.cpu_count() or 1) ** 0.5)
         skipped.update(s)
     durations = []
-    for cfg, f in runs[len(runs) - len(configs):]:
-        seconds, s = _cost(cfg, f, cache, measured, measure, progress)
+    for run, f in runs[len(runs) - len(configs):]:
+        seconds, s = _cost(run, f, cache, measured, measure, progress)
         durations.append(seconds)
         skipped.update(s)
     n = trial_count(spec)
@@ -253,8 +252,8 @@ def pretrain_cached(spec, tracking_uri: str | None) -> bool | None:
     uri = resolve_uri(tracking_uri)
     if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).exists():
         return False
-    cfg = load_config(base_overrides(spec) + list(spec.pretrain.overrides))
+    run = load_config(base_overrides(spec) + list(spec.pretrain.overrides))
     try:
-        return cached_pretrain(uri, f"{run_key(cfg)}-{cfg.train.steps}steps") is not None
+        return cached_pretrain(uri, f"{run_key(run)}-{run.train.steps}steps") is not None
     except Exception:  # noqa: BLE001 (a store that cannot be read: the estimate counts the pretrain)
         return None

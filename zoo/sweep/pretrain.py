@@ -7,7 +7,7 @@ import time
 
 from registry import ConfigError
 from zoo import cache_dir, project_root, state_root
-from zoo.config import load_config
+from zoo.config import composed, finish, load_config
 from zoo.faults import fault
 from zoo.store.tags import Role, Tag, tag_filter
 from zoo.store.uri import store_id
@@ -26,13 +26,13 @@ def pretrain_stage(spec: SweepSpec, parent_id: str, uri: str, resources: dict, d
 
     from zoo.train import run_key
 
-    cfg = load_config(base_overrides(spec) + spec.pretrain.overrides)
-    key = f"{run_key(cfg)}-{cfg.train.steps}steps"  # run_key leaves steps out (for --resume)
+    run = load_config(base_overrides(spec) + spec.pretrain.overrides)
+    key = f"{run_key(run)}-{run.train.steps}steps"  # run_key leaves steps out (for --resume)
     run_id = cached_pretrain(uri, key)
     if run_id:
         print(f"[sweep] reusing the pretrained stage: run {run_id}", flush=True)
     else:
-        print(f"[sweep] pretraining {cfg.preset} once, as a Ray task on {device}", flush=True)
+        print(f"[sweep] pretraining {run.preset} once, as a Ray task on {device}", flush=True)
         # a killed task (a preempted node) is retried as trials are; it resumes from its node's last checkpoint
         cpus = min(resources["cpu"] * slots, max(1.0, max(n.get("CPU", 0) for n in _alive_nodes())))
         gpus = min(1.0, resources["gpu"] * slots)
@@ -42,7 +42,7 @@ def pretrain_stage(spec: SweepSpec, parent_id: str, uri: str, resources: dict, d
                "sweep": spec.name, "uri": uri, "home": str(state_root()), "project": str(project_root()), "key": key, "device": device,
                "threads": max(1, int(cpus))}
         try:
-            run_id, note = ray.get(with_progress(task.remote(job), uri, parent_id, int(cfg.train.steps)))
+            run_id, note = ray.get(with_progress(task.remote(job), uri, parent_id, run.train.steps))
         except ray.exceptions.RayError as err:
             cause = getattr(err, "cause", None) or err
             raise ConfigError(f"the pretrain stage failed: {str(cause).strip().splitlines()[-1]}; its run is a "
@@ -125,12 +125,13 @@ def pretrain_task(job: dict) -> tuple[str, str | None]:
     torch.set_num_threads(job["threads"])
     os.environ.setdefault("ZOO_HOME", job["home"])  # as in trial_fn: the node's own state root when it set one
     os.environ.setdefault("ZOO_PROJECT", job.get("project", job["home"]))
-    cfg = load_config(job["overrides"] + [f"device={worker_device(job['device'])}"])
+    cfg = composed(job["overrides"] + [f"device={worker_device(job['device'])}"])
     cfg.train.run_dir = str(cache_dir("pretrain", f"{job['key']}-{store_id(job['uri'])}"))  # one per store
     cfg.train.threads = job["threads"]
-    tracker = _ChildTracker(MlflowTracker(job["uri"], cfg.tracking.experiment), job["parent_id"], job["sweep"],
+    run = finish(cfg)
+    tracker = _ChildTracker(MlflowTracker(job["uri"], run.tracking.experiment), job["parent_id"], job["sweep"],
                             job["key"])
-    result = train(cfg, tracker, resume=True, progress=False)
+    result = train(run, tracker, resume=True, progress=False)
     return result.run_id, result.note
 
 
@@ -140,7 +141,7 @@ class _ChildTracker:
     def __init__(self, tracker, parent_id: str, sweep: str, key: str):
         self.tracker, self.parent_id, self.sweep, self.key = tracker, parent_id, sweep, key
 
-    def start(self, cfg, run_name, run_id=None):
+    def start(self, run, run_name, run_id=None):
         tags = {Tag.PARENT: self.parent_id, Tag.SWEEP: self.sweep, Tag.ROLE: Role.PRETRAIN.value,
                 Tag.PRETRAIN_KEY: self.key}
         if run_id is not None and not self._ours(run_id):  # the node's cache holds a run of another sweep or store
@@ -150,7 +151,7 @@ class _ChildTracker:
                 [self.tracker.experiment_id],
                 tag_filter({Tag.PARENT: self.parent_id, Tag.ROLE: Role.PRETRAIN}), max_results=1)
             run_id = found[0].info.run_id if found else None
-        run_id = self.tracker.start(cfg, "pretrain", run_id, tags=tags)  # tagged from its first moment
+        run_id = self.tracker.start(run, "pretrain", run_id, tags=tags)  # tagged from its first moment
         for key, value in {Tag.NODE_IP: node_ip(), **gpu_tags()}.items():
             self.tracker.tag(key, value)
         fault("pretrain_before_checkpoint")

@@ -39,12 +39,12 @@ def dry_run(spec: SweepSpec, configs: list, concurrency: int, tracking_uri: str 
     rows = []
     named = trials(spec) if spec.search is None else [Trial("(sampled by Optuna)", [], {})]
     counted = {}
-    for t, cfg in zip(named, configs, strict=True):  # composed once, by load_trials
+    for t, run in zip(named, configs, strict=True):  # composed once, by load_trials
         if seedless(t) not in counted:  # a seed changes no shape
             with torch.device("meta"):
-                counted[seedless(t)] = sum(build_lam(cfg).part_params().values())
+                counted[seedless(t)] = sum(build_lam(run).part_params().values())
         params = counted[seedless(t)]
-        rows.append((t.name, cfg.idm.name, cfg.fdm.name, cfg.processor.name, params))
+        rows.append((t.name, *(run.parts[slot].entry.name for slot in ("idm", "fdm", "processor")), params))
     seeds = search_seeds(spec)
     times = f" x {spec.search.num_samples}" + (f" points x {len(seeds)} seeds" if seeds else "") if spec.search else ""
     print(f"sweep {spec.name}: {len(rows)} trial(s){times}"

@@ -17,7 +17,7 @@ from omegaconf.errors import OmegaConfBaseException
 from registry import ConfigError, closest, typed_config
 from zoo import SHIPPED_SWEEPS
 from zoo.analysis.claims import parse, resolve, row_names
-from zoo.config import build_lam, composed, finish, load_config
+from zoo.config import RunConfig, build_lam, composed, finish, load_config
 from zoo.store.names import grid_name, row_label, value_text
 
 
@@ -355,12 +355,12 @@ def validate(spec: SweepSpec, file_rows: dict[str, str] | None = None) -> list:
     points = trials(spec) if spec.search is None else trials(spec)[:1]  # a search: its first seed stands for all
     configs, built = [], set()
     for trial in points:
-        cfg, shape = _trial_config(spec, trial), seedless(trial)
+        run, shape = _trial_config(spec, trial), seedless(trial)
         if shape not in built:  # a seed changes no shape
             built.add(shape)
             with torch.device("meta"):
-                build_lam(cfg)
-        configs.append(cfg)
+                build_lam(run)
+        configs.append(run)
     if spec.search is not None:
         _check_search(spec.search, configs[0])
     _check_report(spec, configs, file_rows)
@@ -372,7 +372,7 @@ def seedless(trial: Trial) -> tuple[str, ...]:
     return tuple(o for o in trial.overrides if o.split("=", 1)[0] != "seed")
 
 
-def _trial_config(spec: SweepSpec, trial: Trial):
+def _trial_config(spec: SweepSpec, trial: Trial) -> RunConfig:
     """A trial's config, as load_config composes it. Trials that differ in seed alone share one composition: the
     seed is set in a copy before its interpolations are resolved, as Hydra's last override would set it."""
     cfg = composed(base_overrides(spec) + list(seedless(trial)) + _search_probe(spec))
@@ -409,7 +409,7 @@ def _check_report(spec: SweepSpec, configs: list, file_rows: dict[str, str] | No
     one of the grid's; a cut grid (`"grid.fdm=[add,at]"`) skips those of the file's rows it left out, in one line."""
     from zoo.metrics import produces
 
-    families = sorted({str(f) for cfg in configs for f in cfg.eval.metrics})
+    families = sorted({f for run in configs for f in run.eval.metrics})
 
     def check(key: str, where: str) -> None:
         if not (key.startswith(("val/", "train/")) or produces(families, key)):
@@ -448,12 +448,12 @@ def report_rows(spec: SweepSpec) -> list[str]:
     return list(dict.fromkeys(row_label(t.name, spec.report.rows or None) for t in trials(spec)))
 
 
-def _check_search(s: Search, cfg) -> None:
+def _check_search(s: Search, run) -> None:
     """What Tune would reject (or silently ignore) only once trials run."""
     from zoo.metrics import produces
     from zoo.train import VAL_KEYS, VAL_PROBE
 
-    families = list(cfg.eval.metrics)
+    families = list(run.eval.metrics)
     validation = [f"val/{k}" for k in VAL_KEYS] + [VAL_PROBE]
     for metric, _ in s.objectives:
         if not (produces(families, metric) or metric in validation):
@@ -470,7 +470,7 @@ def _check_search(s: Search, cfg) -> None:
     if sc.metric not in validation:
         raise ConfigError(f"sweep.search.scheduler.metric='{sc.metric}' is not logged at each validation, so ASHA "
                           f"cannot compare trials part-way: use one of {', '.join(validation)}")
-    steps, every = int(cfg.train.steps), int(cfg.train.ckpt_every)
+    steps, every = run.train.steps, run.train.ckpt_every
     if not 1 <= sc.grace_period <= steps:
         raise ConfigError(f"sweep.search.scheduler.grace_period={sc.grace_period} must be between 1 and the trials' "
                           f"train.steps={steps} (ASHA's max_t): lower it, e.g. to {max(1, min(every, steps // 2))}")
@@ -480,7 +480,7 @@ def _check_search(s: Search, cfg) -> None:
 
 def trial_steps(spec: SweepSpec) -> int:
     """The trials' train.steps: ASHA's max_t."""
-    return int(load_config(base_overrides(spec) + _search_probe(spec)).train.steps)
+    return load_config(base_overrides(spec) + _search_probe(spec)).train.steps
 
 
 def _search_probe(spec: SweepSpec) -> list[str]:

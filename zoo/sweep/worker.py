@@ -25,7 +25,7 @@ class TuneReporter:
         self.texts: dict[str, str] = {}
         self.tags: dict[str, str] = {Tag.NODE_IP: node_ip(), **gpu_tags()}
 
-    def start(self, cfg, run_name, run_id=None):
+    def start(self, run, run_name, run_id=None):
         return run_id
 
     def tag(self, key: str, value: str) -> None:
@@ -116,7 +116,7 @@ def trial_fn(config: dict) -> None:
     # run's zoo.run_dir tag names a folder that outlives the session; the trial id keeps it across --resume
     context = tune.get_context()
     run_dir = cache_dir("trials", context.get_experiment_name(), context.get_trial_id())
-    cfg = load_config(overrides + [f"train.run_dir='{run_dir}'",
+    run = load_config(overrides + [f"train.run_dir='{run_dir}'",
                                    f"device={worker_device(config['device'])}",
                                    f"train.threads={max(1, int(config['threads']))}"])  # Tune's CPUs for this trial
     ckpt = tune.get_checkpoint()
@@ -124,4 +124,4 @@ def trial_fn(config: dict) -> None:
         # Tune's checkpoint when it has one, whole (Tune copies it without a rename: a full disk can cut it); else our
         # own in the trial dir (Tune may not have recorded the newest before the driver died).
         whole = restored and checkpoint.broken(Path(restored)) is None
-        train(cfg, TuneReporter(), resume=Path(restored) if whole else True, progress=False)
+        train(run, TuneReporter(), resume=Path(restored) if whole else True, progress=False)
