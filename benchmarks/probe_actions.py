@@ -20,8 +20,8 @@ from probe_dims import find_run
 from registry import ConfigError
 from zoo.data.errors import DataError
 from zoo.evaluate import load_trained, probe_on_data
+from zoo.store.tracker import MlflowTracker
 from zoo.store.uri import resolve_uri
-from zoo.tracking import MlflowTracker
 
 
 def main() -> None:

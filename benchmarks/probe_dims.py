@@ -20,8 +20,8 @@ from zoo.data.feature_data import FeatureData
 from zoo.evaluate import load_trained
 from zoo.metrics.family import infer_latents
 from zoo.metrics.probe import Fit, linear_probe
+from zoo.store.tracker import MlflowTracker
 from zoo.store.uri import resolve_uri
-from zoo.tracking import MlflowTracker
 
 
 def find_run(client, target: str):

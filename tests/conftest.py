@@ -21,7 +21,7 @@ def tiny():
 @pytest.fixture(scope="session")
 def fake_store(tmp_path_factory):
     """One MLflow store for the tests that fill it with made-up sweeps (creating a store takes seconds)."""
-    from zoo.tracking import init_store
+    from zoo.store.backend import init_store
 
     uri = f"sqlite:///{tmp_path_factory.mktemp('fake_store') / 'mlflow.db'}"
     init_store(uri)
@@ -53,8 +53,9 @@ def make_sweep(uri, name, trials, report=None, histories=None, figures=None, tag
     import mlflow
 
     from registry import typed_config
+    from zoo.store.backend import init_store
+    from zoo.store.runs import log_png
     from zoo.sweep.spec import SweepSpec
-    from zoo.tracking import init_store, log_png
 
     client = mlflow.MlflowClient(uri)
     experiment = init_store(uri)

@@ -77,11 +77,14 @@ def _in_store(name: str) -> bool:
 
 def test_the_store_package_imports_nothing_from_zoo_above_it():
     """zoo.store is the bottom layer: it may import zoo.store, the root package zoo (paths, which itself imports no
-    zoo module) and anything outside zoo; function-local imports count."""
+    zoo module), zoo.plugins (which plugins this process loaded, logged on every run; it imports only the root) and
+    anything outside zoo; function-local imports count."""
     modules = _modules()
     assert not {m for m in _imports("zoo", modules["zoo"], modules) if m.startswith("zoo.")}, "zoo/__init__.py"
+    assert not {m for m in _imports("zoo.plugins", modules["zoo.plugins"], modules) if m.startswith("zoo.")}
     for name in filter(_in_store, modules):
-        upward = {m for m in _imports(name, modules[name], modules) if m.startswith("zoo.") and not _in_store(m)}
+        upward = {m for m in _imports(name, modules[name], modules)
+                  if m.startswith("zoo.") and not _in_store(m) and m != "zoo.plugins"}
         assert not upward, f"{name} imports {sorted(upward)}"
 
 
@@ -204,13 +207,13 @@ def test_no_function_over_60_lines_or_8_parameters():
 
 
 LAYERS = [  # bottom to top: a module imports from its own layer or below, never above (function-local imports count)
-    ["zoo", "zoo.store", "zoo.atomic", "zoo.faults", "zoo.diskfull", "zoo.stopping", "zoo.cores", "zoo.system_metrics"],
+    ["zoo", "zoo.plugins", "zoo.store", "zoo.atomic", "zoo.faults", "zoo.diskfull", "zoo.stopping", "zoo.cores",
+     "zoo.system_metrics"],
     ["zoo.analysis"],
-    ["zoo.plugins", "zoo.data", "zoo.checkpoint", "zoo.devices"],
+    ["zoo.data", "zoo.checkpoint", "zoo.devices"],
     ["zoo.metrics"],  # the families and their facts; the planning family is the protocol's, above the config
     ["zoo.config"],
     ["zoo.planning", "zoo.metrics.planning"],
-    ["zoo.tracking"],
     ["zoo.evaluate", "zoo.train"],
     ["zoo.sweep", "zoo.record", "zoo.render", "zoo.ui", "zoo.listing", "zoo.scaffold", "zoo.demo", "zoo.bench"],
     ["zoo.commands"],

@@ -84,7 +84,7 @@ def test_an_export_imported_into_the_server_shows_its_runs_under_the_parent(tmp_
     """A sweep carried from an offline node's store to the lab's server: grouped under its parent there, the same
     table, and a second import adds nothing."""
     from zoo.cli import main as zoo
-    from zoo.tracking import init_store
+    from zoo.store.backend import init_store
 
     uri = f"sqlite:///{tmp_path / 'node.db'}"
     init_store(uri)

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from zoo.tracking import NullTracker
+from zoo.store.tracker import NullTracker
 from zoo.train import train
 
 # Relative tolerance on every logged number: the compiled kernels' reordered

@@ -288,7 +288,7 @@ def test_the_run_id_is_stored_when_the_run_is_created(tmp_path, tiny):
 
 
 def test_a_new_store_appears_whole_or_not_at_all(tmp_path):
-    from zoo.tracking import init_store
+    from zoo.store.backend import init_store
 
     db = tmp_path / "mlruns" / "mlflow.db"
     db.parent.mkdir()

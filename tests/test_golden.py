@@ -14,7 +14,7 @@ import pytest
 
 from zoo.cli import main as zoo
 from zoo.metrics.spectrum import spectrum_figure
-from zoo.tracking import init_store
+from zoo.store.backend import init_store
 
 GOLDEN = Path(__file__).parent / "golden"
 

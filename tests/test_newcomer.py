@@ -109,7 +109,7 @@ def test_zoo_demo_learns(tmp_path):
 
 def test_zoo_table_compares_runs_by_id(tmp_path, monkeypatch, capsys):
     """Two `zoo train` runs side by side: one row each (their names, told apart by id when equal)."""
-    from zoo.tracking import init_store
+    from zoo.store.backend import init_store
 
     monkeypatch.chdir(tmp_path)
     uri = f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}"

@@ -175,7 +175,7 @@ def test_pusht_task_steps_scores_coverage_and_clones_the_simulator():
 @pytest.mark.slow
 def test_tiny_end_to_end_planning_logs_planning_success_to_mlflow(tiny, tmp_path):
     from zoo.cli import main
-    from zoo.tracking import MlflowTracker
+    from zoo.store.tracker import MlflowTracker
     from zoo.train import train
 
     store = f"sqlite:///{tmp_path / 'mlflow.db'}"

@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from zoo.cli import main as zoo
-from zoo.tracking import init_store
+from zoo.store.backend import init_store
 
 TRIALS = {"fdm=add seed=0": {"util/U_8": 1.0, "probe/mse": 0.5}, "fdm=add seed=1": {"util/U_8": 3.0, "probe/mse": 0.3},
           "fdm=at seed=0": {"util/U_8": 5.0, "probe/mse": 0.2}, "fdm=at seed=1": {"util/U_8": 7.0, "probe/mse": 0.1}}
@@ -33,7 +33,7 @@ def _sweep_with_pretrain(log_sweep, uri, name="t_record"):
     import numpy as np
 
     from zoo.metrics.spectrum import spectrum_figure
-    from zoo.tracking import log_dataset, log_png
+    from zoo.store.runs import log_dataset, log_png
 
     _, parent, ids = log_sweep(uri, name, TRIALS, REPORT, HISTORIES)
     client = mlflow.MlflowClient(uri)

@@ -103,7 +103,7 @@ def test_sections_say_what_is_missing(fake_sweep, tmp_path):
 def test_shared_pretrain_figures_stand_in_for_the_trials(fake_sweep, tmp_path):
     import mlflow
 
-    from zoo.tracking import log_png
+    from zoo.store.runs import log_png
 
     uri, parent, _ = fake_sweep("frozen_idm", {"fdm=add seed=0": {"util/U_1": 1.0}, "fdm=at seed=0": {"util/U_1": 2.0}})
     client = mlflow.MlflowClient(uri)

@@ -10,8 +10,9 @@ import yaml
 
 from registry import ConfigError
 from zoo import checkpoint
+from zoo.store.runs import CHECKPOINT_ARTIFACT
+from zoo.store.tracker import MlflowTracker
 from zoo.sweep.run import run
-from zoo.tracking import CHECKPOINT_ARTIFACT, MlflowTracker
 from zoo.train import train
 
 FEW = ["train.steps=4", "train.val_every=2", "train.ckpt_every=2"]
@@ -143,8 +144,8 @@ def test_the_pretrain_prints_its_progress(tmp_path, capsys):
 
     import ray
 
+    from zoo.store.backend import init_store
     from zoo.sweep.pretrain import with_progress
-    from zoo.tracking import init_store
 
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     client = mlflow.MlflowClient(uri)

@@ -8,7 +8,7 @@ import torch
 
 from zoo import checkpoint
 from zoo.evaluate import probe_on_data
-from zoo.tracking import MlflowTracker
+from zoo.store.tracker import MlflowTracker
 from zoo.train import TrainingDiverged, train
 
 FAST_EVAL = "eval.metrics=[probe,util,rollout,spectrum]"

@@ -26,6 +26,9 @@ from safetensors.torch import load_file, save_file
 from registry import ConfigError
 from zoo.atomic import atomic_write, fsync_tree, replace
 from zoo.faults import fault
+from zoo.store.runs import CHECKPOINT_ARTIFACT
+from zoo.store.tags import Tag
+from zoo.store.uri import check_server, resolve_uri
 
 log = logging.getLogger("zoo.checkpoint")
 FILES = ("model.safetensors", "optim.safetensors", "state.json")
@@ -226,3 +229,38 @@ def init_parts(model, path: str | Path, parts) -> None:
         _, unexpected = model.load_state_dict(sub, strict=False)
         if unexpected:
             raise ConfigError(f"train.init_from={path}: '{part}' weights do not fit ({unexpected[:3]})")
+
+
+def fetch_checkpoint(run_id: str, uri: str | None) -> Path:
+    """A run's final checkpoint folder: its own run dir when this machine has it intact (the fast path), else the
+    `checkpoint/` artifact downloaded from the store into .cache/downloads/<run id> (any machine, any store)."""
+    import mlflow
+    from mlflow.exceptions import MlflowException
+
+    from zoo import cache_dir
+
+    uri = resolve_uri(uri)
+    check_server(uri)
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    try:
+        run = client.get_run(run_id)
+    except MlflowException:
+        raise ConfigError(f"runs:/{run_id}: no such run in {uri}; check the id, or pass --tracking-uri") from None
+    local = run.data.tags.get(Tag.RUN_DIR)
+    if local and Path(local).is_dir():
+        found = latest(Path(local))
+        if found is not None and read_state(found).get("run_id") in (run_id, None):  # None: a trial's
+            return found
+    folder = cache_dir("downloads", run_id)
+    if broken(folder / CHECKPOINT_ARTIFACT) is None:
+        return folder / CHECKPOINT_ARTIFACT
+    if not any(a.path == CHECKPOINT_ARTIFACT for a in client.list_artifacts(run_id)):
+        raise ConfigError(f"runs:/{run_id} has no {CHECKPOINT_ARTIFACT} artifact (it has not finished, or an older "
+                          "zoo logged it) and its run dir is not on this machine; pass a checkpoint folder instead")
+    folder.mkdir(parents=True, exist_ok=True)
+    path = Path(client.download_artifacts(run_id, CHECKPOINT_ARTIFACT, str(folder)))
+    reason = broken(path)
+    if reason:
+        raise ConfigError(f"runs:/{run_id}: the downloaded checkpoint is incomplete ({reason}); delete {folder} and "
+                          "retry")
+    return path

@@ -19,6 +19,7 @@ from registry import SLOTS, ConfigError, Dims, Part, closest, typed_config
 from zoo import CONF_DIR
 from zoo.data.sources import DataConfig, data_config
 from zoo.metrics import family_config  # the eval families are typed here, as the components are
+from zoo.store.tags import Tag
 
 MODEL_SLOTS = ("encoder", "processor", "adapter", "idm", "bottleneck", "fdm", "decoder")
 
@@ -249,6 +250,44 @@ class RunConfig:
     eval: EvalConfig
     tracking: TrackingConfig
     yaml: DictConfig
+
+    def params(self) -> dict[str, str]:
+        """The resolved config as MLflow params: dotted keys, values as strings (MLflow caps them at 6000 chars). A
+        component's sizes are logged as they apply at the run's scale (`fdm.depth`), not per scale, so runs compare
+        on what was built."""
+        container = OmegaConf.to_container(self.yaml, resolve=True)
+        for slot in MODEL_SLOTS:
+            if slot in self.yaml:
+                container[slot] = OmegaConf.to_container(component_node(self.yaml, slot), resolve=True)
+        out: dict[str, str] = {}
+
+        def walk(node, prefix):
+            if isinstance(node, dict):
+                for k, v in node.items():
+                    walk(v, f"{prefix}{k}.")
+            else:
+                out[prefix[:-1]] = str(node)[:6000]
+
+        walk(container, "")
+        return out
+
+    def tags(self) -> dict[str, str]:
+        """What the run is: its preset (the one it started from, so `tags.preset = 'act_lam'` finds every run built
+        on it), with `zoo.changed` naming the slots changed from it, every slot's component, and its seed."""
+        changed = changed_slots(self)
+        return {
+            "preset": self.preset,
+            **({Tag.BASE_PRESET: self.preset, Tag.CHANGED: " ".join(f"{k}={v}" for k, v in changed.items())}
+               if changed else {}),
+            **{slot: part.entry.name for slot, part in self.parts.items()},
+            "scale": self.scale,
+            "seed": str(self.seed),
+            "dataset": str(self.yaml.data.get("name", self.yaml.data.get("source", "unknown"))),  # as written
+        }
+
+    def config_yaml(self) -> str:
+        """The config.yaml a run logs: as `resolved` builds it."""
+        return OmegaConf.to_yaml(resolved(self.yaml))
 
     def with_metrics(self, metrics: Sequence[str]) -> RunConfig:
         """The same run evaluated on other metric families (`zoo eval --metrics`); a family the run's `eval` node

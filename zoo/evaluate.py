@@ -12,10 +12,12 @@ import torch
 from components.lam import LAM
 from registry import ConfigError
 from zoo import checkpoint
+from zoo.checkpoint import fetch_checkpoint
 from zoo.config import RunConfig, build_lam, load_config, stored_config
 from zoo.data.feature_data import FeatureData
 from zoo.devices import pick_device
-from zoo.tracking import MlflowTracker, Tracker, fetch_checkpoint, run_reference
+from zoo.store.runs import run_reference
+from zoo.store.tracker import MlflowTracker, Tracker
 
 log = logging.getLogger("zoo.evaluate")
 

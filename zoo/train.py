@@ -27,10 +27,11 @@ from zoo.cores import CoreShare
 from zoo.data.feature_data import FeatureData
 from zoo.devices import pick_device, seed_everything
 from zoo.evaluate import final_metrics
+from zoo.store.runs import run_reference
 from zoo.store.tags import Tag
+from zoo.store.tracker import NullTracker, Tracker
 from zoo.store.uri import store_id
 from zoo.system_metrics import SystemSampler
-from zoo.tracking import NullTracker, Tracker, run_reference
 
 log = logging.getLogger("zoo.train")
 VAL_KEYS = ("rec_loss", "grid_loss", "action_loss")
@@ -83,7 +84,7 @@ def _prepare(run: RunConfig, device: torch.device) -> tuple[LAM, torch.optim.Opt
     if t.init_from:
         source = t.init_from
         if run_reference(source):  # runs:/<id>: that run's checkpoint, from this machine or the store
-            from zoo.tracking import fetch_checkpoint
+            from zoo.checkpoint import fetch_checkpoint
 
             source = fetch_checkpoint(run_reference(source), run.tracking.uri)
         checkpoint.init_parts(lam, source, t.init_parts)
@@ -126,7 +127,7 @@ def validate(lam: LAM, data: FeatureData, t: TrainConfig, loss_cfg: LossConfig, 
 
 def train(run: RunConfig, tracker: Tracker | None = None, resume: bool | Path = False,
           progress: bool = True) -> RunResult:
-    """Train one model; `tracker` (zoo.tracking.MlflowTracker, a sweep's reporter; none: NullTracker) receives
+    """Train one model; `tracker` (zoo.store.tracker.MlflowTracker, a sweep's reporter; none: NullTracker) receives
     everything logged. `resume`: True continues from the run directory's last checkpoint, a path from that one."""
     tracker = tracker if tracker is not None else NullTracker()
     t = run.train

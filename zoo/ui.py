@@ -13,8 +13,8 @@ import urllib.request
 
 from zoo.store.keys import metric_key
 from zoo.store.names import trial_params
+from zoo.store.sweeps import child_runs, logged_spec, sweep_parents
 from zoo.store.tags import Role, Tag, tag_filter
-from zoo.sweep.stored import child_runs, logged_spec, sweep_parents
 
 VIEW_TAG = "mlflow.sharedViewState."
 TAGGED = {"data": "dataset", **{k: k for k in ("preset", "idm", "fdm", "processor", "scale")}}  # grid key -> tag

@@ -7,7 +7,7 @@ from zoo.commands import close_and_print
 from zoo.data.feature_data import FeatureData
 from zoo.evaluate import final_metrics, load_trained
 from zoo.metrics import family_config
-from zoo.tracking import MlflowTracker
+from zoo.store.tracker import MlflowTracker
 
 
 def main(target: str, metrics: list[str] | None, tracking_uri: str | None) -> int:

@@ -6,7 +6,7 @@ import logging
 from zoo.commands import close_and_print
 from zoo.evaluate import load_trained
 from zoo.planning.run import plan_config, planning_metrics
-from zoo.tracking import MlflowTracker
+from zoo.store.tracker import MlflowTracker
 
 
 def main(target: str, tasks: list[str] | None, episodes: int | None, tracking_uri: str | None) -> int:

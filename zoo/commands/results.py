@@ -11,9 +11,9 @@ from zoo.analysis.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED
 from zoo.atomic import atomic_write
 from zoo.record.sources import open_sources
 from zoo.render.results_md import page, paper_sweeps, section
-from zoo.store.tags import Role, Tag
+from zoo.store.backend import init_store
+from zoo.store.runs import create_results_run
 from zoo.sweep.spec import read
-from zoo.tracking import init_store
 
 
 def main(names: list[str] | None, out: str | None, tracking_uri: str | None, replace_finished: bool = False) -> int:
@@ -32,8 +32,6 @@ def main(names: list[str] | None, out: str | None, tracking_uri: str | None, rep
           f"{sum(s.counts.get(NOT_TESTED, 0) for s in sections)} not tested")
     if store:  # a clone with the record alone has no store to log a copy to
         client = mlflow.MlflowClient(store)
-        run = client.create_run(init_store(store), run_name="results", tags={Tag.ROLE: Role.RESULTS.value})
-        client.log_text(run.info.run_id, text, "RESULTS.md")
-        client.set_terminated(run.info.run_id, "FINISHED")
-        print(f"logged to run {run.info.run_id} as RESULTS.md", file=sys.stderr)
+        run_id = create_results_run(client, init_store(store), text)
+        print(f"logged to run {run_id} as RESULTS.md", file=sys.stderr)
     return 0

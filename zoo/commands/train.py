@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 
 from zoo.config import load_config, resolved
 from zoo.store.tags import Tag
-from zoo.tracking import MlflowTracker
+from zoo.store.tracker import MlflowTracker
 from zoo.train import TrainingDiverged, train
 
 

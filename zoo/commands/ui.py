@@ -13,8 +13,8 @@ import urllib.request
 import mlflow
 
 from registry import ConfigError
+from zoo.store.backend import init_store
 from zoo.store.uri import artifact_root, resolve_uri
-from zoo.tracking import init_store
 from zoo.ui import urls
 
 

@@ -15,10 +15,10 @@ import pandas as pd
 from registry import ConfigError
 from zoo import state_root
 from zoo.record.folder import MANIFEST, Export, RunRecord, dumps, history_csv, is_export, manifest, run_json
+from zoo.store.runs import CHECKPOINT_ARTIFACT
+from zoo.store.sweeps import SweepRuns, origin_id
 from zoo.store.tags import Tag, tag_filter
 from zoo.sweep.parts import CODE_FILE, COMMIT, code_fingerprint
-from zoo.sweep.stored import SweepRuns, origin_id
-from zoo.tracking import CHECKPOINT_ARTIFACT
 
 RECORD = "results"  # the project's record, in the repository: one export per sweep RESULTS.md reports
 REMADE = ("tables", "report")  # artifacts `zoo table` and `zoo report` write again from the runs

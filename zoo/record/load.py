@@ -14,9 +14,9 @@ import mlflow
 from mlflow.entities import Dataset, DatasetInput, InputTag, Metric, Param, RunTag, ViewType
 
 from zoo.record.folder import Export, RunRecord, is_export
+from zoo.store.backend import init_store
 from zoo.store.tags import Tag, tag_filter
 from zoo.store.uri import shown_uri
-from zoo.tracking import init_store
 
 BATCH = {"params": 100, "tags": 100, "metrics": 1000}  # MLflow's log_batch limits
 

@@ -21,9 +21,10 @@ from zoo import cache_dir, state_root
 from zoo.record.export import RECORD
 from zoo.record.folder import MANIFEST, VERSION, is_export, read_export
 from zoo.record.load import import_export
+from zoo.store.backend import _forget_stores
+from zoo.store.sweeps import SweepRuns, origin_id, sweep_parents
 from zoo.store.uri import check_server, resolve_uri, shown_uri
-from zoo.sweep.stored import SweepRuns, open_sweep, origin_id, sweep_parents
-from zoo.tracking import _forget_stores
+from zoo.sweep.stored import open_sweep
 
 RECORD_ENV = "ZOO_RECORD"  # another record folder; empty: read none (the tests' default)
 

@@ -20,8 +20,8 @@ from mlflow.exceptions import MlflowException
 from zoo.analysis.mismatch import REC, RULE, conclusion
 from zoo.metrics.common import figure_png, new_figure
 from zoo.render.table import claims_table, sweep_table, title
+from zoo.store.sweeps import SweepRuns
 from zoo.store.tags import Role, Tag, tag_filter
-from zoo.sweep.stored import SweepRuns
 
 CURVES = ("val/rec_loss", "val/grid_loss", "val/action_loss")
 

@@ -23,11 +23,12 @@ from zoo.analysis.mismatch import REC, RULE, conclusion, mismatch
 from zoo.metrics import FACTS
 from zoo.record.sources import Sources
 from zoo.render.table import format_claims, sweep_table
+from zoo.store.runs import SESSION_METRIC
+from zoo.store.sweeps import SweepRuns
 from zoo.store.tags import Tag
 from zoo.sweep.parts import Assembled, assemble, points
 from zoo.sweep.spec import read, spec_hash, sweep_names
-from zoo.sweep.stored import SweepRuns, open_sweep
-from zoo.tracking import SESSION_METRIC
+from zoo.sweep.stored import open_sweep
 
 
 def paper_sweeps() -> list[str]:

@@ -17,10 +17,10 @@ from zoo.analysis.summary import best_rows, pareto_front, summarise
 from zoo.metrics import FACTS, higher_is_better, is_reference, references
 from zoo.store.keys import metric_key
 from zoo.store.names import trial_params
+from zoo.store.sweeps import SweepRuns, child_runs
 from zoo.store.tags import Role, Tag
 from zoo.store.uri import check_server, require_store, resolve_uri
 from zoo.sweep.spec import Search
-from zoo.sweep.stored import SweepRuns, child_runs
 
 FORMATS = {"md": ".md", "latex": ".tex", "csv": ".csv", "html": ".html"}
 
@@ -209,7 +209,7 @@ def stored_runs(targets: list[str], tracking_uri: str | None) -> pd.DataFrame:
     import mlflow
     from mlflow.exceptions import MlflowException
 
-    from zoo.tracking import run_reference
+    from zoo.store.runs import run_reference
 
     uri = resolve_uri(tracking_uri)
     check_server(uri)
@@ -245,7 +245,7 @@ def is_sweep(target: str, tracking_uri: str | None) -> bool:
     import mlflow
     from mlflow.exceptions import MlflowException
 
-    from zoo.tracking import RUN_ID
+    from zoo.store.runs import RUN_ID
 
     if not RUN_ID.match(target):
         return True

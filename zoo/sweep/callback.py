@@ -4,7 +4,6 @@ Child runs are found by their `zoo.trial_id` tag before one is created, so a res
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 from pathlib import Path
@@ -18,30 +17,18 @@ from zoo.faults import fault
 from zoo.metrics import higher_is_better
 from zoo.store.keys import metric_key
 from zoo.store.names import trial_params
-from zoo.store.tags import Role, Tag, tag_filter
-from zoo.sweep.spec import trial_count, trial_overrides
-from zoo.tracking import (
+from zoo.store.runs import (
     CHECKPOINT_ARTIFACT,
     create_run,
     log_dataset,
-    log_plugins,
     log_png,
+    logged_steps,
     new_metrics,
     reopen_run,
-    system_tags,
 )
+from zoo.store.tags import Role, Tag, tag_filter
+from zoo.sweep.spec import trial_count, trial_overrides
 from zoo.train import run_key
-
-
-def create_parent(client, experiment_id: str, spec, spec_hash: str, command: str) -> str:
-    """`command`: the `zoo sweep ...` line that reproduces this sweep (zoo results prints it)."""
-    run = client.create_run(experiment_id, run_name=f"sweep {spec.name}",
-                            tags={**system_tags(), Tag.SWEEP: spec.name, Tag.ROLE: Role.PARENT.value,
-                                  Tag.SPEC_HASH: spec_hash, Tag.COMMAND: command,
-                                  "mlflow.note.content": spec.description or spec.name})
-    client.log_text(run.info.run_id, json.dumps(dataclasses.asdict(spec), indent=1, default=str), "sweep.json")
-    log_plugins(client, run.info.run_id)  # the sweep's plugins, as on each trial
-    return run.info.run_id
 
 
 class MlflowSweepCallback(Callback):
@@ -83,7 +70,8 @@ class MlflowSweepCallback(Callback):
             max_results=1)
         if found:  # a resumed trial: the same run, and no (metric, step) logged twice
             run_id = found[0].info.run_id
-            self.logged[run_id] = reopen_run(self.client, run_id)
+            reopen_run(self.client, run_id)
+            self.logged[run_id] = logged_steps(self.client, run_id)
         else:
             run = load_config(trial_overrides(trial.config))
             name = self.name_of(trial.config)

@@ -31,7 +31,7 @@ from zoo.store.uri import resolve_uri
 PER_TRIAL_S = 5.0    # a trial's process-side cost outside training and evaluation (BENCHMARKS.md: ~1-5 s)
 PER_SWEEP_S = 20.0   # Ray start and stop, the store, the table (BENCHMARKS.md: 11-18 s, more on a fresh store)
 UNCALIBRATED = ("planning",)  # needs the real world's episodes; not timed on random windows
-ESTIMATE_METRIC = "sweep/estimate_min"  # on the parent run, beside sweep/session_min (zoo.tracking)
+ESTIMATE_METRIC = "sweep/estimate_min"  # on the parent run, beside sweep/session_min (zoo.store.runs)
 CALIBRATION = 3      # the version of what is measured: a new one invalidates the cache
 
 

@@ -22,8 +22,8 @@ import pandas as pd
 import yaml
 
 from registry import ConfigError, typed_config
+from zoo.store.sweeps import SweepRuns
 from zoo.sweep.spec import SweepSpec, trials
-from zoo.sweep.stored import SweepRuns
 
 CODE = ["zoo", "components", "registry.py"]  # what a trial runs; docs and tests may differ between parts
 COMMIT = "mlflow.source.git.commit"

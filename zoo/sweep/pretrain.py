@@ -85,7 +85,7 @@ def _check_checkpoint(uri: str, run_id: str) -> None:
     """Every trial loads the pretrained parts from this run's artifact: it must be there before any trial starts."""
     import mlflow
 
-    from zoo.tracking import CHECKPOINT_ARTIFACT
+    from zoo.store.runs import CHECKPOINT_ARTIFACT
 
     if not mlflow.MlflowClient(tracking_uri=uri).list_artifacts(run_id, CHECKPOINT_ARTIFACT):
         raise ConfigError(f"the pretrain run {run_id} has no {CHECKPOINT_ARTIFACT} artifact in {uri}, so no trial could "
@@ -103,7 +103,7 @@ def cached_pretrain(uri: str, key: str) -> str | None:
     """A FINISHED pretrain run with this config key and its checkpoint artifact, from any earlier sweep."""
     import mlflow
 
-    from zoo.tracking import CHECKPOINT_ARTIFACT
+    from zoo.store.runs import CHECKPOINT_ARTIFACT
 
     client = mlflow.MlflowClient(tracking_uri=uri)
     experiments = [e.experiment_id for e in client.search_experiments()]
@@ -119,7 +119,7 @@ def pretrain_task(job: dict) -> tuple[str, str | None]:
     line to print when the node's cache held another store's run (not resumed)."""
     import torch
 
-    from zoo.tracking import MlflowTracker
+    from zoo.store.tracker import MlflowTracker
     from zoo.train import train
 
     torch.set_num_threads(job["threads"])

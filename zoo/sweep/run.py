@@ -18,6 +18,8 @@ from zoo.atomic import atomic_write
 from zoo.config import build_lam
 from zoo.diskfull import NOTHING_TO_RESUME, full_disk
 from zoo.stopping import sigterm_as_ctrl_c
+from zoo.store.backend import init_store
+from zoo.store.runs import SESSION_METRIC, create_parent, reopen_run
 from zoo.store.tags import Tag, tag_filter
 from zoo.store.uri import resolve_uri, store_id
 from zoo.sweep import cluster
@@ -26,7 +28,6 @@ from zoo.sweep.spec import SweepSpec, Trial, load_trials, search_seeds, seedless
 from zoo.sweep.tune_state import KeepStateWhole, mend
 from zoo.sweep.tuner import trial_name, trial_resources, tune_objects
 from zoo.sweep.worker import trial_fn
-from zoo.tracking import SESSION_METRIC, init_store
 
 
 def dry_run(spec: SweepSpec, configs: list, concurrency: int, tracking_uri: str | None = None) -> int:
@@ -166,9 +167,7 @@ def _open_parent(s: _Sweep, command: str) -> None:
         s.exp_dir = f"{s.storage.rstrip('/')}/{s.spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
         s.parent_id = _new_parent(s.client, s.experiment_id, s.spec, command, s.ray_dir,
                                   {"exp_dir": s.exp_dir, "uri": s.uri, "storage": s.storage})
-    s.client.update_run(s.parent_id, status="RUNNING")
-    if s.resume and s.client.get_run(s.parent_id).data.tags.get(Tag.ERROR):
-        s.client.delete_tag(s.parent_id, Tag.ERROR)  # the interruption it recorded is over
+    reopen_run(s.client, s.parent_id)  # RUNNING; a resumed one's recorded interruption is over
 
 
 def _trials(s: _Sweep, resources: dict, device: str, concurrency: int):
@@ -267,11 +266,12 @@ def _save_session(ray_dir: Path, name: str, session: dict) -> None:
 def _new_parent(client, experiment_id: str, spec: SweepSpec, command: str, ray_dir: Path, session: dict) -> str:
     """The parent run and the session file --resume finds it by: both, or (a full disk) neither, and a note that
     there is nothing to resume yet."""
-    from zoo.sweep.callback import create_parent
-
     parent_id = None
     try:
-        parent_id = create_parent(client, experiment_id, spec, spec_hash(spec), command)
+        # `command`: the `zoo sweep ...` line that reproduces this sweep (zoo results prints it)
+        parent_id = create_parent(client, experiment_id, spec.name,
+                                  json.dumps(dataclasses.asdict(spec), indent=1, default=str),
+                                  {Tag.SPEC_HASH: spec_hash(spec), Tag.COMMAND: command}, spec.description or spec.name)
         _save_session(ray_dir, spec.name, {**session, "parent_run_id": parent_id})
     except Exception as err:
         if parent_id is not None:
