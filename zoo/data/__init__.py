@@ -1,6 +1,6 @@
 """Data: the built-in shapes world, Push-T, readers for the user's own data, windows/splits and the feature cache.
 
-    splits = load_splits(cfg.data, frames=cfg.dims.frames, seed=cfg.seed, root=state_root())
+    splits = load_splits(run.data, frames=run.dims.frames, seed=run.seed, root=state_root())  # run: load_config([...])
     feats = features(splits, encoder, cache_dir("features"))   # (num_frames, P, D) memmap
     batch = feats[splits.train.frame_index[idx]]                               # (n, T, P, D)
 
