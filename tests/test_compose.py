@@ -49,3 +49,17 @@ def test_a_run_is_typed_once_at_the_door_and_never_again(tmp_path, monkeypatch):
     result = train(run, progress=False)
     assert result.step == 2 and "probe/r2" in result.metrics
     assert typed == [], f"typed again after load_config: {typed}"
+
+
+def test_a_checkpoint_stored_before_a_key_existed_loads_with_todays_default():
+    """A stored config (a checkpoint's) predating a train or eval key takes today's value at its scale for it; its
+    model, dims and data stay its own."""
+    from zoo.config import stored_config
+
+    run = load_config(["scale=tiny", "idm=deepconv", "train.lr=0.002"])
+    old = OmegaConf.to_container(run.yaml)
+    del old["train"]["schedule"], old["eval"]["planning"]
+    back = stored_config(old)
+    assert back.train.schedule == run.train.schedule and back.train.lr == 0.002
+    assert back.eval.families["planning"] == run.eval.families["planning"]
+    assert back.parts == run.parts and back.dims == run.dims and back.data == run.data
