@@ -16,9 +16,10 @@ from omegaconf.errors import ConfigAttributeError, ConfigKeyError, OmegaConfBase
 from components.lam import LAM, PARTS
 from components.losses import LossConfig
 from registry import SLOTS, ConfigError, Dims, Part, closest, typed_config
-from zoo import CONF_DIR
+from zoo import CONF_DIR, plugins
 from zoo.data.sources import DataConfig, data_config
 from zoo.metrics import family_config  # the eval families are typed here, as the components are
+from zoo.store.backend import EXPERIMENT
 from zoo.store.tags import Tag
 
 MODEL_SLOTS = ("encoder", "processor", "adapter", "idm", "bottleneck", "fdm", "decoder")
@@ -26,17 +27,13 @@ MODEL_SLOTS = ("encoder", "processor", "adapter", "idm", "bottleneck", "fdm", "d
 
 def groups(group: str) -> list[str]:
     """The YAML options of a config group, e.g. groups('preset'): zoo's and the project's own (zoo/plugins.py)."""
-    from zoo.plugins import user_conf
-
-    folders = [CONF_DIR, *([user_conf()] if user_conf() else [])]
+    folders = [CONF_DIR, *([plugins.user_conf()] if plugins.user_conf() else [])]
     return sorted({p.stem for folder in folders for p in (folder / group).glob("*.yaml")})
 
 
 def _search_path() -> list[str]:
     """The project's `conf/` after zoo's own, as a Hydra override (none when there is no such folder)."""
-    from zoo.plugins import user_conf
-
-    folder = user_conf()
+    folder = plugins.user_conf()
     return [f"hydra.searchpath=[file://{folder.resolve()}]"] if folder else []
 
 
@@ -109,8 +106,6 @@ def load_config(overrides: list[str] | tuple[str, ...] = (), config_name: str = 
 def composed(overrides: list[str] | tuple[str, ...] = (), config_name: str = "config") -> DictConfig:
     """Hydra's composition, unresolved and unvalidated (`finish` does both): a copy of the one this process made for
     the same overrides and YAML files, as a composition costs ~0.3 s and a sweep file's validation makes dozens."""
-    from zoo import plugins
-
     plugins.load()  # a user's own components register before their names are looked up
     overrides = tuple(_normalise(o) for o in overrides)
     return copy.deepcopy(_composed(overrides, config_name, tuple(_search_path()), _yaml_signature()))
@@ -128,9 +123,7 @@ def _composed(overrides: tuple[str, ...], config_name: str, search_path: tuple[s
 
 def _yaml_signature() -> tuple:
     """Every config YAML's path, size and mtime: a composition is reused only while none of them changed."""
-    from zoo.plugins import user_conf
-
-    folders = [CONF_DIR, *([user_conf()] if user_conf() else [])]
+    folders = [CONF_DIR, *([plugins.user_conf()] if plugins.user_conf() else [])]
     stats = ((p, p.stat()) for folder in folders for p in sorted(folder.rglob("*.yaml")))
     return tuple((str(p), st.st_size, st.st_mtime_ns) for p, st in stats)
 
@@ -310,8 +303,6 @@ def _eval_config(cfg: DictConfig) -> EvalConfig:
 def run_config(cfg: DictConfig) -> RunConfig:
     """A resolved config, typed: fails at config time, naming the key path, for anything the components would
     reject later."""
-    from zoo import plugins
-
     plugins.load()  # a stored config may name a plugin's component
     if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int):
         raise ConfigError(f"seed={cfg.seed!r}: must be an integer, e.g. seed=3")
@@ -325,7 +316,7 @@ def run_config(cfg: DictConfig) -> RunConfig:
     return RunConfig(
         seed=int(cfg.seed), device=str(cfg.device), scale=str(cfg.scale), preset=str(cfg.get("preset", "custom")),
         train=train, loss=loss, dims=dims, data=data_config(cfg.data), parts=parts, eval=_eval_config(cfg),
-        tracking=TrackingConfig(tracking.get("uri"), str(tracking.get("experiment", "lam-zoo")),
+        tracking=TrackingConfig(tracking.get("uri"), str(tracking.get("experiment", EXPERIMENT)),
                                 float(tracking.get("system_metrics", 0) or 0)),
         yaml=cfg)
 
