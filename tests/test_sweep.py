@@ -12,6 +12,8 @@ import yaml
 
 from registry import ConfigError
 from zoo import SHIPPED_SWEEPS
+from zoo.store.keys import metric_key
+from zoo.store.tags import Tag
 from zoo.sweep.run import run
 from zoo.sweep.spec import load, trials
 
@@ -249,13 +251,23 @@ def test_resume_after_the_driver_is_killed(tmp_path):
         assert sorted(steps) == list(range(10, 61, 10)), (r.info.run_name, steps)  # each step once, none lost
 
 
-def test_the_eta_of_a_resumed_sweep_counts_only_the_trials_it_ended(tmp_path, capsys, monkeypatch):
+def _parent(uri: str, best: dict | None = None) -> str:
+    """A sweep's parent run in the store at uri, with the best trial a driver before this one tagged."""
+    client = mlflow.MlflowClient(uri)
+    run_id = client.create_run(client.get_experiment_by_name("lam-zoo").experiment_id).info.run_id
+    for metric, (value, trial) in (best or {}).items():
+        client.log_metric(run_id, f"best/{metric_key(metric)}", value)
+        client.set_tag(run_id, Tag.BEST_TRIAL, trial)
+    return run_id
+
+
+def test_the_eta_of_a_resumed_sweep_counts_only_the_trials_it_ended(tmp_path, capsys, monkeypatch, fake_store):
     from types import SimpleNamespace
 
     from zoo.sweep.callback import MlflowSweepCallback
 
     spec = load(str(_sweep(tmp_path, "t_eta", grid={"seed": list(range(10))})))
-    callback = MlflowSweepCallback("sqlite://", "0", "parent", spec, str)
+    callback = MlflowSweepCallback(fake_store, "0", _parent(fake_store), spec, str)
     clock = [1000.0]
     monkeypatch.setattr("zoo.sweep.callback.time.time", lambda: clock[0])
     callback.setup()
@@ -267,6 +279,23 @@ def test_the_eta_of_a_resumed_sweep_counts_only_the_trials_it_ended(tmp_path, ca
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[0].endswith("ETA ?") and lines[1].startswith("[sweep] 7/10 done, 1 running"), lines
     assert lines[1].endswith("ETA 6.0 min"), lines
+
+
+def test_a_resumed_sweep_keeps_the_best_trial_its_earlier_driver_found(tmp_path, capsys, fake_store):
+    """Tune restores the callback as it was at the start: the best so far is read back from the parent, so a worse
+    trial after a resume neither shows as the best nor replaces the parent's best-trial tag."""
+    from types import SimpleNamespace
+
+    from zoo.sweep.callback import MlflowSweepCallback
+
+    spec = load(str(_sweep(tmp_path, "t_best", grid={"seed": [0, 1]}, report={"rows": ["seed"], "metrics": ["probe/r2"]})))
+    parent = _parent(fake_store, {"probe/r2": (0.9, "seed=0")})
+    callback = MlflowSweepCallback(fake_store, "0", parent, spec, str)
+    callback.setup()
+    callback._track_best(SimpleNamespace(config={"seed": 1}), {"probe/r2": 0.2})
+    callback._progress([SimpleNamespace(status="TERMINATED"), SimpleNamespace(status="RUNNING")])
+    assert "best probe/r2 0.9 (seed=0)" in capsys.readouterr().out
+    assert mlflow.MlflowClient(fake_store).get_run(parent).data.tags[Tag.BEST_TRIAL] == "seed=0"
 
 
 @pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep and the failed trial

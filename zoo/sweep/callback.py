@@ -49,6 +49,14 @@ class MlflowSweepCallback(Callback):
         self.started = time.time()  # also on resume, where Tune restores this callback from its pickle
         self.ended_before = None  # trials a resumed sweep found ended: the ETA counts this session's pace only
         self.runs, self.logged, self.tagged = {}, {}, {}  # a pickle may predate the last points logged: re-read them from the store
+        self.best = self._stored_best()  # Tune's pickle is the callback at the start: a resume reads the best back
+
+    def _stored_best(self) -> tuple[float, str] | None:
+        """The parent's best so far, as _tag_best wrote it: a resumed sweep compares its trials with it."""
+        metric = self._best_metric()
+        parent = self.client.get_run(self.parent_id).data if metric else None
+        value = parent.metrics.get(f"best/{metric_key(metric)}") if parent else None
+        return None if value is None or Tag.BEST_TRIAL not in parent.tags else (value, parent.tags[Tag.BEST_TRIAL])
 
     def __getstate__(self):  # Tune pickles its run config; the client is rebuilt on demand
         return {**self.__dict__, "_client": None}
