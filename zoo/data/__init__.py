@@ -1,6 +1,6 @@
 """Data: the built-in shapes world, Push-T, readers for the user's own data, windows/splits and the feature cache.
 
-    splits = load_splits(cfg.data, frames=cfg.dims.frames, seed=cfg.seed, root=state_root())
+    splits = load_splits(run.data, frames=run.dims.frames, seed=run.seed, root=state_root())  # run: load_config([...])
     feats = features(splits, encoder, cache_dir("features"))   # (num_frames, P, D) memmap
     batch = feats[splits.train.frame_index[idx]]                               # (n, T, P, D)
 
@@ -36,8 +36,8 @@ __all__ = [
 ]
 
 
-def load_splits(data_cfg, frames: int, seed: int, root: Path) -> Splits:
-    """The train/val/test windows a `data` config node describes.
+def load_splits(data_cfg: DataConfig | dict, frames: int, seed: int, root: Path) -> Splits:
+    """The train/val/test windows a data config (or a `data` node, typed here) describes.
 
     Generated sources (shapes, pusht) with data.path null are made on demand into
     <root>/.cache/data/<name>-<params hash> (once, under a file lock); readers' folders are ingested into the same
