@@ -52,6 +52,24 @@ class Param:
     values: list[Any] | None = None
     q: float | None = None  # quantise uniform and int to multiples of q
 
+    def check(self, key: str) -> None:
+        """What Ray or Optuna would reject with a traceback once the search starts."""
+        where = f"sweep.search.space.{key}"
+        if self.type not in PARAM_TYPES:
+            raise ConfigError(f"{where}.type='{self.type}': {closest(self.type, PARAM_TYPES)}")
+        if self.type == "choice":
+            if not self.values:
+                raise ConfigError(f"{where}.values is empty: list the choices")
+            return
+        if self.low is None or self.high is None or self.low >= self.high:
+            raise ConfigError(f"{where}: needs low < high (got low={self.low}, high={self.high})")
+        if self.type in ("loguniform", "logint") and self.low <= 0:
+            raise ConfigError(f"{where}.low={self.low}: a log scale needs low > 0, e.g. low: {self.high / 1000:g}")
+        if self.type in ("int", "logint") and not (float(self.low).is_integer() and float(self.high).is_integer()):
+            raise ConfigError(f"{where}: {self.type} needs whole-number bounds (got {self.low}, {self.high})")
+        if self.q is not None and (self.q <= 0 or self.type not in ("uniform", "int")):
+            raise ConfigError(f"{where}.q={self.q}: q must be > 0, on uniform or int (Optuna quantises no log scale)")
+
 
 @dataclasses.dataclass
 class Scheduler:
@@ -60,6 +78,14 @@ class Scheduler:
     mode: str = "min"
     grace_period: int = 1
     reduction_factor: int = 2
+
+    def __post_init__(self):
+        if self.type != "asha":
+            raise ConfigError(f"sweep.search.scheduler.type='{self.type}': only asha is supported")
+        if self.mode not in ("min", "max"):
+            raise ConfigError(f"sweep.search.scheduler.mode='{self.mode}': use min or max")
+        if self.reduction_factor < 2:
+            raise ConfigError(f"sweep.search.scheduler.reduction_factor={self.reduction_factor}: use 2 or more")
 
 
 @dataclasses.dataclass
@@ -90,7 +116,7 @@ class Search:
         if self.sampler not in SAMPLERS:
             raise ConfigError(f"sweep.search.sampler='{self.sampler}': {closest(self.sampler, SAMPLERS)}")
         for key, p in self.space.items():
-            _check_param(key, p)
+            p.check(key)
             if key.startswith("loss.lambda") and p.type != "choice" and p.low < 0:
                 raise ConfigError(f"sweep.search.space.{key}.low={p.low} is negative: loss weights must be >= 0")
         if not self.objectives:
@@ -385,25 +411,6 @@ SAMPLERS = ("tpe", "random", "cmaes", "gp", "qmc")
 PARAM_TYPES = ("uniform", "loguniform", "int", "logint", "choice")
 
 
-def _check_param(key: str, p: Param) -> None:
-    """What Ray or Optuna would reject with a traceback once the search starts."""
-    where = f"sweep.search.space.{key}"
-    if p.type not in PARAM_TYPES:
-        raise ConfigError(f"{where}.type='{p.type}': {closest(p.type, PARAM_TYPES)}")
-    if p.type == "choice":
-        if not p.values:
-            raise ConfigError(f"{where}.values is empty: list the choices")
-        return
-    if p.low is None or p.high is None or p.low >= p.high:
-        raise ConfigError(f"{where}: needs low < high (got low={p.low}, high={p.high})")
-    if p.type in ("loguniform", "logint") and p.low <= 0:
-        raise ConfigError(f"{where}.low={p.low}: a log scale needs low > 0, e.g. low: {p.high / 1000:g}")
-    if p.type in ("int", "logint") and not (float(p.low).is_integer() and float(p.high).is_integer()):
-        raise ConfigError(f"{where}: {p.type} needs whole-number bounds (got {p.low}, {p.high})")
-    if p.q is not None and (p.q <= 0 or p.type not in ("uniform", "int")):
-        raise ConfigError(f"{where}.q={p.q}: q must be > 0, on uniform or int (Optuna quantises no log scale)")
-
-
 def _check_report(spec: SweepSpec, configs: list, file_rows: dict[str, str] | None = None) -> None:
     """A table column that no trial logs would stay empty: name it now. A row of the paper block or a claim must be
     one of the grid's; a cut grid (`"grid.fdm=[add,at]"`) skips those of the file's rows it left out, in one line."""
@@ -463,10 +470,6 @@ def _check_search(s: Search, run) -> None:
     if s.scheduler is None:
         return
     sc = s.scheduler
-    if sc.type != "asha":
-        raise ConfigError(f"sweep.search.scheduler.type='{sc.type}': only asha is supported")
-    if sc.mode not in ("min", "max"):
-        raise ConfigError(f"sweep.search.scheduler.mode='{sc.mode}': use min or max")
     if sc.metric not in validation:
         raise ConfigError(f"sweep.search.scheduler.metric='{sc.metric}' is not logged at each validation, so ASHA "
                           f"cannot compare trials part-way: use one of {', '.join(validation)}")
@@ -474,8 +477,6 @@ def _check_search(s: Search, run) -> None:
     if not 1 <= sc.grace_period <= steps:
         raise ConfigError(f"sweep.search.scheduler.grace_period={sc.grace_period} must be between 1 and the trials' "
                           f"train.steps={steps} (ASHA's max_t): lower it, e.g. to {max(1, min(every, steps // 2))}")
-    if sc.reduction_factor < 2:
-        raise ConfigError(f"sweep.search.scheduler.reduction_factor={sc.reduction_factor}: use 2 or more")
 
 
 def trial_steps(spec: SweepSpec) -> int:
