@@ -27,8 +27,13 @@ MODEL_SLOTS = ("encoder", "processor", "adapter", "idm", "bottleneck", "fdm", "d
 
 def groups(group: str) -> list[str]:
     """The YAML options of a config group, e.g. groups('preset'): zoo's and the project's own (zoo/plugins.py)."""
-    folders = [CONF_DIR, *([plugins.user_conf()] if plugins.user_conf() else [])]
-    return sorted({p.stem for folder in folders for p in (folder / group).glob("*.yaml")})
+    return sorted({p.stem for folder in _conf_folders() for p in (folder / group).glob("*.yaml")})
+
+
+def _conf_folders() -> list:
+    """zoo's conf/ and, where the project has one, its own (zoo/plugins.py)."""
+    user = plugins.user_conf()
+    return [CONF_DIR, *([user] if user else [])]
 
 
 def _search_path() -> list[str]:
@@ -123,8 +128,7 @@ def _composed(overrides: tuple[str, ...], config_name: str, search_path: tuple[s
 
 def _yaml_signature() -> tuple:
     """Every config YAML's path, size and mtime: a composition is reused only while none of them changed."""
-    folders = [CONF_DIR, *([plugins.user_conf()] if plugins.user_conf() else [])]
-    stats = ((p, p.stat()) for folder in folders for p in sorted(folder.rglob("*.yaml")))
+    stats = ((p, p.stat()) for folder in _conf_folders() for p in sorted(folder.rglob("*.yaml")))
     return tuple((str(p), st.st_size, st.st_mtime_ns) for p, st in stats)
 
 

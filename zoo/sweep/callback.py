@@ -54,9 +54,11 @@ class MlflowSweepCallback(Callback):
     def _stored_best(self) -> tuple[float, str] | None:
         """The parent's best so far, as _tag_best wrote it: a resumed sweep compares its trials with it."""
         metric = self._best_metric()
-        parent = self.client.get_run(self.parent_id).data if metric else None
-        value = parent.metrics.get(f"best/{metric_key(metric)}") if parent else None
-        return None if value is None or Tag.BEST_TRIAL not in parent.tags else (value, parent.tags[Tag.BEST_TRIAL])
+        if metric is None:
+            return None
+        parent = self.client.get_run(self.parent_id).data
+        value, trial = parent.metrics.get(f"best/{metric_key(metric)}"), parent.tags.get(Tag.BEST_TRIAL)
+        return (value, trial) if value is not None and trial else None
 
     def __getstate__(self):  # Tune pickles its run config; the client is rebuilt on demand
         return {**self.__dict__, "_client": None}

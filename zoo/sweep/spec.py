@@ -63,6 +63,8 @@ class Param:
             return
         if self.low is None or self.high is None or self.low >= self.high:
             raise ConfigError(f"{where}: needs low < high (got low={self.low}, high={self.high})")
+        if key.startswith("loss.lambda") and self.low < 0:
+            raise ConfigError(f"{where}.low={self.low} is negative: loss weights must be >= 0")
         if self.type in ("loguniform", "logint") and self.low <= 0:
             raise ConfigError(f"{where}.low={self.low}: a log scale needs low > 0, e.g. low: {self.high / 1000:g}")
         if self.type in ("int", "logint") and not (float(self.low).is_integer() and float(self.high).is_integer()):
@@ -117,8 +119,6 @@ class Search:
             raise ConfigError(f"sweep.search.sampler='{self.sampler}': {closest(self.sampler, SAMPLERS)}")
         for key, p in self.space.items():
             p.check(key)
-            if key.startswith("loss.lambda") and p.type != "choice" and p.low < 0:
-                raise ConfigError(f"sweep.search.space.{key}.low={p.low} is negative: loss weights must be >= 0")
         if not self.objectives:
             raise ConfigError(f"sweep.search: metric {self.metric} and mode {self.mode} differ in length: give one "
                               "mode per metric")
