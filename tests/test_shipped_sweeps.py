@@ -15,6 +15,11 @@ from zoo.sweep.spec import load, trials
 
 SWEEPS = sorted(SHIPPED_SWEEPS.glob("*.yaml"))
 FEW_STEPS = ["train.steps=4", "train.val_every=2", "train.ckpt_every=2"]
+TRIALS = 2  # a cut sweep's trials: two run every stage side by side (4 cost 1.3x the time, BENCHMARKS.md)
+
+
+def test_the_shipped_sweeps_are_found():
+    assert len(SWEEPS) >= 6, f"the shipped sweeps are missing from {SHIPPED_SWEEPS}"
 
 
 @pytest.mark.parametrize("path", SWEEPS, ids=lambda p: p.stem)
@@ -24,8 +29,9 @@ def test_dry_run_builds_every_shipped_sweep(path, capsys):
 
 
 def _cut(body: dict) -> dict:
-    """The same sweep with <= 4 trials of a few steps: the first values of each grid axis, 2 Optuna samples."""
-    budget = 4
+    """The same sweep with <= TRIALS trials of a few steps: the first values of each grid axis, 2 Optuna samples.
+    The dry run above checks the full grid."""
+    budget = TRIALS
     for key, values in body.get("grid", {}).items():
         keep = max(1, min(len(values), budget))
         body["grid"][key] = values[:keep]
@@ -51,7 +57,7 @@ def test_shipped_sweep_runs_end_to_end(path, tmp_path, capsys, monkeypatch):
     small.write_text(yaml.safe_dump(_cut(yaml.safe_load(path.read_text()))))
     spec = load(str(small), ["base.scale=tiny"])
     expected = spec.search.num_samples if spec.search else len(trials(spec))
-    assert expected <= 4
+    assert expected <= TRIALS
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     assert run(str(small), ["base.scale=tiny"], tracking_uri=uri) == 0
 

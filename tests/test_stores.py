@@ -3,6 +3,7 @@
 A new store, a deleted one, or a switch between two live stores never leaves a run without what its trials ask for.
 """
 import shutil
+import sqlite3
 
 import mlflow
 import pytest
@@ -10,8 +11,10 @@ import yaml
 
 from registry import ConfigError
 from zoo import checkpoint
+from zoo.store.backend import init_store
 from zoo.store.runs import CHECKPOINT_ARTIFACT
 from zoo.store.tracker import MlflowTracker
+from zoo.store.uri import artifact_root
 from zoo.sweep.run import run
 from zoo.train import train
 
@@ -36,6 +39,32 @@ def _sweep_ok(uri):
     assert pretrain.info.status == "FINISHED" and [r.info.status for r in trials] == ["FINISHED"]
     assert client.list_artifacts(pretrain.info.run_id, CHECKPOINT_ARTIFACT), "the pretrain run has no checkpoint"
     return _points(client, pretrain), _points(client, trials[0])
+
+
+def _schema(db):
+    """Each table's columns and the migration it stands at: what MLflow reads of a store's shape."""
+    with sqlite3.connect(db) as con:
+        tables = [t for (t,) in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+        return {t: con.execute(f"PRAGMA table_info('{t}')").fetchall() for t in tables}, \
+            con.execute("SELECT * FROM alembic_version").fetchall()
+
+
+def test_a_new_store_is_copied_from_a_migrated_template_and_a_damaged_template_is_made_anew(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    reference = tmp_path / "migrated.db"  # as MLflow makes a store, all its migrations in place
+    mlflow.MlflowClient(f"sqlite:///{reference}").search_experiments()
+    template = None
+    for name in ("first", "copied", "damaged"):
+        if name == "damaged":
+            template.write_bytes(b"not a database")
+        uri = f"sqlite:///{tmp_path / name / 'mlflow.db'}"
+        init_store(uri)
+        template = template or next((tmp_path / "cache" / "lam-zoo").glob("mlflow-*-empty.db"))
+        assert _schema(tmp_path / name / "mlflow.db") == _schema(reference), name
+        experiments = {e.name: e.artifact_location for e in mlflow.MlflowClient(uri).search_experiments()}
+        assert experiments == {"lam-zoo": artifact_root(uri), "Default": str(tmp_path / "mlruns" / "0")}, name
+    assert not template.exists()  # the damaged one is gone: the next new store makes it anew, as "first" did
 
 
 @pytest.mark.slow

@@ -11,9 +11,9 @@ import pytest
 import yaml
 
 from registry import ConfigError
-from zoo import SHIPPED_SWEEPS
 from zoo.store.keys import metric_key
 from zoo.store.tags import Tag
+from zoo.sweep import estimate
 from zoo.sweep.run import run
 from zoo.sweep.spec import load, trials
 
@@ -58,6 +58,10 @@ def test_grid_sweep_one_parent_four_children(tmp_path, monkeypatch):
     path = _sweep(tmp_path, "t_grid", grid={"fdm": ["add", "at"], "seed": [0, 1]},
                   report={"metrics": ["util/U@1", "probe/mse"]})
     monkeypatch.setenv("ZOO_HOME", str(tmp_path))  # its own estimate cache, calibrated by the dry run
+    # with made-up step costs: test_estimate.py measures a calibration, this test that the sweep logs its estimate
+    monkeypatch.setattr(estimate, "calibrate", lambda run, frozen: {
+        "step_s": 0.01, "val_batch_s": 0.01, "eval_fixed_s": 1.0, "eval_window_s": 0.01, "slowdown": 1.0,
+        "skipped": []})
     assert run(str(path), tracking_uri=uri, is_dry_run=True) == 0
     assert run(str(path), tracking_uri=uri) == 0
     client, parents, children = _runs(uri)
@@ -192,13 +196,6 @@ def test_named_grid_values_label_the_trial_and_expand_to_their_overrides(tmp_pat
     named, plain = trials(load(str(path)))
     assert named.name == "rung=small seed=0" and named.overrides == ["fdm=add", "loss.lambda_v=0.0", "seed=0"]
     assert plain.name == "fdm=at seed=0"
-
-
-def test_paper_sweeps_validate():
-    paths = sorted(SHIPPED_SWEEPS.glob("*.yaml"))
-    assert len(paths) >= 6, f"the shipped sweeps are missing from {SHIPPED_SWEEPS}"
-    for path in paths:
-        load(str(path))
 
 
 def test_a_cut_grid_runs_its_rows_and_skips_the_others_claims(capsys):

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
+import sqlite3
 from pathlib import Path
 
 from filelock import FileLock
@@ -42,8 +44,7 @@ def init_store(uri: str, experiment: str | None = None) -> str:
             if lock and not db.exists():
                 building = db.with_name(f".{db.name}.creating")
                 building.unlink(missing_ok=True)  # a killed creator's leftover
-                mlflow.MlflowClient(tracking_uri=f"sqlite:///{building}").create_experiment(
-                    experiment, artifact_location=artifact_root(uri))
+                _create_migrated(building, experiment, artifact_root(uri))
                 os.replace(building, db)
                 _forget_stores(f"sqlite:///{building}", uri)
             client = mlflow.MlflowClient(tracking_uri=uri)
@@ -56,6 +57,52 @@ def init_store(uri: str, experiment: str | None = None) -> str:
         raise ConfigError(f"the MLflow store {uri} cannot be opened ({first}); it may be a half-made store from a "
                           "process killed while creating it (older zoo versions): move it aside to start a new "
                           "one") from None
+
+
+def _create_migrated(db: Path, experiment: str, artifact_location: str) -> None:
+    """A new SQLite store at `db` holding `experiment`, copied from this MLflow version's empty template: MLflow's
+    ~70 migrations of a new file take seconds, paid by every new store (each test's, each ZOO_HOME's). A template
+    that cannot be made or read falls back to migrating in place."""
+    import mlflow
+    from sqlalchemy.exc import SQLAlchemyError
+
+    template = _template()
+    if template is not None:
+        try:
+            shutil.copyfile(template, db)
+            mlflow.MlflowClient(tracking_uri=f"sqlite:///{db}").create_experiment(
+                experiment, artifact_location=artifact_location)
+            return
+        except (OSError, SQLAlchemyError, mlflow.MlflowException):  # a damaged template: made anew next time
+            template.unlink(missing_ok=True)
+            _forget_stores(f"sqlite:///{db}")
+            db.unlink(missing_ok=True)
+    mlflow.MlflowClient(tracking_uri=f"sqlite:///{db}").create_experiment(
+        experiment, artifact_location=artifact_location)
+
+
+def _template() -> Path | None:
+    """An empty, migrated store for this MLflow version in the user's cache (~/.cache/lam-zoo), made once per machine.
+    Its Default experiment is removed: MLflow re-creates it in each copy, pointing at that copy's own artifacts."""
+    import mlflow
+
+    folder = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "lam-zoo"
+    template = folder / f"mlflow-{mlflow.__version__}-empty.db"
+    try:
+        if not template.exists():
+            folder.mkdir(parents=True, exist_ok=True)
+            with FileLock(str(template) + ".lock"):
+                if not template.exists():
+                    building = template.with_name(f".{template.name}.creating")
+                    building.unlink(missing_ok=True)
+                    mlflow.MlflowClient(tracking_uri=f"sqlite:///{building}").search_experiments()
+                    _forget_stores(f"sqlite:///{building}")
+                    with contextlib.closing(sqlite3.connect(building)) as db, db:
+                        db.execute("DELETE FROM experiments")
+                    os.replace(building, template)
+    except OSError:  # a read-only home: each store migrates itself
+        return None
+    return template
 
 
 def _forget_stores(*uris: str) -> None:
