@@ -68,12 +68,12 @@ def _create_migrated(db: Path, experiment: str, artifact_location: str) -> None:
 
     template = _template()
     if template is not None:
+        shutil.copyfile(template, db)  # a full disk is the caller's one-line error, as it is for a migration
         try:
-            shutil.copyfile(template, db)
             mlflow.MlflowClient(tracking_uri=f"sqlite:///{db}").create_experiment(
                 experiment, artifact_location=artifact_location)
             return
-        except (OSError, SQLAlchemyError, mlflow.MlflowException):  # a damaged template: made anew next time
+        except (SQLAlchemyError, mlflow.MlflowException):  # a damaged template: made anew next time
             template.unlink(missing_ok=True)
             _forget_stores(f"sqlite:///{db}")
             db.unlink(missing_ok=True)
@@ -86,9 +86,9 @@ def _template() -> Path | None:
     Its Default experiment is removed: MLflow re-creates it in each copy, pointing at that copy's own artifacts."""
     import mlflow
 
-    folder = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "lam-zoo"
-    template = folder / f"mlflow-{mlflow.__version__}-empty.db"
     try:
+        folder = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "lam-zoo"
+        template = folder / f"mlflow-{mlflow.__version__}-empty.db"
         if not template.exists():
             folder.mkdir(parents=True, exist_ok=True)
             with FileLock(str(template) + ".lock"):
@@ -100,7 +100,7 @@ def _template() -> Path | None:
                     with contextlib.closing(sqlite3.connect(building)) as db, db:
                         db.execute("DELETE FROM experiments")
                     os.replace(building, template)
-    except OSError:  # a read-only home: each store migrates itself
+    except (OSError, RuntimeError):  # a read-only home, or none: each store migrates itself
         return None
     return template
 
