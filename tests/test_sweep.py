@@ -162,6 +162,9 @@ def test_a_failed_trial_does_not_stop_the_others(tmp_path, capsys):
     ({"grid": {"fdm": ["add", "atx"]}}, r"unknown fdm 'atx': did you mean 'at'\?"),
     ({"grid": {"fdm": []}}, r"sweep\.grid\.fdm is empty"),
     ({"grid": {"loss.lambda_v": [0.01, -1.0]}}, r"loss\.lambda_v=-1\.0 is negative"),
+    # a cut meant for a named axis, given under the key its values set: a second axis, not a cut
+    ({"grid": {"variant": [{"name": "a", "preset": "act_lam"}], "preset": ["baseline"]}},
+     r"the axes '(variant|preset)' and '(variant|preset)' both set preset: drop one .*grid\.variant=\[\.\.\.\]"),
 ])
 def test_bad_sweep_files_are_rejected_up_front(tmp_path, spec, message):
     path = _sweep(tmp_path, "t_bad", **spec)

@@ -343,16 +343,24 @@ def trials(spec: SweepSpec) -> list[Trial]:
     out = []
     for values in itertools.product(*(spec.grid[k] for k in keys)):
         params: dict[str, Any] = {}
+        setter: dict[str, str] = {}  # override key -> the axis that set it
         labels: list[tuple[str, Any]] = []
         for key, value in zip(keys, values):
             if isinstance(value, dict):
                 value = dict(value)
                 label = value.pop("name", None)
                 labels += [(key, label)] if label is not None else list(value.items())
-                params.update(value)
             else:
                 labels.append((key, value))
-                params[key] = value
+                value = {key: value}
+            for override in value:
+                if override in setter:  # one axis would silently overwrite the other's value
+                    grouped = setter[override] if setter[override] != override else key
+                    raise ConfigError(f"sweep.grid: the axes '{setter[override]}' and '{key}' both set {override}: "
+                                      f"drop one (to run some of '{grouped}', name its values: "
+                                      f"grid.{grouped}=[...])")
+                setter[override] = key
+            params.update(value)
         overrides = [f"{k}={value_text(v)}" for k, v in params.items()]
         out.append(Trial(grid_name(labels) or spec.name, overrides, params))
     return out
