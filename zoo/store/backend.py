@@ -66,19 +66,20 @@ def _create_migrated(db: Path, experiment: str, artifact_location: str) -> None:
     import mlflow
     from sqlalchemy.exc import SQLAlchemyError
 
+    def create():  # on a copy, only the experiment; on an empty file, MLflow's migrations first
+        mlflow.MlflowClient(tracking_uri=f"sqlite:///{db}").create_experiment(
+            experiment, artifact_location=artifact_location)
+
     template = _template()
     if template is not None:
         shutil.copyfile(template, db)  # a full disk is the caller's one-line error, as it is for a migration
         try:
-            mlflow.MlflowClient(tracking_uri=f"sqlite:///{db}").create_experiment(
-                experiment, artifact_location=artifact_location)
-            return
+            return create()
         except (SQLAlchemyError, mlflow.MlflowException):  # a damaged template: made anew next time
             template.unlink(missing_ok=True)
             _forget_stores(f"sqlite:///{db}")
             db.unlink(missing_ok=True)
-    mlflow.MlflowClient(tracking_uri=f"sqlite:///{db}").create_experiment(
-        experiment, artifact_location=artifact_location)
+    create()
 
 
 def _template() -> Path | None:
