@@ -16,6 +16,9 @@ LEARNS = ["data.image_size=64", "dims.grid=8", "dims.frames=8", "data.episodes=1
           "bottleneck=norm", "train.batch_size=16", "train.lr=1e-3", "train.steps=1500", "train.val_every=500",
           "train.ckpt_every=1500", "eval.metrics=[probe]", "seed=0"]
 MARGIN = 0.55
+# 1500 fixed steps: ~2.5 min on a free core, 563-600 s in CI beside the other worker's Ray sweeps (stop 52 timed out
+# at the suite's 600 s). The work cannot shrink without re-measuring the margin, so the limit is the test's own.
+LEARNING_TIMEOUT_S = 1500
 
 
 def trained_probe(tiny, tmp_path):
@@ -24,12 +27,14 @@ def trained_probe(tiny, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(LEARNING_TIMEOUT_S)
 def test_trained_act_lam_probes_far_above_a_random_idm(tiny, tmp_path):
     m = trained_probe(tiny, tmp_path)
     assert m["probe/r2"] - m["probe/r2_random_idm"] > MARGIN, m
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(LEARNING_TIMEOUT_S)
 def test_the_learning_test_fails_when_l_act_reaches_the_idm(tiny, tmp_path, monkeypatch):
     from components.lam import LAM
 
