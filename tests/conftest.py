@@ -11,6 +11,20 @@ torch.set_num_threads(1)  # tests are tiny; threads only add noise on 2 shared c
 
 
 @pytest.fixture
+def quick_umap(monkeypatch):
+    """The UMAP figure's embedding as a 2-D PCA: umap-learn JIT-compiles for ~20 s of CPU in every process, which
+    wiring tests need not pay. tests/test_metrics.py's slow UMAP test runs the real one."""
+    import numpy as np
+
+    def pca(z, *args, **kwargs):
+        z = np.asarray(z, dtype=np.float32).reshape(len(z), -1)
+        centred = z - z.mean(0)
+        return centred @ np.linalg.svd(centred, full_matrices=False)[2][:2].T
+
+    monkeypatch.setattr("zoo.metrics.umap.umap_embedding", pca)
+
+
+@pytest.fixture
 def tiny():
     """Compose the real config at the tiny scale with extra overrides."""
     from zoo.config import load_config

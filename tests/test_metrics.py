@@ -17,7 +17,7 @@ from zoo.metrics.probe import Fit, linear_probe, scale_to_unit, split_by_group
 from zoo.metrics.rollout import feature_errors, rollout_from_errors, rollout_mse
 from zoo.metrics.spectrum import normalised_log_spectrum, rankme, spectrum_figure
 from zoo.metrics.ssim import ssim, video_ssim
-from zoo.metrics.umap import umap_embedding
+from zoo.metrics.umap import umap_embedding, umap_figure
 from zoo.metrics.utilization import utilization, utilization_from_errors
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -307,6 +307,18 @@ def test_attention_heatmap_is_png():
         attention_heatmap(attn, grid=3)
 
 
+@pytest.mark.slow  # umap-learn JIT-compiles for ~20 s of CPU; the other tests embed with quick_umap's PCA
+def test_umap_separates_well_separated_clusters_and_draws_them():
+    rng = np.random.default_rng(0)
+    labels = np.repeat(np.arange(3), 40)
+    z = rng.normal(size=(len(labels), 8)) * 0.3 + np.eye(3, 8)[labels] * 5
+    emb = umap_embedding(z)
+    assert emb.shape == (len(z), 2) and np.isfinite(emb).all()
+    distances = np.linalg.norm(emb[:, None] - emb[None], axis=-1) + np.eye(len(z)) * 1e9
+    assert (labels[distances.argmin(1)] == labels).mean() > 0.95  # each point's 2-D neighbour is of its cluster
+    assert umap_figure(z, labels).startswith(PNG)
+
+
 def test_umap_missing_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "umap", None)  # makes `import umap` raise ImportError
     with pytest.raises(ConfigError, match=r"umap-learn.*pip install 'lam-zoo\[umap\]'"):
@@ -335,7 +347,7 @@ def _data(lam, n=12, seed=0):
     return feats, actions, labels
 
 
-def test_evaluate_reports_every_key_and_figure(tiny):
+def test_evaluate_reports_every_key_and_figure(tiny, quick_umap):
     from zoo.config import build_lam
 
     torch.manual_seed(0)
@@ -395,7 +407,7 @@ def test_evaluate_notes_what_it_cannot_report(tiny):
 
 
 @pytest.mark.parametrize("family", load_families())
-def test_each_family_runs_and_logs_only_the_keys_it_declares(family, tiny):
+def test_each_family_runs_and_logs_only_the_keys_it_declares(family, tiny, quick_umap):
     """Iterates over the registry: a new family is covered here without new test code."""
     import fnmatch
 

@@ -83,7 +83,7 @@ def test_grid_sweep_one_parent_four_children(tmp_path, monkeypatch):
         {"mode": "tag", "groupByData": "fdm"}]
 
 
-@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep and the failed trial
+@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep
 def test_optuna_search_logs_sampled_weights(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = _sweep(tmp_path, "t_search", search={
@@ -99,7 +99,7 @@ def test_optuna_search_logs_sampled_weights(tmp_path):
         assert 0.01 <= float(g) <= 0.5 and 0.0 <= float(v) <= 0.1
 
 
-@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep and the failed trial
+@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep
 def test_a_search_on_the_validation_probe_with_a_chosen_sampler(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = _sweep(tmp_path, "t_probe_search", search={
@@ -135,6 +135,7 @@ def test_search_distributions_are_checked_before_anything_runs(tmp_path, param, 
                                                              "space": {"loss.lambda_g": {"low": 0.1, "high": 0.5}}})))
 
 
+@pytest.mark.slow  # a second real Tune sweep (~65 s): test-fast keeps the grid sweep
 def test_a_failed_trial_does_not_stop_the_others(tmp_path, capsys):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = _sweep(tmp_path, "t_fail", grid={"train.lr": [0.001, 1e30]})  # a valid config whose loss diverges
@@ -298,7 +299,7 @@ def test_a_resumed_sweep_keeps_the_best_trial_its_earlier_driver_found(tmp_path,
     assert mlflow.MlflowClient(fake_store).get_run(parent).data.tags[Tag.BEST_TRIAL] == "seed=0"
 
 
-@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep and the failed trial
+@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep
 def test_seeds_inside_a_search_and_the_best_trial_on_the_parent(tmp_path):
     """grid: {seed: [...]} with a search: each sampled point trains once per seed (Tune's Repeater tells Optuna the
     mean); the parent run names its best trial and that trial's sampled values."""
@@ -323,7 +324,7 @@ def test_seeds_inside_a_search_and_the_best_trial_on_the_parent(tmp_path):
     assert parents[0].data.metrics["best/val/probe_r2"] == max(r.data.metrics["val/probe_r2"] for r in children)
 
 
-@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep and the failed trial
+@pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep
 def test_a_multi_objective_search(tmp_path, capsys):
     """metric and mode as lists: Optuna searches both objectives, the table marks the Pareto front."""
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"

@@ -18,7 +18,7 @@ def _store(tmp_path):
     return f"sqlite:///{tmp_path / 'mlflow.db'}"
 
 
-def test_tiny_train_logs_every_metric(tiny, tmp_path):
+def test_tiny_train_logs_every_metric(tiny, tmp_path, quick_umap):
     cfg = tiny(f"train.run_dir={tmp_path / 'run'}")
     tracker = MlflowTracker(_store(tmp_path))
     result = train(cfg, tracker, progress=False)
