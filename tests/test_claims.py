@@ -216,6 +216,18 @@ def test_results_assembles_a_table_from_its_parts_and_judges_it_only_when_it_is_
     assert "Assembled from 2 parts" in text and "- `demo_adaln`, 3 trials taken" in text
     assert "| at > adaln on util/U@15 | **holds** |" in text and "| [parts_demo](#parts_demo) | 1 | 1 | 0 | 0 | 0 |" in text
     assert "### parts_demo, run as `demo_short`" in text  # shown as a part, not taken into the table
+    # a row's seeds started from two pretrain runs (parts in two stores each train it): one recipe while their
+    # config keys agree
+    experiment = client.get_run(parts["demo_adaln"][0]).info.experiment_id
+    pretrains = [client.create_run(experiment, tags={"zoo.role": "pretrain", "zoo.pretrain_key": "k-450steps"}).info.run_id
+                 for _ in range(2)]
+    for seed in range(3):
+        client.log_param(parts["demo_adaln"][1][f"fdm=adaln seed={seed}"], "train.init_from",
+                         f"runs:/{pretrains[seed == 2]}")
+    assert "| at > adaln on util/U@15 | **holds** |" in results()
+    client.set_tag(pretrains[1], "zoo.pretrain_key", "other-450steps")
+    assert "row fdm=adaln's trials resolved to different configs (train.init_from)" in results()
+    client.set_tag(pretrains[1], "zoo.pretrain_key", "k-450steps")
     client.log_param(parts["demo_adaln"][1]["fdm=adaln seed=1"], "data.episodes", "7")
     client.set_tag(parts["demo_adaln"][0], "mlflow.source.git.commit", "0" * 40)
     text = results()

@@ -20,9 +20,11 @@ from pathlib import Path
 import mlflow
 import pandas as pd
 import yaml
+from mlflow.exceptions import MlflowException
 
 from registry import ConfigError, typed_config
 from zoo.store.sweeps import SweepRuns
+from zoo.store.tags import Tag
 from zoo.sweep.spec import SweepSpec, trials
 
 CODE = ["zoo", "components", "registry.py"]  # what a trial runs; docs and tests may differ between parts
@@ -89,8 +91,7 @@ def superseded_lines(left: list[tuple[SweepRuns, pd.Series, SweepRuns]], replace
 
 def _row_problems(sweep: SweepRuns, stores: dict[str, str]) -> list[str]:
     """Each row's trials must differ in their seed only, as the params every trial logs (its resolved config) say."""
-    params = {r: {k: v for k, v in mlflow.MlflowClient(stores[r]).get_run(r).data.params.items() if k != "seed"}
-              for r in sweep.runs["run_id"]}
+    params = {r: _recipe(r, stores[r]) for r in sweep.runs["run_id"]}
     out = []
     for row, group in sweep.runs.groupby("config", sort=False):
         configs = [params[r] for r in group["run_id"]]
@@ -99,6 +100,21 @@ def _row_problems(sweep: SweepRuns, stores: dict[str, str]) -> list[str]:
             out.append(f"row {row}'s trials resolved to different configs ({', '.join(differ[:5])}"
                        f"{' ...' if len(differ) > 5 else ''})")
     return out
+
+
+def _recipe(run_id: str, uri: str) -> dict[str, str]:
+    """A trial's logged params but its seed. A pretrained start counts as its pretrain's config key, not its run id:
+    parts run in different stores each train the same pretrain once (sweeps/*.yaml `pretrain`)."""
+    client = mlflow.MlflowClient(uri)
+    params = {k: v for k, v in client.get_run(run_id).data.params.items() if k != "seed"}
+    start = params.get("train.init_from", "")
+    if start.startswith("runs:/"):
+        try:
+            key = client.get_run(start.removeprefix("runs:/").split("/")[0]).data.tags.get(Tag.PRETRAIN_KEY)
+        except MlflowException:  # not in this store: compared by its run id
+            key = None
+        params["train.init_from"] = f"the pretrain {key}" if key else start
+    return params
 
 
 def _code_problems(used: list[SweepRuns]) -> list[str]:
