@@ -10,6 +10,7 @@ from registry import ConfigError
 from zoo.analysis.claims import FAILS, HOLDS, INCONCLUSIVE, NOT_TESTED, judge, parse
 from zoo.cli import main as zoo
 from zoo.metrics import FACTS
+from zoo.store.tags import Tag
 
 
 def _runs(rows: dict[str, list[float]], key: str = "util/U_15") -> pd.DataFrame:
@@ -219,15 +220,15 @@ def test_results_assembles_a_table_from_its_parts_and_judges_it_only_when_it_is_
     # a row's seeds started from two pretrain runs (parts in two stores each train it): one recipe while their
     # config keys agree
     experiment = client.get_run(parts["demo_adaln"][0]).info.experiment_id
-    pretrains = [client.create_run(experiment, tags={"zoo.role": "pretrain", "zoo.pretrain_key": "k-450steps"}).info.run_id
+    pretrains = [client.create_run(experiment, tags={Tag.ROLE: "pretrain", Tag.PRETRAIN_KEY: "k-450steps"}).info.run_id
                  for _ in range(2)]
     for seed in range(3):
         client.log_param(parts["demo_adaln"][1][f"fdm=adaln seed={seed}"], "train.init_from",
                          f"runs:/{pretrains[seed == 2]}")
     assert "| at > adaln on util/U@15 | **holds** |" in results()
-    client.set_tag(pretrains[1], "zoo.pretrain_key", "other-450steps")
+    client.set_tag(pretrains[1], Tag.PRETRAIN_KEY, "other-450steps")
     assert "row fdm=adaln's trials resolved to different configs (train.init_from)" in results()
-    client.set_tag(pretrains[1], "zoo.pretrain_key", "k-450steps")
+    client.set_tag(pretrains[1], Tag.PRETRAIN_KEY, "k-450steps")
     client.log_param(parts["demo_adaln"][1]["fdm=adaln seed=1"], "data.episodes", "7")
     client.set_tag(parts["demo_adaln"][0], "mlflow.source.git.commit", "0" * 40)
     text = results()

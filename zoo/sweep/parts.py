@@ -23,6 +23,7 @@ import yaml
 from mlflow.exceptions import MlflowException
 
 from registry import ConfigError, typed_config
+from zoo.store.runs import run_reference
 from zoo.store.sweeps import SweepRuns
 from zoo.store.tags import Tag
 from zoo.sweep.spec import SweepSpec, trials
@@ -91,7 +92,8 @@ def superseded_lines(left: list[tuple[SweepRuns, pd.Series, SweepRuns]], replace
 
 def _row_problems(sweep: SweepRuns, stores: dict[str, str]) -> list[str]:
     """Each row's trials must differ in their seed only, as the params every trial logs (its resolved config) say."""
-    params = {r: _recipe(r, stores[r]) for r in sweep.runs["run_id"]}
+    pretrain_keys: dict[str, str | None] = {}
+    params = {r: _recipe(r, stores[r], pretrain_keys) for r in sweep.runs["run_id"]}
     out = []
     for row, group in sweep.runs.groupby("config", sort=False):
         configs = [params[r] for r in group["run_id"]]
@@ -102,18 +104,20 @@ def _row_problems(sweep: SweepRuns, stores: dict[str, str]) -> list[str]:
     return out
 
 
-def _recipe(run_id: str, uri: str) -> dict[str, str]:
+def _recipe(run_id: str, uri: str, pretrain_keys: dict[str, str | None]) -> dict[str, str]:
     """A trial's logged params but its seed. A pretrained start counts as its pretrain's config key, not its run id:
-    parts run in different stores each train the same pretrain once (sweeps/*.yaml `pretrain`)."""
+    parts run in different stores each train the same pretrain once (sweeps/*.yaml `pretrain`). `pretrain_keys`
+    holds the keys looked up so far, as a table's trials share their pretrain."""
     client = mlflow.MlflowClient(uri)
     params = {k: v for k, v in client.get_run(run_id).data.params.items() if k != "seed"}
-    start = params.get("train.init_from", "")
-    if start.startswith("runs:/"):
+    start = run_reference(params.get("train.init_from", ""))
+    if start and start not in pretrain_keys:
         try:
-            key = client.get_run(start.removeprefix("runs:/").split("/")[0]).data.tags.get(Tag.PRETRAIN_KEY)
+            pretrain_keys[start] = client.get_run(start).data.tags.get(Tag.PRETRAIN_KEY)
         except MlflowException:  # not in this store: compared by its run id
-            key = None
-        params["train.init_from"] = f"the pretrain {key}" if key else start
+            pretrain_keys[start] = None
+    if start and pretrain_keys[start]:
+        params["train.init_from"] = f"the pretrain {pretrain_keys[start]}"
     return params
 
 
