@@ -60,7 +60,7 @@ def test_grid_sweep_one_parent_four_children(tmp_path, monkeypatch):
     monkeypatch.setenv("ZOO_HOME", str(tmp_path))  # its own estimate cache, calibrated by the dry run
     # with made-up step costs: test_estimate.py measures a calibration, this test that the sweep logs its estimate
     monkeypatch.setattr(estimate, "calibrate", lambda run, frozen: {
-        "step_s": 0.01, "val_batch_s": 0.01, "eval_fixed_s": 1.0, "eval_window_s": 0.01, "slowdown": 1.0,
+        "step_s": 0.01, "val_batch_s": 0.01, "eval_fixed_s": 1.0, "eval_window_s": 0.01, "load": 1.0,
         "skipped": []})
     assert run(str(path), tracking_uri=uri, is_dry_run=True) == 0
     assert run(str(path), tracking_uri=uri) == 0

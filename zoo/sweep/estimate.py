@@ -2,10 +2,11 @@
 
 Calibration, per model kind (the LAM's parts and widths, what is frozen, which loss terms train): a few training
 steps, a few validation forwards and the trial's evaluation families on random windows at two sizes (fixed cost +
-cost per window), all at one torch thread, as a trial runs. On a shared machine each time is divided by how much slower a reference
-matmul ran around it than its best (`_slowdown`), so the estimate is for this machine with its cores free. Cached under .cache/estimate/<machine>.json, one entry
-per kind and scale, so a second dry run measures nothing. Random inputs cost what real ones do (no step depends on
-the values) except planning, which needs the world: it is left out and said so.
+cost per window), all at one torch thread, as a trial runs. Each is timed in the thread's CPU seconds, not wall
+seconds: at one thread that is the wall time with the cores free, and on a shared machine it leaves out the time
+other processes held the core. Cached under .cache/estimate/<machine>.json, one entry per kind and scale, so a
+second dry run measures nothing. Random inputs cost what real ones do (no step depends on the values) except
+planning, which needs the world: it is left out and said so.
 
 A trial = steps x step + validations + evaluation + a fixed per-trial cost (Ray worker, data, MLflow, checkpoints);
 the trials are packed into `concurrency` slots in grid order, slowed when more run than there are cores; the
@@ -32,7 +33,7 @@ PER_TRIAL_S = 5.0    # a trial's process-side cost outside training and evaluati
 PER_SWEEP_S = 20.0   # Ray start and stop, the store, the table (BENCHMARKS.md: 11-18 s, more on a fresh store)
 UNCALIBRATED = ("planning",)  # needs the real world's episodes; not timed on random windows
 ESTIMATE_METRIC = "sweep/estimate_min"  # on the parent run, beside sweep/session_min (zoo.store.runs)
-CALIBRATION = 3      # the version of what is measured: a new one invalidates the cache
+CALIBRATION = 4      # the version of what is measured: a new one invalidates the cache
 
 
 def enabled() -> bool:
@@ -86,9 +87,9 @@ def calibrate(run, frozen: list[str], steps: int = 3) -> dict:
         step = TrainStep(lam, Clip(frames=shape), device="cpu", loss_cfg=run.loss, lr=run.train.lr,
                          compile=run.train.compile)
         step()  # first-call allocations (and, compiled, the compile: not a per-step cost)
-        slow = [_slowdown()]
+        wall = time.perf_counter()
+        cpu = time.thread_time()
         step_s = statistics.median(_seconds(step) for _ in range(steps))
-        slow.append(_slowdown())
         model, x = step.model, step.x
         model.eval()
         with torch.no_grad():
@@ -100,42 +101,28 @@ def calibrate(run, frozen: list[str], steps: int = 3) -> dict:
             g = torch.Generator().manual_seed(n)
             feats = torch.randn(n, d.frames, d.grid**2, d.feat, generator=g)
             actions = torch.rand(n, d.frames - 1, 2, generator=g) * 2 - 1
-            start = time.perf_counter()
+            labels = torch.randint(0, 4, (n, d.frames - 1), generator=g)
+            inputs = EvalInputs(model, feats, feats, actions, labels_test=labels, episodes_test=np.arange(n) // 4,
+                                device="cpu")
+            start = time.thread_time()
             if metrics:
-                evaluate(EvalInputs(model, feats, feats, actions,
-                                    labels_test=torch.randint(0, 4, (n, d.frames - 1), generator=g),
-                                    episodes_test=np.arange(n) // 4, device="cpu"),
-                         metrics, run.eval.families)
-            eval_s[n] = time.perf_counter() - start
-        slow.append(_slowdown())
-        f = sum(slow) / len(slow)
-        per_window = max(0.0, (eval_s[48] - eval_s[16]) / 32) / f
-        return {"step_s": step_s / f, "val_batch_s": val_s / f,
-                "eval_fixed_s": max(0.0, eval_s[16] / f - 16 * per_window), "eval_window_s": per_window,
-                "slowdown": f, "skipped": [m for m in run.eval.metrics if m in UNCALIBRATED]}
+                evaluate(inputs, metrics, run.eval.families)
+            eval_s[n] = time.thread_time() - start
+        # how much of the wall time other processes held this core: informative only, the times above exclude it
+        load = (time.perf_counter() - wall) / max(time.thread_time() - cpu, 1e-9)
+        per_window = max(0.0, (eval_s[48] - eval_s[16]) / 32)
+        return {"step_s": step_s, "val_batch_s": val_s, "eval_fixed_s": max(0.0, eval_s[16] - 16 * per_window),
+                "eval_window_s": per_window, "load": load,
+                "skipped": [m for m in run.eval.metrics if m in UNCALIBRATED]}
     finally:
         torch.set_num_threads(threads)
 
 
-def _slowdown(n: int = 300) -> float:
-    """How much slower than its best this process runs now: the wall time of n small matmuls against n times the
-    fastest one (which ran uninterrupted on a free core). Other jobs' share of the cores divides it out."""
-    import torch
-
-    a, b = torch.randn(256, 256), torch.randn(256, 256)
-    times = []
-    start = time.perf_counter()
-    for _ in range(n):
-        t = time.perf_counter()
-        a @ b
-        times.append(time.perf_counter() - t)
-    return max(1.0, (time.perf_counter() - start) / (n * min(times)))
-
-
 def _seconds(fn) -> float:
-    start = time.perf_counter()
+    """CPU seconds of this thread in fn: its wall time at one thread with the core to itself."""
+    start = time.thread_time()
     fn()
-    return time.perf_counter() - start
+    return time.thread_time() - start
 
 
 class NotCalibrated(LookupError):
