@@ -1,11 +1,12 @@
 """`zoo sweep --dry-run`'s time estimate: calibrated once per machine and model kind, then read from the cache."""
 import json
+import time
 
 import pytest
 import yaml
 
 from zoo.cli import main as zoo
-from zoo.sweep.estimate import PER_TRIAL_S, machine_key, pack
+from zoo.sweep.estimate import PER_TRIAL_S, _seconds, machine_key, pack
 
 
 def test_trials_are_packed_into_the_slots_and_slowed_past_the_cores():
@@ -13,6 +14,13 @@ def test_trials_are_packed_into_the_slots_and_slowed_past_the_cores():
     assert pack([10.0] * 4, slots=4, cores=2) == pytest.approx(2 * (10 + PER_TRIAL_S))  # 4 at once, half speed each
     assert pack([30.0, 10.0, 10.0], slots=2, cores=2) == pytest.approx(30 + PER_TRIAL_S)
     assert pack([], slots=2, cores=2) == 0
+
+
+def test_calibration_times_cpu_seconds_so_time_off_the_core_is_left_out():
+    # a step while another process holds the core is the same step: only this thread's CPU time counts
+    assert _seconds(lambda: time.sleep(0.3)) < 0.05
+    busy = _seconds(lambda: sum(i * i for i in range(300_000)))
+    assert busy > 0.005
 
 
 def test_a_dry_run_prints_an_estimate_and_caches_its_calibration(tmp_path, monkeypatch, capsys):
