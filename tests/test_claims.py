@@ -218,13 +218,15 @@ def test_results_assembles_a_table_from_its_parts_and_judges_it_only_when_it_is_
     assert "| at > adaln on util/U@15 | **holds** |" in text and "| [parts_demo](#parts_demo) | 1 | 1 | 0 | 0 | 0 |" in text
     assert "### parts_demo, run as `demo_short`" in text  # shown as a part, not taken into the table
     # a row's seeds started from two pretrain runs (parts in two stores each train it): one recipe while their
-    # config keys agree
+    # config keys agree. The second came in through the record, which logs it under a new id: the trial's param
+    # names the id it was exported as.
     experiment = client.get_run(parts["demo_adaln"][0]).info.experiment_id
-    pretrains = [client.create_run(experiment, tags={Tag.ROLE: "pretrain", Tag.PRETRAIN_KEY: "k-450steps"}).info.run_id
-                 for _ in range(2)]
+    exported = "0a" * 16
+    pretrains = [client.create_run(experiment, tags={Tag.ROLE: "pretrain", Tag.PRETRAIN_KEY: "k-450steps", **tags})
+                 .info.run_id for tags in ({}, {Tag.SOURCE_RUN: exported})]
     for seed in range(3):
         client.log_param(parts["demo_adaln"][1][f"fdm=adaln seed={seed}"], "train.init_from",
-                         f"runs:/{pretrains[seed == 2]}")
+                         f"runs:/{exported if seed == 2 else pretrains[0]}")
     assert "| at > adaln on util/U@15 | **holds** |" in results()
     client.set_tag(pretrains[1], Tag.PRETRAIN_KEY, "other-450steps")
     assert "row fdm=adaln's trials resolved to different configs (train.init_from)" in results()

@@ -25,7 +25,7 @@ from mlflow.exceptions import MlflowException
 from registry import ConfigError, typed_config
 from zoo.store.runs import run_reference
 from zoo.store.sweeps import SweepRuns
-from zoo.store.tags import Tag
+from zoo.store.tags import Tag, tag_filter
 from zoo.sweep.spec import SweepSpec, trials
 
 CODE = ["zoo", "components", "registry.py"]  # what a trial runs; docs and tests may differ between parts
@@ -112,13 +112,22 @@ def _recipe(run_id: str, uri: str, pretrain_keys: dict[str, str | None]) -> dict
     params = {k: v for k, v in client.get_run(run_id).data.params.items() if k != "seed"}
     start = run_reference(params.get("train.init_from", ""))
     if start and start not in pretrain_keys:
-        try:
-            pretrain_keys[start] = client.get_run(start).data.tags.get(Tag.PRETRAIN_KEY)
-        except MlflowException:  # not in this store: compared by its run id
-            pretrain_keys[start] = None
+        pretrain = _run_or_import(client, start)
+        pretrain_keys[start] = pretrain.data.tags.get(Tag.PRETRAIN_KEY) if pretrain else None  # else by its run id
     if start and pretrain_keys[start]:
         params["train.init_from"] = f"the pretrain {pretrain_keys[start]}"
     return params
+
+
+def _run_or_import(client, run_id: str):
+    """The run `run_id` names: this store's, or its import from the record (which logs it under a new id and keeps
+    the old one as a tag, while the trials' params still name the old one); None when the store has neither."""
+    try:
+        return client.get_run(run_id)
+    except MlflowException:
+        experiments = [e.experiment_id for e in client.search_experiments()]
+        found = client.search_runs(experiments, tag_filter({Tag.SOURCE_RUN: run_id}), max_results=1)
+        return found[0] if found else None
 
 
 def _code_problems(used: list[SweepRuns]) -> list[str]:

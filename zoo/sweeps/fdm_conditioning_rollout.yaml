@@ -1,7 +1,8 @@
 # A declared variant of fdm_conditioning (paper App. B.8, Tab. 14): the same pretrain, grid and claims, with each FDM
 # also trained on its own free-running rollout (loss/state_rollout.yaml, lambda_rollout 1.0; not in the paper).
-# Reported beside the main job, never in its place. About 30 minutes on 2 CPU cores (2026-12-22: the term doubles a
-# trial, 3.4 against 1.7 minutes; the pretrain is the main job's, cached).
+# Reported beside the main job, never in its place. About 30 minutes on 2 CPU cores for 3 seeds (2026-12-22: the term
+# doubles a trial, 3.4 against 1.7 minutes; the pretrain is the main job's, cached); seeds 3-4 with the pretrain
+# trained took 23.6 minutes on a faster day (2026-12-24, BENCHMARKS.md).
 name: fdm_conditioning_rollout
 description: fdm_conditioning with each FDM also trained on its own rollout (loss=state_rollout; not in the paper).
 base:
@@ -21,14 +22,14 @@ pretrain:   # act_lam trained once with the paper's losses
   freeze: [adapter, idm, decoder]   # "train only the FDMs" (App. B.8)
 grid:
   fdm: [add, concat, xattn, adaln, at]
-  seed: [0, 1, 2]
+  seed: [0, 1, 2, 3, 4]
 resources: {cpu: 1, gpu: auto}
 max_concurrent: 2
 report:
   table: utilization (paper Tab. 14, App. B.8)
   metrics: [util/U@1, util/U@4, util/U@8, util/U@15]
   paper:
-    source: Tab. 14 (App. B.8), the average over SSv2, RT-1, RECON and LoopNav (4 training seeds; ours 3)
+    source: Tab. 14 (App. B.8), the average over SSv2, RT-1, RECON and LoopNav (4 training seeds; ours 5)
     values:
       add:    {util/U@1: 20.4, util/U@4: 24.2, util/U@8: 25.7, util/U@15: 27.5}
       concat: {util/U@1: 20.7, util/U@4: 24.2, util/U@8: 25.5, util/U@15: 25.2}
@@ -54,5 +55,7 @@ report:
       reason: "no GPU and no video datasets in the default setting; compare orderings, not values"
     - what: "pretrain 450 steps (the paper: 50k), FDMs 200 steps at lr 1e-3 on 200 test windows"
       reason: "2 CPU cores; 1000 windows move U by under a tenth of its seed spread (BENCHMARKS.md)"
-    - what: "3 training seeds (the paper: 4)"
-      reason: "time: each seed is 5 FDM trials"
+    - what: "5 training seeds (the paper: 4)"
+      reason: >-
+        the campaign's rule for a table whose claims need more seeds than fit (issue 42: 5 a row); seeds 3-4 ran as a
+        second part at the same tag (results/fdm_conditioning_rollout_s34-faf061c4)
