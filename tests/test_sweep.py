@@ -61,12 +61,12 @@ def test_grid_sweep_one_parent_four_children(tmp_path, monkeypatch):
     # with made-up step costs: test_estimate.py measures a calibration, this test that the sweep logs its estimate
     monkeypatch.setattr(estimate, "calibrate", lambda run, frozen: {
         "step_s": 0.01, "val_batch_s": 0.01, "eval_fixed_s": 1.0, "eval_window_s": 0.01, "load": 1.0,
-        "skipped": []})
+        "matmul_gflops": 50.0, "skipped": []})
     assert run(str(path), tracking_uri=uri, is_dry_run=True) == 0
     assert run(str(path), tracking_uri=uri) == 0
     client, parents, children = _runs(uri)
     assert len(parents) == 1 and parents[0].info.status == "FINISHED"
-    assert {"sweep/estimate_min", "sweep/session_min"} <= set(parents[0].data.metrics)
+    assert {"sweep/estimate_min", "sweep/matmul_gflops", "sweep/session_min"} <= set(parents[0].data.metrics)
     assert sorted(r.info.run_name for r in children) == ["fdm=add seed=0", "fdm=add seed=1", "fdm=at seed=0",
                                                         "fdm=at seed=1"]
     for r in children:

@@ -8,6 +8,11 @@ other processes held the core. Cached under .cache/estimate/<machine>.json, one 
 second dry run measures nothing. Random inputs cost what real ones do (no step depends on the values) except
 planning, which needs the world: it is left out and said so.
 
+A VM's speed moves with its host: this 2-core VM's 1-thread matmul ran at 34 GFLOP/s on one day and 81-89 two days
+later, and a cached calibration read the slow day's main job 2x low. So each calibration records the matmul rate it
+was made at, every estimate measures it again (half a second), and a rate more than 20 % away rescales the cached
+costs by the ratio (within 20 % is the reference's own jitter on a busy machine, about 10 %).
+
 A trial = steps x step + validations + evaluation + a fixed per-trial cost (Ray worker, data, MLflow, checkpoints);
 the trials are packed into `concurrency` slots in grid order, slowed when more run than there are cores; the
 pretrain stage (unless cached in the store) runs first. The sweep logs the estimate on its parent run
@@ -33,7 +38,9 @@ PER_TRIAL_S = 5.0    # a trial's process-side cost outside training and evaluati
 PER_SWEEP_S = 20.0   # Ray start and stop, the store, the table (BENCHMARKS.md: 11-18 s, more on a fresh store)
 UNCALIBRATED = ("planning",)  # needs the real world's episodes; not timed on random windows
 ESTIMATE_METRIC = "sweep/estimate_min"  # on the parent run, beside sweep/session_min (zoo.store.runs)
-CALIBRATION = 4      # the version of what is measured: a new one invalidates the cache
+CALIBRATION = 5      # the version of what is measured: a new one invalidates the cache
+SPEED_BAND = 0.2     # a matmul rate within 20 % of the calibration's is the same machine speed (jitter ~10 %)
+RATE_METRIC = "sweep/matmul_gflops"  # the machine's speed when the sweep started, beside its estimate
 
 
 def enabled() -> bool:
@@ -66,6 +73,27 @@ def kind_key(run, frozen: list[str]) -> str:
     return hashlib.sha256(json.dumps(kind, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
+def matmul_rate(repeats: int = 15) -> float:
+    """This core's 1-thread FP32 1024x1024 matmul rate now, GFLOP/s: the median in thread CPU seconds (~0.5 s)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        g = torch.Generator().manual_seed(0)
+        a, b = torch.randn(1024, 1024, generator=g), torch.randn(1024, 1024, generator=g)
+        a @ b  # first-call allocations
+        return 2 * 1024**3 / statistics.median(_seconds(lambda: a @ b) for _ in range(repeats)) / 1e9
+    finally:
+        torch.set_num_threads(threads)
+
+
+def speed_scale(calibrated_gflops: float, now_gflops: float) -> float:
+    """What a cached cost is multiplied by: 1 within SPEED_BAND of the calibration's rate, else their ratio."""
+    ratio = calibrated_gflops / now_gflops
+    return 1.0 if abs(ratio - 1) <= SPEED_BAND else ratio
+
+
 def calibrate(run, frozen: list[str], steps: int = 3) -> dict:
     """Seconds of one training step, one validation batch, and the evaluation's fixed and per-window cost."""
     import numpy as np
@@ -86,6 +114,7 @@ def calibrate(run, frozen: list[str], steps: int = 3) -> dict:
         shape = (b, d.frames, d.grid**2, d.feat)
         step = TrainStep(lam, Clip(frames=shape), device="cpu", loss_cfg=run.loss, lr=run.train.lr,
                          compile=run.train.compile)
+        gflops = matmul_rate()
         step()  # first-call allocations (and, compiled, the compile: not a per-step cost)
         wall = time.perf_counter()
         cpu = time.thread_time()
@@ -112,7 +141,7 @@ def calibrate(run, frozen: list[str], steps: int = 3) -> dict:
         load = (time.perf_counter() - wall) / max(time.thread_time() - cpu, 1e-9)
         per_window = max(0.0, (eval_s[48] - eval_s[16]) / 32)
         return {"step_s": step_s, "val_batch_s": val_s, "eval_fixed_s": max(0.0, eval_s[16] - 16 * per_window),
-                "eval_window_s": per_window, "load": load,
+                "eval_window_s": per_window, "load": load, "matmul_gflops": gflops,
                 "skipped": [m for m in run.eval.metrics if m in UNCALIBRATED]}
     finally:
         torch.set_num_threads(threads)
@@ -134,8 +163,9 @@ def _key(run, frozen: list[str]) -> str:
 
 
 def _cost(run, frozen: list[str], cache: dict, measured: list, measure: bool = True,
-          progress=None) -> tuple[float, list[str]]:
-    """Seconds one run of `run` trains and evaluates, from the cached or (with `measure`) a fresh calibration."""
+          progress=None, gflops: float | None = None) -> tuple[float, list[str]]:
+    """Seconds one run of `run` trains and evaluates, from the cached or (with `measure`) a fresh calibration,
+    rescaled to the machine's matmul rate now (`gflops`) when it moved since."""
     key = _key(run, frozen)
     if key not in cache:
         if not measure:
@@ -149,7 +179,8 @@ def _cost(run, frozen: list[str], cache: dict, measured: list, measure: bool = T
     validations = math.ceil(t.steps / t.val_every)
     val = validations * math.ceil(t.val_windows / t.batch_size) * c["val_batch_s"]
     evaluation = c["eval_fixed_s"] + c["eval_window_s"] * run.eval.windows if run.eval.metrics else 0.0
-    return t.steps * c["step_s"] + val + evaluation, c["skipped"]
+    scale = speed_scale(c["matmul_gflops"], gflops) if gflops else 1.0
+    return (t.steps * c["step_s"] + val + evaluation) * scale, c["skipped"]
 
 
 def pack(durations: list[float], slots: int, cores: int) -> float:
@@ -165,7 +196,8 @@ def pack(durations: list[float], slots: int, cores: int) -> float:
 
 def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None = None, measure: bool = True,
              announce=None) -> dict:
-    """{'minutes', 'pretrain_min', 'trials_min', 'calibrated' (kinds measured now), 'skipped', 'searched'}.
+    """{'minutes', 'pretrain_min', 'trials_min', 'calibrated' (kinds measured now), 'skipped', 'pretrain_cached',
+    'matmul_gflops' (the machine's rate now), 'speed' (now over the calibrations' rate, 1 within SPEED_BAND)}.
     measure=False reads cached calibrations only (NotCalibrated otherwise): a real sweep spends no time on them.
     `announce(line)` hears, before anything is measured, how many model kinds will be and each as it starts."""
     from zoo.config import load_config
@@ -188,15 +220,16 @@ def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None
         announce(f"  timing {todo} model kind(s) for the estimate, once on this machine (a few training steps and the "
                  f"evaluation each, ~10-60 s at the cpu scale; cached in .cache/estimate; ZOO_ESTIMATE=0 skips)")
         progress = lambda i: announce(f"    model kind {i}/{todo}")
+    gflops = matmul_rate()
     pretrain_s = 0.0
     if pretrain is not None and not pretrain_cached:
-        pretrain_s, s = _cost(pretrain, runs[0][1], cache, measured, measure, progress)
+        pretrain_s, s = _cost(pretrain, runs[0][1], cache, measured, measure, progress, gflops)
         # the pretrain task takes every slot's core: its steps run on that many threads, its evaluation mostly not
         pretrain_s /= max(1.0, min(concurrency, os.cpu_count() or 1) ** 0.5)
         skipped.update(s)
     durations = []
     for run, f in runs[len(runs) - len(configs):]:
-        seconds, s = _cost(run, f, cache, measured, measure, progress)
+        seconds, s = _cost(run, f, cache, measured, measure, progress, gflops)
         durations.append(seconds)
         skipped.update(s)
     n = trial_count(spec)
@@ -206,9 +239,11 @@ def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None
     if measured:
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(path, json.dumps(cache, indent=1))
+    rates = [cache[_key(run, f)]["matmul_gflops"] for run, f in runs]
     return {"minutes": (PER_SWEEP_S + pretrain_s + trials_s) / 60, "pretrain_min": pretrain_s / 60,
             "trials_min": trials_s / 60, "calibrated": measured, "skipped": sorted(skipped),
-            "pretrain_cached": bool(pretrain_cached)}
+            "pretrain_cached": bool(pretrain_cached), "matmul_gflops": gflops,
+            "speed": 1 / speed_scale(statistics.median(rates), gflops) if rates else 1.0}
 
 
 def describe(e: dict) -> str:
@@ -221,6 +256,9 @@ def describe(e: dict) -> str:
     line = "  estimate: " + ", ".join(parts)
     if e["skipped"]:
         line += f" (without {', '.join(e['skipped'])}: not calibrated)"
+    if e["speed"] != 1.0:
+        line += (f" (rescaled: this machine's matmul runs at {e['speed']:.2f}x its rate when calibrated, "
+                 f"{e['matmul_gflops']:.0f} GFLOP/s now)")
     if e["calibrated"]:
         line += f" [calibrated {len(e['calibrated'])} model kind(s) now, cached in .cache/estimate]"
     return line

@@ -311,7 +311,7 @@ def _check_parent(client, parent_id: str, name: str, uri: str) -> None:
 
 def _log_estimate(client, parent_id: str, spec: SweepSpec, configs: list, concurrency: int, uri: str) -> None:
     """The dry run's estimate (sweep/estimate_min), beside the sweep/session_min this session will log."""
-    from zoo.sweep.estimate import ESTIMATE_METRIC, NotCalibrated, enabled, estimate, pretrain_cached
+    from zoo.sweep.estimate import ESTIMATE_METRIC, RATE_METRIC, NotCalibrated, enabled, estimate, pretrain_cached
 
     if not enabled():
         return
@@ -326,7 +326,9 @@ def _log_estimate(client, parent_id: str, spec: SweepSpec, configs: list, concur
         return
     step = len(client.get_metric_history(parent_id, ESTIMATE_METRIC))
     client.log_metric(parent_id, ESTIMATE_METRIC, e["minutes"], step=step)
-    print(f"[sweep] estimate: about {max(1, round(e['minutes']))} min on this machine", flush=True)
+    client.log_metric(parent_id, RATE_METRIC, e["matmul_gflops"], step=step)  # how fast the machine was then
+    rescaled = f" (rescaled to its speed now, {e['speed']:.2f}x the calibration's)" if e["speed"] != 1.0 else ""
+    print(f"[sweep] estimate: about {max(1, round(e['minutes']))} min on this machine{rescaled}", flush=True)
 
 
 def _log_session(client, parent_id: str, started: float) -> None:
