@@ -3,8 +3,8 @@
 # U(h) = (E_constant - E_action) / E_constant * 100 at h = 1, 4, 8, 15. Each FDM is trained on the paper's own
 # objective for its FDMs, the teacher-forced next state (loss/state.yaml; the paper names no other for this
 # protocol). The rollout-trained FDMs are a declared variant beside it: sweeps/fdm_conditioning_rollout.yaml.
-# The default (built-in world, cpu scale, 3 seeds) took about 19 minutes on 2 CPU cores before the rollout term was
-# added (BENCHMARKS.md; its pretrain 4.5 of them, cached for the next run): `make run`.
+# The default (built-in world, cpu scale, 3 seeds) took 17.7 minutes on a fresh clone on 2 CPU cores (2026-12-24;
+# its pretrain 4.5 of them, cached for the next run; 42.5 on a day the VM ran 2.5x slower: BENCHMARKS.md): `make run`.
 name: fdm_conditioning
 description: Action utilization of five FDM conditioning mechanisms on a frozen act_lam encoder, adapter and IDM.
 base:
