@@ -8,7 +8,7 @@ other processes held the core. Cached under .cache/estimate/<machine>.json, one 
 second dry run measures nothing. Random inputs cost what real ones do (no step depends on the values) except
 planning, which needs the world: it is left out and said so.
 
-A VM's speed moves with its host: this 2-core VM's 1-thread matmul ran at 34 GFLOP/s on one day and 81-89 two days
+A VM's speed moves with its host: this 2-core VM's 1-thread matmul ran at 34 GFLOP/s on one day and 81-94 two days
 later, and a cached calibration read the slow day's main job 2x low. So each calibration records the matmul rate it
 was made at, every estimate measures it again (half a second), and a rate more than 20 % away rescales the cached
 costs by the ratio (within 20 % is the reference's own jitter on a busy machine, about 10 %).
@@ -162,8 +162,8 @@ def _key(run, frozen: list[str]) -> str:
     return f"{run.scale}-{kind_key(run, frozen)}"
 
 
-def _cost(run, frozen: list[str], cache: dict, measured: list, measure: bool = True,
-          progress=None, gflops: float | None = None) -> tuple[float, list[str]]:
+def _cost(run, frozen: list[str], cache: dict, measured: list, gflops: float, measure: bool = True,
+          progress=None) -> tuple[float, list[str]]:
     """Seconds one run of `run` trains and evaluates, from the cached or (with `measure`) a fresh calibration,
     rescaled to the machine's matmul rate now (`gflops`) when it moved since."""
     key = _key(run, frozen)
@@ -179,8 +179,7 @@ def _cost(run, frozen: list[str], cache: dict, measured: list, measure: bool = T
     validations = math.ceil(t.steps / t.val_every)
     val = validations * math.ceil(t.val_windows / t.batch_size) * c["val_batch_s"]
     evaluation = c["eval_fixed_s"] + c["eval_window_s"] * run.eval.windows if run.eval.metrics else 0.0
-    scale = speed_scale(c["matmul_gflops"], gflops) if gflops else 1.0
-    return (t.steps * c["step_s"] + val + evaluation) * scale, c["skipped"]
+    return (t.steps * c["step_s"] + val + evaluation) * speed_scale(c["matmul_gflops"], gflops), c["skipped"]
 
 
 def pack(durations: list[float], slots: int, cores: int) -> float:
@@ -223,13 +222,13 @@ def estimate(spec, configs: list, concurrency: int, pretrain_cached: bool | None
     gflops = matmul_rate()
     pretrain_s = 0.0
     if pretrain is not None and not pretrain_cached:
-        pretrain_s, s = _cost(pretrain, runs[0][1], cache, measured, measure, progress, gflops)
+        pretrain_s, s = _cost(pretrain, runs[0][1], cache, measured, gflops, measure, progress)
         # the pretrain task takes every slot's core: its steps run on that many threads, its evaluation mostly not
         pretrain_s /= max(1.0, min(concurrency, os.cpu_count() or 1) ** 0.5)
         skipped.update(s)
     durations = []
     for run, f in runs[len(runs) - len(configs):]:
-        seconds, s = _cost(run, f, cache, measured, measure, progress, gflops)
+        seconds, s = _cost(run, f, cache, measured, gflops, measure, progress)
         durations.append(seconds)
         skipped.update(s)
     n = trial_count(spec)
