@@ -40,8 +40,8 @@ demo: setup
 run: setup
 	$(BIN)/zoo sweep fdm_conditioning
 
-# Two workers, each test file in one (its fixtures and Ray sweeps stay together): the suite uses both cores.
-PYTEST_WORKERS ?= -n 2 --dist loadfile
+# Two workers, each test file in one (its fixtures and Ray sweeps stay together), heaviest files first (conftest.py).
+PYTEST_WORKERS ?= -n 2 --dist loadfile --no-loadscope-reorder
 # The slowest tests are printed at the end: where the suite's time goes, from every run (CI's included).
 test: setup
 	$(BIN)/pytest -q $(PYTEST_WORKERS) --durations=25

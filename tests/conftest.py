@@ -1,4 +1,6 @@
+import json
 import os
+from pathlib import Path
 
 import pytest
 import torch
@@ -8,6 +10,15 @@ os.environ.setdefault("ZOO_RECORD", "")  # the repository's record (results/) is
 os.environ.setdefault("ZOO_ESTIMATE", "0")  # no dry run or sweep calibrates its time estimate (test_estimate.py does)
 os.environ.setdefault("ZOO_CORES", "1")  # train.threads=0 shares one core: one torch thread per test process
 torch.set_num_threads(1)  # tests are tiny; threads only add noise on 2 shared cores
+
+# Each file's seconds in a whole `make test` (tests/file_seconds.json, from `--durations=0`): the two workers take
+# files heaviest first (`--no-loadscope-reorder` keeps this order), so the files handed out last are short ones and
+# neither worker waits long for the other at the end. A file not listed counts as light.
+FILE_SECONDS = json.loads((Path(__file__).parent / "file_seconds.json").read_text())
+
+
+def pytest_collection_modifyitems(items):
+    items.sort(key=lambda item: -FILE_SECONDS.get(item.path.name, 0))  # stable: a file's tests keep their order
 
 
 @pytest.fixture

@@ -103,3 +103,23 @@ def test_tiny_flops_bench_has_both_steps_and_op_shares():
         assert len(step["ops"]) == 4 and all(0 <= t <= 1 and 0 <= f <= 1 for _, t, f in step["ops"])
     text = flops.report(m)
     assert "of the matmul limit" in text and text.count("| pretrain |") == 1 and text.count("| fdm trial |") == 1
+
+
+def test_file_seconds_sums_each_files_durations_and_the_suite_orders_files_by_them():
+    import importlib.util
+    from pathlib import Path
+
+    import conftest
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "file_seconds.py"
+    spec = importlib.util.spec_from_file_location("file_seconds", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    log = ("============ slowest durations ============\n"
+           "40.50s call     tests/test_a.py::test_one[x]\n2.00s setup    tests/test_a.py::test_one[x]\n"
+           "90.00s call     tests/test_b.py::test_two\n1.00s call     tests/test_c.py::test_three\n"
+           "648 passed in 100.00s\n")
+    assert module.file_seconds(log) == {"test_b.py": 90, "test_a.py": 42}  # heaviest first; under 5 s: light
+    shipped = conftest.FILE_SECONDS
+    assert shipped and list(shipped.values()) == sorted(shipped.values(), reverse=True)
+    assert all((Path(__file__).parent / name).is_file() for name in shipped), "a listed test file is gone"

@@ -95,7 +95,7 @@ def test_wheel_installed_in_a_fresh_venv_runs_outside_the_checkout(tmp_path):
     env["ZOO_PLUGINS"] = "my_idm,pool_idm"
     listed = zoo("list", "idm")
     assert "A mean-pooled MLP on the state difference" in listed and "pool_idm" in listed
-    zoo("sweep", "my_sweep")
+    zoo("sweep", "my_sweep", "--max-concurrent", "1")  # one worker process builds all three IDMs
     assert (home / "mlruns" / "mlflow.db").is_file()  # the state went to ZOO_HOME, the plugins came from work/
     import mlflow
 

@@ -271,7 +271,7 @@ def test_a_real_sweep_with_a_pretrain_stage_round_trips(tmp_path, monkeypatch, c
         "pretrain": {"overrides": ["eval.metrics=[probe]", *few], "freeze": ["adapter", "idm"]},
         "grid": {"fdm": ["add", "at"]}}))
     uri, new = _store(tmp_path / "a"), _store(tmp_path / "b")
-    assert run(str(sweep), tracking_uri=uri) == 0
+    assert run(str(sweep), tracking_uri=uri, max_concurrent=1) == 0  # one worker process runs both trials
     folder = tmp_path / "export"
     assert zoo(["export", "t_trip", "--tracking-uri", uri, "--out", str(folder)]) == 0
     assert zoo(["import", str(folder), "--tracking-uri", new]) == 0

@@ -15,7 +15,8 @@ from zoo.sweep.spec import load, trials
 
 SWEEPS = sorted(SHIPPED_SWEEPS.glob("*.yaml"))
 FEW_STEPS = ["train.steps=4", "train.val_every=2", "train.ckpt_every=2"]
-TRIALS = 2  # a cut sweep's trials: two run every stage side by side (4 cost 1.3x the time, BENCHMARKS.md)
+TRIALS = 2  # a cut sweep's trials, run one at a time: one worker process runs both (Tune reuses it), where two
+# side by side would each import torch, zoo and Ray (~7 s of CPU) for 4 steps of training
 
 
 def test_the_shipped_sweeps_are_found():
@@ -59,7 +60,7 @@ def test_shipped_sweep_runs_end_to_end(path, tmp_path, capsys, monkeypatch):
     expected = spec.search.num_samples if spec.search else len(trials(spec))
     assert expected <= TRIALS
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    assert run(str(small), ["base.scale=tiny"], tracking_uri=uri) == 0
+    assert run(str(small), ["base.scale=tiny"], tracking_uri=uri, max_concurrent=1) == 0
 
     client = mlflow.MlflowClient(uri)
     runs = client.search_runs([client.get_experiment_by_name("lam-zoo").experiment_id], max_results=100)

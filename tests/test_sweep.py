@@ -19,6 +19,8 @@ from zoo.sweep.spec import load, trials
 
 
 def _sweep(tmp_path, name, **spec):
+    """A tiny sweep file. The searches below run one trial at a time (max_concurrent=1): one worker process runs
+    them all, where two side by side would each import torch, zoo and Ray (~7 s of CPU) for 6 steps of training."""
     body = {"name": name, "base": {"preset": "act_lam", "scale": "tiny", "data": "shapes",
                                    "overrides": ["eval.metrics=[util,probe]", "train.steps=6", "train.val_every=3",
                                                  "train.ckpt_every=3"]}, **spec}
@@ -86,7 +88,7 @@ def test_grid_sweep_one_parent_four_children(tmp_path, monkeypatch):
 @pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep
 def test_optuna_search_logs_sampled_weights(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    path = _sweep(tmp_path, "t_search", search={
+    path = _sweep(tmp_path, "t_search", max_concurrent=1, search={
         "metric": "probe/mse", "mode": "min", "num_samples": 3,
         "space": {"loss.lambda_g": {"type": "loguniform", "low": 0.01, "high": 0.5},
                   "loss.lambda_v": {"type": "uniform", "low": 0.0, "high": 0.1}}})
@@ -102,7 +104,7 @@ def test_optuna_search_logs_sampled_weights(tmp_path):
 @pytest.mark.slow  # a real Tune search: test-fast keeps the grid sweep
 def test_a_search_on_the_validation_probe_with_a_chosen_sampler(tmp_path):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    path = _sweep(tmp_path, "t_probe_search", search={
+    path = _sweep(tmp_path, "t_probe_search", max_concurrent=1, search={
         "metric": "val/probe_r2", "mode": "max", "num_samples": 2, "sampler": "random", "seed": 3,
         "space": {"loss.lambda_g": {"type": "uniform", "low": 0.01, "high": 0.5, "q": 0.01},
                   "fdm.depth": {"type": "int", "low": 1, "high": 2}}})
@@ -304,7 +306,7 @@ def test_seeds_inside_a_search_and_the_best_trial_on_the_parent(tmp_path):
     """grid: {seed: [...]} with a search: each sampled point trains once per seed (Tune's Repeater tells Optuna the
     mean); the parent run names its best trial and that trial's sampled values."""
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    path = _sweep(tmp_path, "t_seeded_search", grid={"seed": [0, 1]}, search={
+    path = _sweep(tmp_path, "t_seeded_search", max_concurrent=1, grid={"seed": [0, 1]}, search={
         "metric": "val/probe_r2", "mode": "max", "num_samples": 2, "sampler": "random",
         "space": {"loss.lambda_g": {"type": "uniform", "low": 0.01, "high": 0.5}}})
     assert run(str(path), tracking_uri=uri) == 0
@@ -328,7 +330,7 @@ def test_seeds_inside_a_search_and_the_best_trial_on_the_parent(tmp_path):
 def test_a_multi_objective_search(tmp_path, capsys):
     """metric and mode as lists: Optuna searches both objectives, the table marks the Pareto front."""
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    path = _sweep(tmp_path, "t_pareto", search={
+    path = _sweep(tmp_path, "t_pareto", max_concurrent=1, search={
         "metric": ["val/rec_loss", "val/probe_r2"], "mode": ["min", "max"], "num_samples": 2, "sampler": "random",
         "space": {"loss.lambda_g": {"type": "uniform", "low": 0.01, "high": 0.5}}})
     assert run(str(path), tracking_uri=uri) == 0

@@ -16,7 +16,6 @@ from omegaconf.errors import OmegaConfBaseException
 
 from registry import ConfigError, closest, typed_config
 from zoo import SHIPPED_SWEEPS
-from zoo.analysis.claims import parse, resolve, row_names
 from zoo.config import RunConfig, build_lam, composed, finish, load_config
 from zoo.store.names import grid_name, row_label, value_text
 
@@ -272,6 +271,8 @@ def _typed(file: str, overrides: list[str]) -> tuple[SweepSpec, dict[str, str] |
     file_rows = None  # the rows of the file as written: a cut grid may leave some out, but not invent any
     if overrides:
         named = _named_values(node)
+        from zoo.analysis.claims import row_names  # scipy: not in the trial workers, which only compose
+
         with contextlib.suppress(ConfigError):
             file_rows = row_names(report_rows(typed_config(SweepSpec, node, "sweep")))
         try:
@@ -422,6 +423,7 @@ PARAM_TYPES = ("uniform", "loguniform", "int", "logint", "choice")
 def _check_report(spec: SweepSpec, configs: list, file_rows: dict[str, str] | None = None) -> None:
     """A table column that no trial logs would stay empty: name it now. A row of the paper block or a claim must be
     one of the grid's; a cut grid (`"grid.fdm=[add,at]"`) skips those of the file's rows it left out, in one line."""
+    from zoo.analysis.claims import parse, resolve, row_names
     from zoo.metrics import produces
 
     families = sorted({f for run in configs for f in run.eval.metrics})
