@@ -105,8 +105,9 @@ def test_a_driver_killed_at_each_driver_fault_point_then_resumed_loses_and_doubl
 @pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
 def test_ctrl_c_then_resume_is_one_run_each_step_once(tmp_path, stop):
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    # 200 steps: interrupted at step 40 with most of the run still ahead, resumed within its timeout on a busy machine
-    cmd = [sys.executable, "-m", "zoo.cli", "train", "scale=tiny", "train.steps=200", "train.val_every=20",
+    # 100 steps: interrupted at step 40 with more than half the run still ahead (6 s or more of it; the test polls
+    # every 0.2 s), resumed within its timeout on a busy machine
+    cmd = [sys.executable, "-m", "zoo.cli", "train", "scale=tiny", "train.steps=100", "train.val_every=20",
            "train.ckpt_every=20", "eval.metrics=[util]", "--tracking-uri", uri]
     env = {**os.environ, "ZOO_HOME": str(tmp_path)}
     # The child must see SIGINT as a terminal's Ctrl-C delivers it, even when this test runs in the background,
@@ -133,7 +134,7 @@ def test_ctrl_c_then_resume_is_one_run_each_step_once(tmp_path, stop):
     client, runs = _all_runs(uri)
     assert len(runs) == 1
     _history_ok(client, runs[0])
-    assert len(client.get_metric_history(runs[0].info.run_id, "train/loss")) == 20  # every 10th of 200 steps, once
+    assert len(client.get_metric_history(runs[0].info.run_id, "train/loss")) == 10  # every 10th of 100 steps, once
 
 
 @pytest.mark.slow
@@ -142,7 +143,9 @@ def test_ctrl_c_of_a_sweep_is_killed_with_the_resume_command_then_resume_finishe
     sweep = tmp_path / "t_int.yaml"
     sweep.write_text(yaml.safe_dump({
         "name": "t_int", "base": {"preset": "act_lam", "scale": "tiny", "overrides": [
-            "eval.metrics=[util]", "train.steps=300", "train.val_every=20", "train.ckpt_every=20"]},
+            # 100 steps: a trial's first report (step 20) comes 80 steps (8 s or more) before its end, and the test
+            # polls every second, so the signal lands with trials running
+            "eval.metrics=[util]", "train.steps=100", "train.val_every=20", "train.ckpt_every=20"]},
         "grid": {"seed": [0, 1, 2]}, "max_concurrent": 2}))
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     cmd = [sys.executable, "-m", "zoo.cli", "sweep", str(sweep), "--tracking-uri", uri]

@@ -13,6 +13,7 @@ import yaml
 from test_cluster import BIN, free_port, ray_nodes, start, stop, wait_for
 
 FEW = ["train.steps=40", "train.val_every=20", "train.ckpt_every=20"]  # long enough for the four to overlap
+FEWER = ["train.steps=4", "train.val_every=2", "train.ckpt_every=2"]  # the pretrain: only where it ran is checked
 
 
 def most_at_once(runs) -> int:
@@ -42,7 +43,7 @@ def test_a_sweep_on_declared_gpus_shares_them(tmp_path):
         sweep = tmp_path / "t_gpus.yaml"
         sweep.write_text(yaml.safe_dump({
             "name": "t_gpus", "base": {"preset": "act_lam", "scale": "tiny", "overrides": ["eval.metrics=[util]", *FEW]},
-            "pretrain": {"overrides": ["eval.metrics=[probe]", *FEW], "freeze": ["adapter", "idm"]},
+            "pretrain": {"overrides": ["eval.metrics=[probe]", *FEWER], "freeze": ["adapter", "idm"]},
             "grid": {"fdm": ["add", "at"], "seed": [0, 1]}, "resources": {"cpu": 1, "gpu": 0.5}, "max_concurrent": 4}))
         uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
         driver = subprocess.run([str(BIN / "zoo"), "sweep", str(sweep), "--address", address, "--tracking-uri", uri],

@@ -160,6 +160,9 @@ def test_make_setup_on_a_pip_without_local_wheels_installs_the_cpu_build_of_torc
         pytest.skip("this machine's pip has no CPU wheel of torch 2.13.0 to play PyTorch's CPU index with")
     env = {k: v for k, v in os.environ.items() if not k.startswith("PIP_") and k not in ("ZOO_HOME", "PYTHONPATH")}
     env["PIP_CONFIG_FILE"] = os.devnull  # no local wheel folder, mirror or constraint: PyPI only
+    # No bytecode for the throwaway venv: compiling every dependency's .py files is ~60 s of CPU that checks nothing
+    # here. (PIP_COMPILE=0, not PIP_NO_COMPILE=1, which pip reads as compile=1.)
+    env["PIP_COMPILE"] = "0"
     if subprocess.run([sys.executable, "-m", "pip", "download", "-q", "--no-deps", "-d", str(tmp_path / "probe"),
                        "six"], check=False, env=env, capture_output=True, timeout=120).returncode != 0:
         pytest.skip("PyPI is not reachable from here: this test installs from it")
