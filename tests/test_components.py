@@ -142,6 +142,21 @@ def test_bottleneck_wraps_any_idm(tiny, bottleneck):
     assert z.shape == (2, d.frames - 1, d.latent) and aux.ndim == 0 and torch.isfinite(aux)
 
 
+@pytest.mark.parametrize("idm,bottleneck", list(itertools.product(IDMS.names(), BOTTLENECKS.names())))
+def test_l_act_s_idm_pass_holds_the_idm_fixed(tiny, idm, bottleneck):
+    """L_act's second IDM pass, on the predicted state, passes its gradient to that state (so to the FDM) and none to
+    the IDM's or its bottleneck's weights: let in, the IDM is rewarded for ignoring the difference between true and
+    predicted states (the collapse of issue 4). The learning test's old negative control patched this leak back in;
+    this catches it on every IDM and bottleneck, in a second."""
+    d, lam = _model(tiny, f"idm={idm}", f"bottleneck={bottleneck}")
+    s_prev = torch.randn(2, d.frames - 1, d.patches, d.state)
+    s_hat = torch.randn(2, d.frames - 1, d.patches, d.state, requires_grad=True)
+    lam._infer_frozen(s_prev, s_hat).square().sum().backward()
+    for name, p in [*lam.idm.named_parameters(), *lam.bottleneck.named_parameters()]:
+        assert p.grad is None, f"L_act's IDM pass trains the IDM's {name}"
+    assert s_hat.grad is not None and s_hat.grad.any(), "L_act's IDM pass passes no gradient to the predicted state"
+
+
 def test_rollout_matches_teacher_forcing_on_first_step(tiny):
     _, lam = _model(tiny)
     f = lam.encode(_frames(lam))
