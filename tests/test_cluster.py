@@ -73,10 +73,12 @@ def test_sweep_on_two_nodes_and_a_server_then_eval_from_a_fresh_root(tmp_path):
 
 
 def start_server(tmp_path: Path, port: int, env, log: Path) -> subprocess.Popen:
-    """An MLflow tracking server on its own SQLite store, serving artifacts (as a lab's server does)."""
+    """An MLflow tracking server on its own SQLite store, serving artifacts (as a lab's server does). Without
+    MLflow's GenAI job runners (huey consumers: ~30 s of CPU a server, for jobs nothing here submits), as `zoo ui`."""
     return start([str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
                   "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
-                  "--artifacts-destination", str(tmp_path / "server-artifacts"), "--workers", "1"], env, log)
+                  "--artifacts-destination", str(tmp_path / "server-artifacts"), "--workers", "1"],
+                 {**env, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}, log)
 
 
 @pytest.mark.slow

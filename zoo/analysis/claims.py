@@ -21,7 +21,6 @@ import re
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from registry import ConfigError
 from zoo.analysis.chance import RULE, Chance, at_chance
@@ -37,6 +36,9 @@ from zoo.analysis.power import (
 )
 from zoo.store.keys import metric_key, metric_name
 from zoo.store.names import trial_params
+
+# scipy.stats is imported in the functions that use it: ~1 s that a sweep's validation and a table without
+# claims never need
 
 ALPHA, MIN_SEEDS = 0.05, 3
 HOLDS, FAILS, INCONCLUSIVE, NOT_TESTED = "holds", "does not hold", "inconclusive", "not tested"
@@ -194,6 +196,7 @@ def _p(p: float) -> str:
 def compare(x: np.ndarray, y: np.ndarray, op: str, deterministic: bool = False) -> tuple[float, ...]:
     """(diff, g, t, p, p_reverse) for the claim mean(x) OP mean(y), one-sided Welch. A deterministic metric (declared
     in the metric registry: params, FLOPs) is decided by the sign of the difference, with t = NaN."""
+    from scipy import stats
     sign = 1.0 if op == ">" else -1.0
     diff = sign * (x.mean() - y.mean())
     if deterministic:

@@ -26,11 +26,13 @@ import re
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from zoo.analysis.chance import Chance, at_chance
 from zoo.analysis.facts import NO_FACTS, MetricFacts
 from zoo.analysis.power import holm
+
+# scipy.stats is imported in the functions that use it: ~1 s that a sweep's validation and a table without
+# claims never need
 
 REC = "val/rec_loss"
 ALIGNED = 0.5
@@ -65,6 +67,7 @@ def action_metrics(columns, named: list[str] = ()) -> list[str]:
 
 
 def rank_alignment(rec: np.ndarray, metric: np.ndarray, higher_is_better: bool) -> float:
+    from scipy import stats
     rho = stats.spearmanr(rec, metric).statistic
     return float(-rho if higher_is_better else rho)
 
@@ -92,6 +95,7 @@ def _z(r: float) -> float:
 
 def decision_ps(rho: float, presets: int, shrink: float) -> tuple[float, float]:
     """(p of "holds": ρ below ALIGNED x shrink, p of "does not hold": ρ above ALIGNED), one-sided on Fisher's z."""
+    from scipy import stats
     if presets <= 3:
         return 1.0, 1.0
     se = z_se(rho, presets)
@@ -101,6 +105,7 @@ def decision_ps(rho: float, presets: int, shrink: float) -> tuple[float, float]:
 
 def bounds(rho: float, presets: int, alpha: float = ALPHA) -> tuple[float, float]:
     """One-sided (1 - alpha) lower and upper bounds of ρ on Fisher's z; (-1, 1) with 3 presets or fewer."""
+    from scipy import stats
     if presets <= 3:
         return -1.0, 1.0
     q = stats.norm.ppf(1 - alpha) * z_se(rho, presets)
@@ -110,6 +115,7 @@ def bounds(rho: float, presets: int, alpha: float = ALPHA) -> tuple[float, float
 def presets_needed(rho: float, shrink: float, alpha: float = ALPHA) -> int | None:
     """Presets for the one-sided test at `alpha` to decide at the observed ρ (either way); None when ρ sits between
     the two bars, where no number of presets decides."""
+    from scipy import stats
     q = stats.norm.ppf(1 - alpha)
     gaps = [_z(rho) - _z(ALIGNED), _z(ALIGNED * shrink) - _z(rho) if shrink > 0 else 0.0]
     gap = max(gaps)

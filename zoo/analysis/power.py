@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import optimize, stats
+
+# scipy.stats and scipy.optimize are imported in the functions that use them: ~1 s that a sweep's validation and a
+# table without claims never need
 
 POWER = 0.8
 MAX_SEEDS = 1000  # beyond this a claim is, for us, not measurable
@@ -23,6 +25,7 @@ def hedges_g(x: np.ndarray, y: np.ndarray, sign: float = 1.0) -> float:
 
 def pair_power(d: float, n_a: int, n_b: int, alpha: float) -> float:
     """Power of a one-sided two-sample t-test at `alpha` for a true standardised effect d (equal spread)."""
+    from scipy import stats
     df = n_a + n_b - 2
     return float(stats.nct.sf(stats.t.ppf(1 - alpha, df), df, d * math.sqrt(n_a * n_b / (n_a + n_b))))
 
@@ -35,6 +38,7 @@ def per_pair_power(pairs: int, power: float = POWER) -> float:
 def detectable_d(n_a: int, n_b: int, alpha: float = 0.05, power: float = POWER) -> float:
     """The smallest standardised effect a one-sided two-sample t-test at `alpha` detects with probability `power`, for
     n_a and n_b seeds (equal spread; Welch's test needs at least this)."""
+    from scipy import optimize
     if min(n_a, n_b) < 2:
         return math.inf
     return optimize.brentq(lambda d: pair_power(d, n_a, n_b, alpha) - power, 1e-6, 1000.0)
