@@ -78,3 +78,11 @@ def test_joining_a_cluster_is_left_as_it_was(monkeypatch):
     monkeypatch.setenv(cluster.BIND_ENV, "everywhere")
     with pytest.raises(ConfigError, match="ZOO_RAY_BIND=everywhere: use 'all'"):
         cluster.loopback_only(None)
+
+
+def test_a_sweep_in_a_process_where_ray_is_already_initialised_is_one_line(monkeypatch):
+    import ray
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: True)  # as after a notebook's own ray.init()
+    with pytest.raises(ConfigError, match=r"already initialised in this process .* call ray.shutdown\(\) first"):
+        cluster.init(None)

@@ -47,6 +47,9 @@ def init(address: str | None) -> None:
     """ray.init for a sweep: join the cluster named, or start a local one with every CPU, private unless opted out."""
     import ray
 
+    if ray.is_initialized():  # a notebook's own ray.init(): Ray's "called ray.init twice" is no hint at the fix
+        raise ConfigError("Ray is already initialised in this process (an earlier ray.init()): call ray.shutdown() "
+                          "first; for a cluster of your own, start it with `ray start --head` and pass its --address")
     private = loopback_only(address)
     if not joining(address) and not private:
         print(f"zoo: warning: {BIND_ENV}=all: the local Ray cluster listens on this node's network address, open "
