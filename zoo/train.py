@@ -27,6 +27,7 @@ from zoo.cores import CoreShare
 from zoo.data.feature_data import FeatureData
 from zoo.devices import pick_device, seed_everything
 from zoo.evaluate import final_metrics
+from zoo.optim import AdamW
 from zoo.store.runs import run_reference
 from zoo.store.tags import Tag
 from zoo.store.tracker import NullTracker, Tracker
@@ -78,7 +79,7 @@ def _terminal(stream) -> bool:
     return bool(isatty and isatty())
 
 
-def _prepare(run: RunConfig, device: torch.device) -> tuple[LAM, torch.optim.Optimizer]:
+def _prepare(run: RunConfig, device: torch.device) -> tuple[LAM, AdamW]:
     t = run.train
     lam = build_lam(run)
     if t.init_from:
@@ -93,7 +94,7 @@ def _prepare(run: RunConfig, device: torch.device) -> tuple[LAM, torch.optim.Opt
     params = [p for p in lam.parameters() if p.requires_grad]
     if not params:
         raise ConfigError("train.freeze leaves nothing to train: unfreeze at least one part")
-    opt = torch.optim.AdamW(params, lr=t.lr, betas=tuple(t.betas), weight_decay=t.weight_decay)
+    opt = AdamW(params, lr=t.lr, betas=tuple(t.betas), weight_decay=t.weight_decay)
     return lam, opt
 
 
@@ -157,7 +158,7 @@ class _Session:
     device: torch.device
     run_dir: Path
     lam: LAM
-    opt: torch.optim.Optimizer
+    opt: AdamW
     data: FeatureData
     share: CoreShare | None
 

@@ -40,6 +40,7 @@ from torch.utils.flop_counter import FlopCounterMode
 from registry import METRICS
 from zoo.metrics.common import model_device
 from zoo.metrics.family import EvalInputs, FamilyResult
+from zoo.optim import AdamW
 
 aten = torch.ops.aten
 
@@ -181,7 +182,7 @@ class TrainStep:
         self.params = [p for p in self.model.parameters() if p.requires_grad]
         for p in self.params:
             p.grad = None
-        self.opt = torch.optim.AdamW(self.params, lr=lr) if self.params else None
+        self.opt = AdamW(self.params, lr=lr) if self.params else None
 
     def encode(self):
         return self.model.encode(self.x) if self.is_frames else self.x

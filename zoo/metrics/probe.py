@@ -28,6 +28,7 @@ from registry import METRICS
 from zoo.analysis.chance import Chance
 from zoo.metrics.common import to_numpy
 from zoo.metrics.family import EvalInputs, FamilyResult, infer_latents
+from zoo.optim import SGD
 
 RIDGE_GRID = (1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
 
@@ -83,7 +84,7 @@ def fit_sgd(x: np.ndarray, y: np.ndarray, seed: int, epochs: int = 5000, lr: flo
     yt = torch.as_tensor(y, dtype=torch.float32)
     w = torch.zeros(x.shape[1], y.shape[1], requires_grad=True)
     b = torch.zeros(y.shape[1], requires_grad=True)
-    opt = torch.optim.SGD([w, b], lr=lr)
+    opt = SGD([w, b], lr=lr)
     for _ in range(epochs):
         order = torch.randperm(len(xt), generator=gen)
         for start in range(0, len(xt), batch_size):

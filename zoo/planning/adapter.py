@@ -7,6 +7,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from zoo.optim import SGD
+
 
 @dataclasses.dataclass
 class AdapterConfig:
@@ -37,7 +39,7 @@ def fit_adapter(adapter: ActionAdapter, actions: torch.Tensor, latents: torch.Te
                 seed: int = 0) -> float:
     """Regress latents (M,dz) on actions (M,A) with SGD; returns the final MSE over all pairs."""
     gen = torch.Generator().manual_seed(int(seed))
-    opt = torch.optim.SGD(adapter.parameters(), lr=cfg.lr)
+    opt = SGD(adapter.parameters(), lr=cfg.lr)
     device = next(adapter.parameters()).device
     actions, latents = actions.to(device), latents.to(device)
     adapter.train()

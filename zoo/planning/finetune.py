@@ -8,6 +8,7 @@ import torch
 
 from components.lam import LAM
 from components.losses import LossConfig, grid, reconstruction
+from zoo.optim import AdamW
 from zoo.planning.adapter import ActionAdapter
 
 
@@ -30,7 +31,7 @@ def finetune(lam: LAM, adapter: ActionAdapter, feats: torch.Tensor, actions: tor
     Returns the last step's unweighted rec and grid losses."""
     device = next(adapter.parameters()).device
     params = [*adapter.parameters(), *lam.fdm.parameters()]
-    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    opt = AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     gen = torch.Generator().manual_seed(int(seed))
     lam.eval()  # no dropout in the fixed parts; the FDM is put in train mode below
     lam.fdm.train()
