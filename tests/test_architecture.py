@@ -208,7 +208,7 @@ def test_no_function_over_60_lines_or_8_parameters():
 
 LAYERS = [  # bottom to top: a module imports from its own layer or below, never above (function-local imports count)
     ["zoo", "zoo.plugins", "zoo.store", "zoo.atomic", "zoo.faults", "zoo.diskfull", "zoo.stopping", "zoo.cores",
-     "zoo.system_metrics"],
+     "zoo.system_metrics", "zoo.optim"],
     ["zoo.analysis"],
     ["zoo.data", "zoo.checkpoint", "zoo.devices"],
     ["zoo.metrics"],  # the families and their facts; the planning family is the protocol's, above the config
