@@ -6,6 +6,13 @@ import torch.nn.functional as F
 from torch import nn
 
 
+def learned(*shape: int) -> nn.Parameter:
+    """A learned position, query or token embedding, drawn N(0, 0.02^2). The in-place scale rounds as `randn * 0.02`
+    does, and on the meta device (a sweep's validation build) it has a C++ kernel where the out-of-place one runs a
+    Python reference that imports torch._dynamo (~2 s of a dry run)."""
+    return nn.Parameter(torch.randn(*shape).mul_(0.02))
+
+
 class Attention(nn.Module):
     """Multi-head attention; self-attention when `context` is None, cross-attention otherwise."""
 

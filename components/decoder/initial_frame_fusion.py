@@ -6,7 +6,7 @@ import dataclasses
 import torch
 from torch import nn
 
-from components.layers import Attention, FeedForward, ResidualMLP
+from components.layers import Attention, FeedForward, ResidualMLP, learned
 from registry import DECODERS, Dims
 
 
@@ -43,7 +43,7 @@ class InitialFrameFusionDecoder(nn.Module):
     def __init__(self, cfg: InitialFrameFusionConfig, dims: Dims):
         super().__init__()
         self.structure = ResidualMLP(dims.state, cfg.hidden, cfg.hidden, cfg.structure_depth, mult=1.0)
-        self.pos = nn.Parameter(torch.randn(dims.patches, cfg.hidden) * 0.02)
+        self.pos = learned(dims.patches, cfg.hidden)
         self.ref_norm = nn.LayerNorm(dims.feat)
         self.blocks = nn.ModuleList(
             FusionBlock(cfg.hidden, dims.feat, cfg.heads, cfg.head_dim, cfg.ffn_mult) for _ in range(cfg.blocks)

@@ -29,12 +29,13 @@ class PatchEncoder(nn.Module):
         gen = torch.Generator().manual_seed(cfg.seed)
         # Orthogonal columns keep distances between patches (up to the truncated dims), unlike plain Gaussian. On one
         # thread: a multi-threaded QR sums in another order, so two processes (a worker node and `zoo eval` elsewhere)
-        # would build slightly different encoders and cache different features under one key.
+        # would build slightly different encoders and cache different features under one key. On the CPU, where its
+        # generator is, whatever device the model is built under (a meta-device build would run Python references).
         n = max(pixels, dims.feat)
         threads = torch.get_num_threads()
         torch.set_num_threads(1)
         try:
-            basis, _ = torch.linalg.qr(torch.randn(n, n, generator=gen))
+            basis, _ = torch.linalg.qr(torch.randn(n, n, generator=gen, device="cpu"))
         finally:
             torch.set_num_threads(threads)
         self.register_buffer("proj", basis[:pixels, : dims.feat].contiguous() * (n / dims.feat) ** 0.5,

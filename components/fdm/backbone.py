@@ -25,7 +25,7 @@ import dataclasses
 import torch
 from torch import nn
 
-from components.layers import Attention, FeedForward, KVCache
+from components.layers import Attention, FeedForward, KVCache, learned
 from registry import Dims
 
 
@@ -107,8 +107,8 @@ class FDMBackbone(nn.Module):
         d = cfg.hidden
         self.dims, self.max_frames = dims, cfg.max_frames
         self.inp = nn.Linear(dims.state, d)
-        self.pos_space = nn.Parameter(torch.randn(dims.patches, d) * 0.02)
-        self.pos_time = nn.Parameter(torch.randn(cfg.max_frames, d) * 0.02)
+        self.pos_space = learned(dims.patches, d)
+        self.pos_time = learned(cfg.max_frames, d)
         self.blocks = nn.ModuleList(self.make_block(cfg, dims) for _ in range(cfg.depth))
         self.norm = nn.LayerNorm(d)
         self.out = nn.Linear(d, dims.state)

@@ -8,6 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from components.layers import learned
 from registry import FDMS, Dims
 
 
@@ -26,7 +27,7 @@ class ConvFDM(nn.Module):
     def __init__(self, cfg: ConvFDMConfig, dims: Dims):
         super().__init__()
         self.grid = dims.grid
-        self.pos = nn.Parameter(torch.randn(dims.state, dims.grid, dims.grid) * 0.02)
+        self.pos = learned(dims.state, dims.grid, dims.grid)
         widths = [dims.state + dims.latent] + [cfg.hidden] * (cfg.layers - 1) + [dims.state]
         self.convs = nn.ModuleList(nn.Conv2d(a, b, 3, padding=1) for a, b in itertools.pairwise(widths))
 

@@ -6,7 +6,7 @@ import dataclasses
 import torch
 from torch import nn
 
-from components.layers import Attention, FeedForward, TokenBatchNorm, TransformerBlock
+from components.layers import Attention, FeedForward, TokenBatchNorm, TransformerBlock, learned
 from registry import IDMS, ConfigError, Dims
 
 
@@ -75,8 +75,8 @@ class AQIDM(nn.Module):
         self.inp = nn.Sequential(norms[cfg.input_norm](), nn.Linear(dims.state, cfg.hidden))
         blocks = (ConvBlock(cfg.hidden, cfg.kernel, cfg.conv_mult) for _ in range(cfg.conv_blocks))
         self.encoder = nn.Sequential(*blocks)  # the transition encoder
-        self.pos = nn.Parameter(torch.randn(dims.patches, cfg.hidden) * 0.02)  # learned grid x grid position
-        self.queries = nn.Parameter(torch.randn(cfg.queries, cfg.hidden) * 0.02)
+        self.pos = learned(dims.patches, cfg.hidden)  # learned grid x grid position
+        self.queries = learned(cfg.queries, cfg.hidden)
         self.xattn = Attention(cfg.hidden, cfg.heads, cfg.head_dim)
         block = lambda: TransformerBlock(cfg.hidden, cfg.heads, cfg.head_dim, cfg.ffn_mult)
         self.query_mixer = nn.ModuleList(block() for _ in range(cfg.query_layers))

@@ -7,7 +7,7 @@ import enum
 import torch
 from torch import nn
 
-from components.layers import TransformerBlock
+from components.layers import TransformerBlock, learned
 from registry import IDMS, Dims
 
 
@@ -41,10 +41,10 @@ class MFormerIDM(nn.Module):
         super().__init__()
         self.difference = MFormerInput(cfg.input) is MFormerInput.difference
         self.proj = nn.Linear(dims.state, cfg.hidden)
-        self.queries = nn.Parameter(torch.randn(cfg.queries, cfg.hidden) * 0.02)
-        self.sep = nn.Parameter(torch.randn(1, cfg.hidden) * 0.02)
-        self.pos = nn.Parameter(torch.randn(dims.patches, cfg.hidden) * 0.02)  # shared by both frames
-        self.frame = nn.Parameter(torch.randn(2, 1, cfg.hidden) * 0.02)  # which of the two frames a token is from
+        self.queries = learned(cfg.queries, cfg.hidden)
+        self.sep = learned(1, cfg.hidden)
+        self.pos = learned(dims.patches, cfg.hidden)  # shared by both frames
+        self.frame = learned(2, 1, cfg.hidden)  # which of the two frames a token is from
         self.blocks = nn.ModuleList(TransformerBlock(cfg.hidden, cfg.heads, cfg.head_dim, cfg.ffn_mult) for _ in range(cfg.depth))
         self.norm = nn.LayerNorm(cfg.hidden)
         self.out = nn.Linear(cfg.queries * cfg.hidden, dims.latent)  # concatenated queries keep their identities

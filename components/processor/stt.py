@@ -6,7 +6,7 @@ import dataclasses
 import torch
 from torch import nn
 
-from components.layers import Attention, FeedForward
+from components.layers import Attention, FeedForward, learned
 from registry import PROCESSORS, Dims
 
 
@@ -49,7 +49,7 @@ class STTransformer(nn.Module):
         D, self.grid, self.max_frames = dims.feat, dims.grid, cfg.max_frames
         # position generator: a depthwise 3x3 conv over each frame's patch grid (spatial only, so time stays causal)
         self.peg = nn.Conv2d(D, D, 3, padding=1, groups=D)
-        self.pos_time = nn.Parameter(torch.randn(cfg.max_frames, D) * 0.02)  # added before the temporal layers
+        self.pos_time = learned(cfg.max_frames, D)  # added before the temporal layers
         self.spatial = nn.ModuleList(Layer(D, cfg, causal=False) for _ in range(cfg.spatial_layers))
         self.temporal = nn.ModuleList(Layer(D, cfg, causal=True) for _ in range(cfg.temporal_layers))
         self.norm = nn.LayerNorm(D)
