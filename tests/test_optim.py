@@ -18,7 +18,7 @@ def _train(model, opt, steps, seed=1):
     gen = torch.Generator().manual_seed(seed)
     for step in range(steps):
         x = torch.randn(16, 6, generator=gen)
-        opt.zero_grad(set_to_none=True)
+        opt.zero_grad()
         model[0].weight.requires_grad_(step % 3 != 1)  # a parameter without a gradient on some steps
         model(x).square().mean().backward()
         opt.param_groups[0]["lr"] *= 0.9  # a schedule writes the group's lr, as training does

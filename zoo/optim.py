@@ -23,12 +23,10 @@ class _Optimizer:
         self.param_groups = [{"params": params, **hyper}]
         self.state: dict[torch.Tensor, dict[str, torch.Tensor]] = {}
 
-    def zero_grad(self, set_to_none: bool = True) -> None:
+    def zero_grad(self) -> None:
+        """Gradients to None, torch's default."""
         for p in self.param_groups[0]["params"]:
-            if set_to_none:
-                p.grad = None
-            elif p.grad is not None:
-                p.grad.zero_()
+            p.grad = None
 
     def _with_grad(self) -> list[torch.Tensor]:
         return [p for p in self.param_groups[0]["params"] if p.grad is not None]

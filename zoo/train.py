@@ -257,7 +257,7 @@ def _step(s: _Session, forward, autocast, step: int) -> tuple[float, dict, torch
         kept = checkpoint.latest(s.run_dir)
         raise TrainingDiverged(f"loss is {loss_value} at step {step}: lower train.lr or check the data; "
                                f"last good checkpoint: {kept or 'none yet'}")
-    s.opt.zero_grad(set_to_none=True)
+    s.opt.zero_grad()
     loss.backward()
     grad_norm = torch.nn.utils.clip_grad_norm_(s.lam.parameters(), s.t.grad_clip)
     for group in s.opt.param_groups:  # a function of the step, so a resumed run keeps the schedule

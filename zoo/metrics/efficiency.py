@@ -203,7 +203,7 @@ class TrainStep:
         self.forward_backward(self.encode())
         if self.opt is not None:
             self.opt.step()
-            self.opt.zero_grad(set_to_none=True)
+            self.opt.zero_grad()
 
     def sync(self) -> None:
         if self.cuda:

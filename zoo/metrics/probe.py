@@ -90,7 +90,7 @@ def fit_sgd(x: np.ndarray, y: np.ndarray, seed: int, epochs: int = 5000, lr: flo
         for start in range(0, len(xt), batch_size):
             idx = order[start:start + batch_size]
             loss = ((xt[idx] @ w + b - yt[idx]) ** 2).mean()
-            opt.zero_grad(set_to_none=True)
+            opt.zero_grad()
             loss.backward()
             opt.step()
     return torch.cat([w.detach(), b.detach()[None]], 0).double().numpy()

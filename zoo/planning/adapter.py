@@ -46,7 +46,7 @@ def fit_adapter(adapter: ActionAdapter, actions: torch.Tensor, latents: torch.Te
     for _ in range(cfg.epochs):
         for idx in torch.randperm(len(actions), generator=gen).split(cfg.batch_size):
             loss = F.mse_loss(adapter(actions[idx]), latents[idx])
-            opt.zero_grad(set_to_none=True)
+            opt.zero_grad()
             loss.backward()
             opt.step()
     with torch.no_grad():

@@ -46,7 +46,7 @@ def finetune(lam: LAM, adapter: ActionAdapter, feats: torch.Tensor, actions: tor
         f_hat = lam.decoder(s[:, :-1] + ds_hat, f[:, 0])
         rec, grd = reconstruction(f_hat, f[:, 1:], loss_cfg.rec), grid(ds_hat, s[:, 1:] - s[:, :-1], loss_cfg.form)
         loss = loss_cfg.lambda_r * rec + loss_cfg.lambda_g * grd
-        opt.zero_grad(set_to_none=True)
+        opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
         opt.step()
