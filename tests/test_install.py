@@ -75,26 +75,33 @@ def test_wheel_installed_in_a_fresh_venv_runs_outside_the_checkout(tmp_path):
     assert all(Path(p).is_relative_to(site) for p in where.split()), where
     assert "probe" in zoo("list", "metrics")
     assert "tune: grid search" in zoo("sweep", "fdm_conditioning", "--dry-run")
-    assert "finished at step 2" in zoo("train", "scale=tiny", "train.steps=2", "train.val_every=1",
-                                       "eval.metrics=[probe]")
-    assert (work / "mlruns" / "mlflow.db").is_file() and (work / ".cache" / "runs").is_dir()
-    assert not list(site.glob("mlruns")) and not list(site.glob(".cache"))  # nothing written into the install
 
-    # A user's own IDMs and their configs, from the project folder, with the state elsewhere (ZOO_HOME): no edit to
-    # the installed package. One written by hand, one scaffolded by `zoo new`.
-    home = tmp_path / "home"
-    env["ZOO_HOME"] = str(home)
+    # A user's own IDMs and their configs, from the project folder: no edit to the installed package. One written by
+    # hand, one scaffolded by `zoo new`.
     (work / "my_idm.py").write_text(PLUGIN)
     (work / "conf" / "idm").mkdir(parents=True)
     (work / "conf" / "idm" / "my_idm.yaml").write_text("name: my_idm\nhidden: 8\n")
     assert "conf/idm/pool_idm.yaml" in zoo("new", "idm", "pool_idm")
+    env["ZOO_PLUGINS"] = "my_idm,pool_idm"
+    listed = zoo("list", "idm")
+    assert "A mean-pooled MLP on the state difference" in listed and "pool_idm" in listed
+    # train, eval and plan on the scaffolded IDM, each process building it from the stored config; the state goes
+    # to the project folder (no ZOO_HOME), nothing into the install
+    trained = zoo("train", "idm=pool_idm", "scale=tiny", "train.steps=2", "train.val_every=1", "eval.metrics=[probe]")
+    assert "finished at step 2" in trained
+    assert (work / "mlruns" / "mlflow.db").is_file() and (work / ".cache" / "runs").is_dir()
+    run_id = re.search(r"run ([0-9a-f]{32}) finished", trained).group(1)
+    assert "probe/mse" in zoo("eval", run_id, "--metrics", "probe")
+    assert "planning/" in zoo("plan", run_id, "--task", "shapes-reach", "--episodes", "1")
+    assert not list(site.glob("mlruns")) and not list(site.glob(".cache"))
+
+    # A sweep of the three IDMs with the state elsewhere (ZOO_HOME) and the plugins from work/
+    home = tmp_path / "home"
+    env["ZOO_HOME"] = str(home)
     (work / "sweeps").mkdir()
     (work / "sweeps" / "my_sweep.yaml").write_text(
         "name: my_sweep\nbase: {preset: act_lam, scale: tiny, overrides: ['eval.metrics=[probe]', train.steps=2, "
         "train.val_every=1, train.ckpt_every=2]}\ngrid: {idm: [aq, my_idm, pool_idm]}\n")
-    env["ZOO_PLUGINS"] = "my_idm,pool_idm"
-    listed = zoo("list", "idm")
-    assert "A mean-pooled MLP on the state difference" in listed and "pool_idm" in listed
     zoo("sweep", "my_sweep", "--max-concurrent", "1")  # one worker process builds all three IDMs
     assert (home / "mlruns" / "mlflow.db").is_file()  # the state went to ZOO_HOME, the plugins came from work/
     import mlflow
@@ -106,11 +113,6 @@ def test_wheel_installed_in_a_fresh_venv_runs_outside_the_checkout(tmp_path):
     assert trials["my_idm"].data.params["idm.hidden"] == "8" and "probe/mse" in trials["my_idm"].data.metrics
     assert trials["pool_idm"].data.tags["zoo.plugins"] == "my_idm,pool_idm"
     assert Path(trials["pool_idm"].data.tags["zoo.run_dir"]).is_relative_to(home)
-    # train, eval and plan on the scaffolded IDM: each process builds it from the stored config
-    trained = zoo("train", "idm=pool_idm", "scale=tiny", "train.steps=2", "train.val_every=1", "eval.metrics=[probe]")
-    run_id = re.search(r"run ([0-9a-f]{32}) finished", trained).group(1)
-    assert "probe/mse" in zoo("eval", run_id, "--metrics", "probe")
-    assert "planning/" in zoo("plan", run_id, "--task", "shapes-reach", "--episodes", "1")
 
 
 PLUGIN = """
