@@ -8,6 +8,9 @@ VENV ?= .venv
 TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 TORCH_SPEC ?= torch==2.13.0 --index-url $(TORCH_INDEX) --retries 0
 BIN := $(VENV)/bin
+# umap-learn's numba kernels (pynndescent's) compile at its first import, ~40 s of CPU cached in the venv: paid once
+# here, not by the first evaluation that draws the UMAP figure (the default eval does). WARM_JIT=0 skips it.
+WARM_JIT ?= 1
 
 .PHONY: setup demo run test test-fast lint lock
 setup: $(VENV)/.installed
@@ -18,6 +21,7 @@ $(VENV)/.installed: pyproject.toml requirements.lock
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q $(TORCH_SPEC)
 	$(BIN)/pip install -q -c requirements.lock -e ".[test]"
+	$(if $(filter 1,$(WARM_JIT)),$(BIN)/python -c "import umap")
 	touch $@
 
 # Re-resolve requirements.lock from pyproject.toml (newest versions allowed; torch pinned to the tested 2.13.0).

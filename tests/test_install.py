@@ -170,7 +170,9 @@ def test_make_setup_on_a_pip_without_local_wheels_installs_the_cpu_build_of_torc
         pytest.skip("PyPI is not reachable from here: this test installs from it")
     index = _simple_index(wheels, tmp_path / "simple")
     env_dir = tmp_path / "venv"
-    out = subprocess.run(["make", "-C", str(REPO), "setup", f"VENV={env_dir}", f"TORCH_INDEX={index.as_uri()}"],
+    # WARM_JIT=0: the JIT cache is no part of what is installed from where (~40 s of CPU that checks nothing here)
+    out = subprocess.run(["make", "-C", str(REPO), "setup", f"VENV={env_dir}", f"TORCH_INDEX={index.as_uri()}",
+                          "WARM_JIT=0"],
                          check=False, env=env, capture_output=True, text=True, timeout=1200)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
     python = str(env_dir / "bin" / "python")
